@@ -1,0 +1,68 @@
+//! The PixelNav bus: typed publishers and subscribers over iceoryx2 shared memory.
+//!
+//! Each topic is two iceoryx2 services of the same name: publish-subscribe for the data and an
+//! event service whose notification wakes the consumers. Consumers block in an [`EventLoop`]
+//! (epoll underneath, no busy polling); camera-rate topics are latest-wins (safe overflow), so a
+//! slow or dead subscriber never blocks a producer.
+
+mod error;
+mod event_loop;
+mod heartbeat;
+mod nodes;
+mod port;
+mod shutdown;
+
+use iceoryx2::prelude::*;
+use pixelnav_types::PipelineName;
+
+pub use error::BusError;
+pub use event_loop::{EventLoop, Exit, Flow, Source, Wake};
+pub use heartbeat::HeartbeatPublisher;
+pub use nodes::{cleanup_dead_nodes, pipeline_services};
+pub use port::{Publisher, Received, Subscriber};
+pub use shutdown::{request_shutdown, shutdown_requested};
+
+/// iceoryx2 reports every failed open at warning level, and we turn failures into our own errors
+/// that name the service; `IOX2_LOG_LEVEL` still overrides this for debugging.
+pub(crate) fn quiet_iceoryx2_logs() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| set_log_level_from_env_or(LogLevel::Error));
+}
+
+/// One process's connection to a pipeline's topics.
+pub struct Bus {
+    node: Node<ipc::Service>,
+    pipeline: PipelineName,
+}
+
+impl Bus {
+    /// Joins `pipeline` as `node_name`. Installs the SIGINT/SIGTERM handlers the event loops
+    /// observe. Creating a node also removes resources of dead nodes left by crashed processes.
+    pub fn open(pipeline: &PipelineName, node_name: &str) -> Result<Bus, BusError> {
+        shutdown::install();
+        quiet_iceoryx2_logs();
+        let name = NodeName::new(node_name)
+            .map_err(|e| BusError::new(node_name, format!("invalid node name: {e:?}")))?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| BusError::new(node_name, format!("cannot create iceoryx2 node: {e:?}")))?;
+        Ok(Bus {
+            node,
+            pipeline: pipeline.clone(),
+        })
+    }
+
+    pub fn pipeline(&self) -> &PipelineName {
+        &self.pipeline
+    }
+
+    pub(crate) fn node(&self) -> &Node<ipc::Service> {
+        &self.node
+    }
+
+    pub(crate) fn service_name(&self, topic: &str) -> String {
+        self.pipeline.service_name(topic)
+    }
+}

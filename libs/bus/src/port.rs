@@ -1,0 +1,409 @@
+//! Typed publishers and subscribers: an iceoryx2 pub/sub port plus the event port that wakes the
+//! other side.
+
+use std::cell::Cell;
+use std::fmt::Debug;
+use std::time::Duration;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher as IoxPublisher;
+use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
+use iceoryx2::service::builder::publish_subscribe::{
+    Builder, PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
+use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
+use pixelnav_types::Topic;
+
+use crate::{Bus, BusError};
+
+/// Room for every process of a pipeline to listen to or notify any topic.
+const MAX_EVENT_PORTS: usize = 64;
+const OPEN_ATTEMPTS: u32 = 50;
+
+pub struct Publisher<H: Debug + ZeroCopySend, P: IceoryxSend + Debug + ?Sized + 'static> {
+    port: IoxPublisher<ipc::Service, P, H>,
+    notifier: Notifier<ipc::Service>,
+    service: String,
+    sent: Cell<u64>,
+}
+
+pub struct Subscriber<H: Debug + ZeroCopySend, P: IceoryxSend + Debug + ?Sized + 'static> {
+    port: IoxSubscriber<ipc::Service, P, H>,
+    listener: Listener<ipc::Service>,
+    service: String,
+}
+
+/// Everything a topic's ports share: the same limits on every open, so whoever creates the service
+/// fixes what all others expect, and a mismatch is an error instead of a silent downgrade.
+fn configure<P: IceoryxSend + Debug + ?Sized + 'static, H: Debug + ZeroCopySend>(
+    builder: Builder<P, H, ipc::Service>,
+    topic: &Topic<H, P>,
+) -> Builder<P, H, ipc::Service> {
+    builder
+        .max_publishers(topic.max_publishers)
+        .max_subscribers(topic.max_subscribers)
+        .subscriber_max_buffer_size(topic.buffer)
+        .history_size(1)
+        .subscriber_max_borrowed_samples(4)
+        .enable_safe_overflow(topic.latest_wins)
+}
+
+/// Opening races with another process creating the same service; those states pass in
+/// milliseconds, so retry them and report everything else at once.
+fn open_with_retry<T, F>(service: &str, mut open: F) -> Result<T, BusError>
+where
+    F: FnMut() -> Result<T, PublishSubscribeOpenOrCreateError>,
+{
+    let mut attempt = 0;
+    loop {
+        match open() {
+            Ok(v) => return Ok(v),
+            Err(e) if attempt < OPEN_ATTEMPTS && is_transient(&e) => {
+                attempt += 1;
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            Err(e) => return Err(BusError::new(service, describe_open_error(&e))),
+        }
+    }
+}
+
+fn is_transient(e: &PublishSubscribeOpenOrCreateError) -> bool {
+    use PublishSubscribeOpenError as O;
+    use iceoryx2::service::builder::publish_subscribe::PublishSubscribeCreateError as C;
+    matches!(
+        e,
+        PublishSubscribeOpenOrCreateError::SystemInFlux
+            | PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                O::HangsInCreation | O::DoesNotExist | O::IsMarkedForDestruction
+            )
+            | PublishSubscribeOpenOrCreateError::PublishSubscribeCreateError(
+                C::AlreadyExists | C::IsBeingCreatedByAnotherInstance | C::HangsInCreation
+            )
+    )
+}
+
+fn describe_open_error(e: &PublishSubscribeOpenOrCreateError) -> String {
+    use PublishSubscribeOpenError as O;
+    match e {
+        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(O::IncompatibleTypes) => {
+            "exists with a different message type (header or payload differ in name, size or \
+             alignment): the processes were built from different versions of the message contract"
+                .to_string()
+        }
+        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+            O::DoesNotSupportRequestedAmountOfPublishers
+            | O::DoesNotSupportRequestedAmountOfSubscribers
+            | O::DoesNotSupportRequestedMinBufferSize
+            | O::DoesNotSupportRequestedMinHistorySize
+            | O::DoesNotSupportRequestedMinSubscriberBorrowedSamples
+            | O::IncompatibleOverflowBehavior
+            | O::DoesNotSupportRequestedAmountOfNodes,
+        ) => format!(
+            "exists with incompatible limits ({e:?}): it was created by a process with another \
+             topic definition"
+        ),
+        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+            O::ExceedsMaxNumberOfNodes,
+        ) => "has no room for another process (max nodes reached)".to_string(),
+        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+            O::InsufficientPermissions,
+        ) => {
+            "insufficient permissions: shared memory of iceoryx2 is owner-only; run every process \
+             of a pipeline as the same user"
+                .to_string()
+        }
+        other => format!("cannot open or create: {other:?}"),
+    }
+}
+
+fn event_service(bus: &Bus, service: &str) -> Result<EventFactory<ipc::Service>, BusError> {
+    let name = service_name(service)?;
+    let mut attempt = 0;
+    loop {
+        match bus
+            .node()
+            .service_builder(&name)
+            .event()
+            .max_notifiers(MAX_EVENT_PORTS)
+            .max_listeners(MAX_EVENT_PORTS)
+            .open_or_create()
+        {
+            Ok(f) => return Ok(f),
+            Err(_) if attempt < OPEN_ATTEMPTS => {
+                attempt += 1;
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            Err(e) => {
+                return Err(BusError::new(
+                    service,
+                    format!("cannot open its event service: {e:?}"),
+                ));
+            }
+        }
+    }
+}
+
+fn service_name(service: &str) -> Result<ServiceName, BusError> {
+    ServiceName::new(service)
+        .map_err(|e| BusError::new(service, format!("invalid service name: {e:?}")))
+}
+
+impl Bus {
+    /// A publisher of fixed-size messages.
+    pub fn publisher<P: Debug + ZeroCopySend + 'static>(
+        &self,
+        topic: &Topic<(), P>,
+    ) -> Result<Publisher<(), P>, BusError> {
+        let service = self.service_name(topic.name);
+        let name = service_name(&service)?;
+        let factory = open_with_retry(&service, || {
+            configure(
+                self.node().service_builder(&name).publish_subscribe::<P>(),
+                topic,
+            )
+            .open_or_create()
+        })?;
+        let port = factory
+            .publisher_builder()
+            .create()
+            .map_err(|e| BusError::new(&service, format!("cannot create publisher: {e:?}")))?;
+        Publisher::with_port(self, service, port)
+    }
+
+    /// A publisher of a header plus a runtime-sized slice. `initial_len` sizes the shared
+    /// memory; longer slices grow it (power of two), costing a fraction of a millisecond once.
+    pub fn slice_publisher<H: Debug + ZeroCopySend, T: Debug + ZeroCopySend + 'static>(
+        &self,
+        topic: &Topic<H, [T]>,
+        initial_len: usize,
+    ) -> Result<Publisher<H, [T]>, BusError> {
+        let service = self.service_name(topic.name);
+        let name = service_name(&service)?;
+        let factory = open_with_retry(&service, || {
+            configure(
+                self.node()
+                    .service_builder(&name)
+                    .publish_subscribe::<[T]>()
+                    .user_header::<H>(),
+                topic,
+            )
+            .open_or_create()
+        })?;
+        let port = factory
+            .publisher_builder()
+            .initial_max_slice_len(initial_len.max(1))
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .map_err(|e| BusError::new(&service, format!("cannot create publisher: {e:?}")))?;
+        Publisher::with_port(self, service, port)
+    }
+
+    /// A subscriber of fixed-size messages. The listener is created before the subscriber so
+    /// that no notification between the two is missed.
+    pub fn subscriber<P: Debug + ZeroCopySend + 'static>(
+        &self,
+        topic: &Topic<(), P>,
+    ) -> Result<Subscriber<(), P>, BusError> {
+        let service = self.service_name(topic.name);
+        let name = service_name(&service)?;
+        let listener = listener(self, &service)?;
+        let factory = open_with_retry(&service, || {
+            configure(
+                self.node().service_builder(&name).publish_subscribe::<P>(),
+                topic,
+            )
+            .open_or_create()
+        })?;
+        let port = factory
+            .subscriber_builder()
+            .create()
+            .map_err(|e| BusError::new(&service, format!("cannot create subscriber: {e:?}")))?;
+        Ok(Subscriber {
+            port,
+            listener,
+            service,
+        })
+    }
+
+    pub fn slice_subscriber<H: Debug + ZeroCopySend, T: Debug + ZeroCopySend + 'static>(
+        &self,
+        topic: &Topic<H, [T]>,
+    ) -> Result<Subscriber<H, [T]>, BusError> {
+        let service = self.service_name(topic.name);
+        let name = service_name(&service)?;
+        let listener = listener(self, &service)?;
+        let factory = open_with_retry(&service, || {
+            configure(
+                self.node()
+                    .service_builder(&name)
+                    .publish_subscribe::<[T]>()
+                    .user_header::<H>(),
+                topic,
+            )
+            .open_or_create()
+        })?;
+        let port = factory
+            .subscriber_builder()
+            .create()
+            .map_err(|e| BusError::new(&service, format!("cannot create subscriber: {e:?}")))?;
+        Ok(Subscriber {
+            port,
+            listener,
+            service,
+        })
+    }
+}
+
+fn listener(bus: &Bus, service: &str) -> Result<Listener<ipc::Service>, BusError> {
+    event_service(bus, service)?
+        .listener_builder()
+        .create()
+        .map_err(|e| BusError::new(service, format!("cannot create listener: {e:?}")))
+}
+
+impl<H: Debug + ZeroCopySend, P: IceoryxSend + Debug + ?Sized + 'static> Publisher<H, P> {
+    fn with_port(
+        bus: &Bus,
+        service: String,
+        port: IoxPublisher<ipc::Service, P, H>,
+    ) -> Result<Publisher<H, P>, BusError> {
+        let notifier = event_service(bus, &service)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| BusError::new(&service, format!("cannot create notifier: {e:?}")))?;
+        Ok(Publisher {
+            port,
+            notifier,
+            service,
+            sent: Cell::new(0),
+        })
+    }
+
+    pub fn service(&self) -> &str {
+        &self.service
+    }
+
+    /// Messages sent so far.
+    pub fn sent(&self) -> u64 {
+        self.sent.get()
+    }
+
+    fn after_send(&self) -> Result<(), BusError> {
+        self.sent.set(self.sent.get() + 1);
+        self.notifier
+            .notify()
+            .map(|_| ())
+            .map_err(|e| BusError::new(&self.service, format!("cannot notify: {e:?}")))
+    }
+}
+
+impl<P: Debug + ZeroCopySend + Copy + 'static> Publisher<(), P> {
+    pub fn send(&self, value: P) -> Result<(), BusError> {
+        let sample = self
+            .port
+            .loan_uninit()
+            .map_err(|e| BusError::new(&self.service, format!("cannot loan a sample: {e:?}")))?;
+        sample
+            .write_payload(value)
+            .send()
+            .map_err(|e| BusError::new(&self.service, format!("cannot send: {e:?}")))?;
+        self.after_send()
+    }
+}
+
+impl<H: Debug + ZeroCopySend + Default, T: Debug + ZeroCopySend + Copy + Default + 'static>
+    Publisher<H, [T]>
+{
+    /// Loans `len` elements in shared memory, lets `fill` write the payload in place and return
+    /// the header, and sends. The payload starts as `T::default()`; `fill` runs just before the
+    /// send, so a time stamp it puts in the header is a send stamp.
+    pub fn send_with(&self, len: usize, fill: impl FnOnce(&mut [T]) -> H) -> Result<(), BusError> {
+        let sample = self.port.loan_slice_uninit(len).map_err(|e| {
+            BusError::new(&self.service, format!("cannot loan {len} elements: {e:?}"))
+        })?;
+        let mut sample = sample.write_from_fn(|_| T::default());
+        let header = fill(sample.payload_mut());
+        *sample.user_header_mut() = header;
+        sample
+            .send()
+            .map_err(|e| BusError::new(&self.service, format!("cannot send: {e:?}")))?;
+        self.after_send()
+    }
+
+    /// Copies `data` into shared memory and sends it.
+    pub fn send_copy(&self, header: H, data: &[T]) -> Result<(), BusError> {
+        let mut sample = self.port.loan_slice_uninit(data.len()).map_err(|e| {
+            BusError::new(
+                &self.service,
+                format!("cannot loan {} elements: {e:?}", data.len()),
+            )
+        })?;
+        *sample.user_header_mut() = header;
+        sample
+            .write_from_slice(data)
+            .send()
+            .map_err(|e| BusError::new(&self.service, format!("cannot send: {e:?}")))?;
+        self.after_send()
+    }
+}
+
+/// A received message, borrowed from shared memory until dropped.
+pub type Received<H, P> = Sample<ipc::Service, P, H>;
+
+/// The newest message and how many older ones were skipped to get it.
+pub type Latest<H, P> = (Received<H, P>, usize);
+
+impl<H: Debug + ZeroCopySend, P: IceoryxSend + Debug + ?Sized + 'static> Subscriber<H, P> {
+    pub fn service(&self) -> &str {
+        &self.service
+    }
+
+    pub(crate) fn listener(&self) -> &Listener<ipc::Service> {
+        &self.listener
+    }
+}
+
+/// Drains a queue, keeping the newest element and counting the rest.
+fn drain_latest<S>(
+    mut next: impl FnMut() -> Result<Option<S>, BusError>,
+) -> Result<Option<(S, usize)>, BusError> {
+    let mut newest = None;
+    let mut skipped = 0;
+    while let Some(s) = next()? {
+        if newest.replace(s).is_some() {
+            skipped += 1;
+        }
+    }
+    Ok(newest.map(|s| (s, skipped)))
+}
+
+impl<P: Debug + ZeroCopySend + 'static> Subscriber<(), P> {
+    /// The next queued message, oldest first.
+    pub fn receive(&self) -> Result<Option<Received<(), P>>, BusError> {
+        self.port
+            .receive()
+            .map_err(|e| BusError::new(&self.service, format!("cannot receive: {e:?}")))
+    }
+
+    /// The newest queued message, dropping older ones, and how many were dropped.
+    pub fn latest(&self) -> Result<Option<Latest<(), P>>, BusError> {
+        drain_latest(|| self.receive())
+    }
+}
+
+impl<H: Debug + ZeroCopySend, T: Debug + ZeroCopySend + 'static> Subscriber<H, [T]> {
+    /// The next queued message, oldest first.
+    pub fn receive(&self) -> Result<Option<Received<H, [T]>>, BusError> {
+        self.port
+            .receive()
+            .map_err(|e| BusError::new(&self.service, format!("cannot receive: {e:?}")))
+    }
+
+    /// The newest queued message, dropping older ones, and how many were dropped.
+    pub fn latest(&self) -> Result<Option<Latest<H, [T]>>, BusError> {
+        drain_latest(|| self.receive())
+    }
+}

@@ -1,0 +1,484 @@
+//! `pixelnav bench ipc`: one-way latency of a camera frame between processes, over iceoryx2 zero-copy
+//! shared memory and, as the reference in the same run, over a Unix-domain-socket copy.
+//!
+//! Latency is measured on one clock (CLOCK_MONOTONIC): the sender stamps the frame right before
+//! handing it over, the receiver stamps it right after it is readable. Receivers block (epoll for
+//! iceoryx2, a blocking read for the socket); nobody spins.
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::os::unix::net::{UnixListener, UnixStream};
+use std::path::PathBuf;
+use std::process::{Child, ChildStdout, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, anyhow, bail};
+use pixelnav_bus::{Bus, EventLoop, Exit, Flow, Source};
+use pixelnav_latency::{LatencyRecorder, LatencySummary};
+use pixelnav_types::{FrameHeader, PipelineName, Stage, Topic, Trace, monotonic_ns};
+use serde::{Deserialize, Serialize};
+
+#[derive(clap::Args)]
+pub struct IpcArgs {
+    /// Print one JSON object instead of tables.
+    #[arg(long)]
+    json: bool,
+    /// Frames sent back to back in the as-fast-as-possible cases.
+    #[arg(long, default_value_t = 3000)]
+    frames: u64,
+    /// Frames sent in the 30 Hz cases.
+    #[arg(long, default_value_t = 450)]
+    frames_30hz: u64,
+    #[arg(long, default_value_t = 640)]
+    width: u32,
+    #[arg(long, default_value_t = 480)]
+    height: u32,
+    /// Process boundaries the frame crosses in the relay case.
+    #[arg(long, default_value_t = 4)]
+    hops: u32,
+}
+
+#[derive(clap::Args)]
+pub struct PeerArgs {
+    #[arg(long)]
+    role: String,
+    #[arg(long, default_value = "")]
+    pipeline: String,
+    #[arg(long, default_value = "")]
+    input: String,
+    #[arg(long, default_value = "")]
+    output: String,
+    #[arg(long)]
+    frames: u64,
+    #[arg(long)]
+    socket: Option<PathBuf>,
+    /// Bytes a relay publishes per frame; 0 forwards a copy of the whole frame.
+    #[arg(long, default_value_t = 0)]
+    out_bytes: usize,
+}
+
+/// What a receiving peer reports on its last stdout line.
+#[derive(Serialize, Deserialize, Debug)]
+struct PeerReport {
+    received: u64,
+    corrupt: u64,
+    latency: LatencySummary,
+}
+
+#[derive(Serialize, Debug)]
+struct CaseResult {
+    sent: u64,
+    received: u64,
+    corrupt: u64,
+    latency: LatencySummary,
+}
+
+#[derive(Serialize, Debug)]
+struct Report {
+    frame_bytes: usize,
+    iceoryx2_max_rate: CaseResult,
+    unix_socket_max_rate: CaseResult,
+    iceoryx2_30hz: CaseResult,
+    unix_socket_30hz: CaseResult,
+    relay_hops: u32,
+    /// Every relay forwards a copy of the whole frame.
+    relay_30hz_end_to_end: CaseResult,
+    /// The first hop carries the frame, later hops a 1 KiB derived message, as stages do.
+    pipeline_shaped_30hz_end_to_end: CaseResult,
+    relay_max_rate_end_to_end: CaseResult,
+    /// Unix socket p50 / iceoryx2 p50, as fast as possible.
+    ratio_p50_max_rate: f64,
+    /// Unix socket p99 / iceoryx2 p99 at 30 Hz.
+    ratio_p99_30hz: f64,
+}
+
+#[derive(Clone, Copy)]
+enum Pace {
+    Max,
+    Hz(f64),
+}
+
+/// What a relay forwards in the pipeline-shaped case: about a mask header or a command.
+const SHAPED_BYTES: usize = 1024;
+
+fn topic(name: &str) -> Topic<FrameHeader, [u8]> {
+    // Benchmark topics are made at run time; a leaked name per topic is fine for one process.
+    Topic::new(Box::leak(name.to_string().into_boxed_str()), 8)
+}
+
+pub fn run(args: IpcArgs) -> Result<()> {
+    if args.hops == 0 {
+        bail!("--hops must be at least 1");
+    }
+    let len = args.width as usize * args.height as usize * 3;
+    let progress = |what: &str| {
+        if !args.json {
+            eprintln!("bench ipc: {what} ...");
+        }
+    };
+    progress("iceoryx2, as fast as possible");
+    let iox_max = iceoryx2_case(&args, 1, 0, args.frames, Pace::Max)?;
+    progress("unix socket, as fast as possible");
+    let uds_max = uds_case(&args, args.frames, Pace::Max)?;
+    progress("iceoryx2, 30 Hz");
+    let iox_30 = iceoryx2_case(&args, 1, 0, args.frames_30hz, Pace::Hz(30.0))?;
+    progress("unix socket, 30 Hz");
+    let uds_30 = uds_case(&args, args.frames_30hz, Pace::Hz(30.0))?;
+    progress(&format!(
+        "iceoryx2, {} hops, frame copied at each hop, 30 Hz",
+        args.hops
+    ));
+    let relay_30 = iceoryx2_case(&args, args.hops, 0, args.frames_30hz, Pace::Hz(30.0))?;
+    progress(&format!(
+        "iceoryx2, {} hops, frame then 1 KiB, 30 Hz",
+        args.hops
+    ));
+    let shaped_30 = iceoryx2_case(
+        &args,
+        args.hops,
+        SHAPED_BYTES,
+        args.frames_30hz,
+        Pace::Hz(30.0),
+    )?;
+    progress(&format!(
+        "iceoryx2, {} hops, frame copied at each hop, max rate",
+        args.hops
+    ));
+    let relay_max = iceoryx2_case(&args, args.hops, 0, args.frames, Pace::Max)?;
+
+    let report = Report {
+        frame_bytes: len,
+        ratio_p50_max_rate: uds_max.latency.p50_us / iox_max.latency.p50_us.max(1e-3),
+        ratio_p99_30hz: uds_30.latency.p99_us / iox_30.latency.p99_us.max(1e-3),
+        iceoryx2_max_rate: iox_max,
+        unix_socket_max_rate: uds_max,
+        iceoryx2_30hz: iox_30,
+        unix_socket_30hz: uds_30,
+        relay_hops: args.hops,
+        relay_30hz_end_to_end: relay_30,
+        pipeline_shaped_30hz_end_to_end: shaped_30,
+        relay_max_rate_end_to_end: relay_max,
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        print_table(&report, args.width, args.height);
+    }
+    Ok(())
+}
+
+fn print_table(r: &Report, w: u32, h: u32) {
+    println!(
+        "one-way latency of a {w}x{h} RGB frame ({} bytes), blocking receivers",
+        r.frame_bytes
+    );
+    println!("{:<34} {} {:>9}", "case", LatencySummary::header(), "lost");
+    let row = |name: &str, c: &CaseResult| {
+        println!(
+            "{name:<34} {} {:>9}",
+            c.latency.row(),
+            c.sent.saturating_sub(c.received)
+        );
+    };
+    row("iceoryx2, as fast as possible", &r.iceoryx2_max_rate);
+    row("unix socket, as fast as possible", &r.unix_socket_max_rate);
+    row("iceoryx2, 30 Hz", &r.iceoryx2_30hz);
+    row("unix socket, 30 Hz", &r.unix_socket_30hz);
+    row(
+        &format!("iceoryx2, {} hops e2e, 30 Hz", r.relay_hops),
+        &r.relay_30hz_end_to_end,
+    );
+    row(
+        &format!("iceoryx2, {} hops e2e, 30 Hz, 1 KiB", r.relay_hops),
+        &r.pipeline_shaped_30hz_end_to_end,
+    );
+    row(
+        &format!("iceoryx2, {} hops e2e, max rate", r.relay_hops),
+        &r.relay_max_rate_end_to_end,
+    );
+    println!(
+        "unix socket / iceoryx2: p50 as fast as possible {:.1}x, p99 at 30 Hz {:.1}x",
+        r.ratio_p50_max_rate, r.ratio_p99_30hz
+    );
+}
+
+/// A spawned peer whose stdout we read line by line.
+struct Peer {
+    child: Child,
+    out: BufReader<ChildStdout>,
+}
+
+impl Peer {
+    fn spawn(args: &[String]) -> Result<Peer> {
+        let exe = std::env::current_exe().context("cannot find the pixelnav executable")?;
+        let mut child = Command::new(exe)
+            .args(["bench", "ipc-peer"])
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .context("cannot spawn a benchmark peer")?;
+        let out = BufReader::new(child.stdout.take().expect("piped stdout"));
+        Ok(Peer { child, out })
+    }
+
+    fn line(&mut self) -> Result<String> {
+        let mut s = String::new();
+        if self.out.read_line(&mut s)? == 0 {
+            bail!("benchmark peer exited early: {:?}", self.child.wait()?);
+        }
+        Ok(s.trim().to_string())
+    }
+
+    fn expect_ready(&mut self) -> Result<()> {
+        let l = self.line()?;
+        if l != "ready" {
+            bail!("benchmark peer said {l:?} instead of ready");
+        }
+        Ok(())
+    }
+
+    fn report(mut self) -> Result<PeerReport> {
+        let l = self.line()?;
+        let _ = self.child.wait();
+        serde_json::from_str(&l).with_context(|| format!("bad peer report {l:?}"))
+    }
+}
+
+impl Drop for Peer {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+fn pace_wait(pace: Pace, start: Instant, i: u64) {
+    if let Pace::Hz(hz) = pace {
+        let due = start + Duration::from_secs_f64(i as f64 / hz);
+        if let Some(d) = due.checked_duration_since(Instant::now()) {
+            std::thread::sleep(d);
+        }
+    }
+}
+
+fn iceoryx2_case(
+    args: &IpcArgs,
+    hops: u32,
+    relay_out_bytes: usize,
+    frames: u64,
+    pace: Pace,
+) -> Result<CaseResult> {
+    let pipeline = PipelineName::new(&format!(
+        "bench-{}-{hops}-{relay_out_bytes}",
+        std::process::id()
+    ))?;
+    let bus = Bus::open(&pipeline, "bench-source")?;
+    let len = args.width as usize * args.height as usize * 3;
+    let publisher = bus.slice_publisher(&topic("hop0"), len)?;
+    let frames_s = frames.to_string();
+    let mut relays = Vec::new();
+    for i in 1..hops {
+        let mut p = Peer::spawn(&[
+            "--role".into(),
+            "relay".into(),
+            "--pipeline".into(),
+            pipeline.to_string(),
+            "--input".into(),
+            format!("hop{}", i - 1),
+            "--output".into(),
+            format!("hop{i}"),
+            "--frames".into(),
+            frames_s.clone(),
+            "--out-bytes".into(),
+            relay_out_bytes.to_string(),
+        ])?;
+        p.expect_ready()?;
+        relays.push(p);
+    }
+    let mut sink = Peer::spawn(&[
+        "--role".into(),
+        "sink".into(),
+        "--pipeline".into(),
+        pipeline.to_string(),
+        "--input".into(),
+        format!("hop{}", hops - 1),
+        "--frames".into(),
+        frames_s,
+    ])?;
+    sink.expect_ready()?;
+    std::thread::sleep(Duration::from_millis(200));
+
+    let start = Instant::now();
+    for id in 0..frames {
+        pace_wait(pace, start, id);
+        publisher.send_with(len, |buf| {
+            buf[..8].copy_from_slice(&id.to_le_bytes());
+            let mut h = FrameHeader::rgb8(Trace::new(id, 0), 0, args.width, args.height);
+            h.trace.capture_ns = monotonic_ns();
+            h
+        })?;
+    }
+    let report = sink.report()?;
+    drop(relays);
+    Ok(CaseResult {
+        sent: frames,
+        received: report.received,
+        corrupt: report.corrupt,
+        latency: report.latency,
+    })
+}
+
+fn uds_case(args: &IpcArgs, frames: u64, pace: Pace) -> Result<CaseResult> {
+    let path = std::env::temp_dir().join(format!("pixelnav-bench-{}.sock", std::process::id()));
+    let _ = std::fs::remove_file(&path);
+    let listener = UnixListener::bind(&path).with_context(|| format!("bind {}", path.display()))?;
+    let mut sink = Peer::spawn(&[
+        "--role".into(),
+        "uds-sink".into(),
+        "--frames".into(),
+        frames.to_string(),
+        "--socket".into(),
+        path.display().to_string(),
+    ])?;
+    let (mut stream, _) = listener.accept()?;
+    let _ = std::fs::remove_file(&path);
+    sink.expect_ready()?;
+    let len = args.width as usize * args.height as usize * 3;
+    let mut payload = vec![0u8; len];
+    crate::frame_pattern::fill(0, &mut payload);
+    let start = Instant::now();
+    for id in 0..frames {
+        pace_wait(pace, start, id);
+        payload[..8].copy_from_slice(&id.to_le_bytes());
+        let mut head = [0u8; 24];
+        head[0..8].copy_from_slice(&id.to_le_bytes());
+        head[16..24].copy_from_slice(&(len as u64).to_le_bytes());
+        head[8..16].copy_from_slice(&monotonic_ns().to_le_bytes());
+        stream.write_all(&head)?;
+        stream.write_all(&payload)?;
+    }
+    drop(stream);
+    let report = sink.report()?;
+    Ok(CaseResult {
+        sent: frames,
+        received: report.received,
+        corrupt: report.corrupt,
+        latency: report.latency,
+    })
+}
+
+pub fn peer(args: PeerArgs) -> Result<()> {
+    match args.role.as_str() {
+        "sink" | "relay" => iceoryx2_peer(&args),
+        "uds-sink" => uds_peer(&args),
+        other => Err(anyhow!("unknown peer role {other:?}")),
+    }
+}
+
+/// How long a receiving peer waits for the next frame before it reports what it has.
+const IDLE_TIMEOUT: Duration = Duration::from_secs(3);
+
+fn iceoryx2_peer(args: &PeerArgs) -> Result<()> {
+    let pipeline = PipelineName::new(&args.pipeline)?;
+    let bus = Bus::open(&pipeline, &format!("bench-{}", args.role))?;
+    let input = bus.slice_subscriber(&topic(&args.input))?;
+    let output = if args.role == "relay" {
+        Some(bus.slice_publisher(&topic(&args.output), 640 * 480 * 3)?)
+    } else {
+        None
+    };
+    println!("ready");
+    std::io::stdout().flush()?;
+
+    let mut rec = LatencyRecorder::new();
+    let mut received = 0u64;
+    let mut corrupt = 0u64;
+    let mut last_seen = Instant::now();
+    let last_id = args.frames.saturating_sub(1);
+    let sources: [&dyn Source; 1] = [&input];
+    let exit = EventLoop::new().tick(Duration::from_millis(250)).run(
+        &sources,
+        |wake| -> Result<Flow> {
+            if wake.tick && last_seen.elapsed() > IDLE_TIMEOUT {
+                return Ok(Flow::Stop);
+            }
+            while let Some(sample) = input.receive()? {
+                let now = monotonic_ns();
+                let header = *sample.user_header();
+                let payload = sample.payload();
+                let id = u64::from_le_bytes(payload[..8].try_into().unwrap_or_default());
+                if id != header.trace.frame_id {
+                    corrupt += 1;
+                }
+                received += 1;
+                last_seen = Instant::now();
+                match &output {
+                    Some(out) => {
+                        let mut h = header;
+                        h.trace.push(Stage::Relay, now, monotonic_ns());
+                        let n = if args.out_bytes == 0 {
+                            payload.len()
+                        } else {
+                            args.out_bytes.min(payload.len())
+                        };
+                        out.send_copy(h, &payload[..n])?;
+                    }
+                    None => rec.record_ns(now.saturating_sub(header.trace.capture_ns)),
+                }
+                if header.trace.frame_id >= last_id {
+                    return Ok(Flow::Stop);
+                }
+            }
+            Ok(Flow::Continue)
+        },
+    )?;
+    if exit == Exit::Shutdown {
+        return Ok(());
+    }
+    // Relays linger so that the next hop can drain what they sent.
+    if output.is_some() {
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    let report = PeerReport {
+        received,
+        corrupt,
+        latency: rec.summary(),
+    };
+    println!("{}", serde_json::to_string(&report)?);
+    Ok(())
+}
+
+fn uds_peer(args: &PeerArgs) -> Result<()> {
+    let path = args.socket.as_ref().context("--socket is required")?;
+    let mut stream = UnixStream::connect(path)?;
+    println!("ready");
+    std::io::stdout().flush()?;
+    let mut rec = LatencyRecorder::new();
+    let mut received = 0;
+    let mut corrupt = 0;
+    let mut payload = Vec::new();
+    loop {
+        let mut head = [0u8; 24];
+        if stream.read_exact(&mut head).is_err() {
+            break;
+        }
+        let id = u64::from_le_bytes(head[0..8].try_into()?);
+        let stamp = u64::from_le_bytes(head[8..16].try_into()?);
+        let len = u64::from_le_bytes(head[16..24].try_into()?) as usize;
+        payload.resize(len, 0);
+        stream.read_exact(&mut payload)?;
+        rec.record_ns(monotonic_ns().saturating_sub(stamp));
+        if u64::from_le_bytes(payload[..8].try_into()?) != id {
+            corrupt += 1;
+        }
+        received += 1;
+    }
+    let report = PeerReport {
+        received,
+        corrupt,
+        latency: rec.summary(),
+    };
+    println!("{}", serde_json::to_string(&report)?);
+    Ok(())
+}

@@ -1,0 +1,51 @@
+//! `pixelnav`: the umbrella command. Every service of the pipeline runs as `pixelnav service <name>`
+//! in a process of its own; the other subcommands are tools around them.
+
+mod bench_ipc;
+mod bus_tools;
+mod frame_pattern;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "pixelnav",
+    version,
+    about = "Vision-only navigation on a topological graph of images"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Benchmarks that print percentiles and ratios against a reference measured in the same run.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+    /// Inspect and exercise the shared-memory bus of a pipeline.
+    #[command(subcommand)]
+    Bus(bus_tools::BusCommand),
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// One-way latency of a VGA RGB frame between processes: iceoryx2 against a Unix socket copy.
+    Ipc(bench_ipc::IpcArgs),
+    /// A peer process of `bench ipc` (started by it).
+    #[command(hide = true)]
+    IpcPeer(bench_ipc::PeerArgs),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Bench(BenchCommand::Ipc(a)) => bench_ipc::run(a),
+        Command::Bench(BenchCommand::IpcPeer(a)) => bench_ipc::peer(a),
+        Command::Bus(c) => bus_tools::run(c),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}

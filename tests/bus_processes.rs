@@ -1,0 +1,120 @@
+//! The bus between real processes: integrity, crash tolerance, isolation, type safety.
+
+mod common;
+
+use std::time::Duration;
+
+use common::{Proc, json, pixelnav, unique_pipeline};
+
+fn publisher(pipeline: &str, count: u32, rate: u32, camera: u32) -> Proc {
+    let mut c = pixelnav();
+    c.args(["bus", "publish-test", "--pipeline", pipeline])
+        .args(["--count", &count.to_string(), "--rate", &rate.to_string()])
+        .args(["--camera-id", &camera.to_string()]);
+    Proc::spawn(c)
+}
+
+fn receiver(pipeline: &str, count: u32) -> Proc {
+    let mut c = pixelnav();
+    c.args(["bus", "receive-test", "--pipeline", pipeline])
+        .args(["--count", &count.to_string(), "--idle-timeout-s", "5"]);
+    let mut p = Proc::spawn(c);
+    p.wait_for(Duration::from_secs(20), |l| l == "ready");
+    p
+}
+
+#[test]
+fn thousand_vga_frames_arrive_intact_between_processes() {
+    let pipeline = unique_pipeline("integrity");
+    let mut rx = receiver(&pipeline, 1000);
+    let mut tx = publisher(&pipeline, 1000, 100, 3);
+    let (summary, status) = rx.finish(Duration::from_secs(60));
+    assert!(status.success());
+    let s = json(&summary.expect("summary"));
+    assert_eq!(s["corrupt"], 0, "{s}");
+    assert_eq!(s["received"], 1000, "every frame arrives at 100 Hz: {s}");
+    assert_eq!(s["first_id"], 0, "{s}");
+    assert_eq!(s["last_id"], 999, "{s}");
+    let (p, status) = tx.finish(Duration::from_secs(30));
+    assert!(status.success());
+    assert_eq!(json(&p.expect("publisher summary"))["sent"], 1000);
+}
+
+#[test]
+fn killed_subscriber_never_blocks_the_publisher_and_a_restarted_one_receives() {
+    let pipeline = unique_pipeline("sigkill");
+    let mut first = receiver(&pipeline, u32::MAX);
+    let mut tx = publisher(&pipeline, 800, 100, 0);
+    first.wait_for(Duration::from_secs(20), |l| l.starts_with("frame 50 "));
+    first.signal(libc::SIGKILL);
+    let _ = first.child.wait();
+
+    // The publisher keeps sending into the dead subscriber's queue (latest wins)...
+    std::thread::sleep(Duration::from_millis(500));
+    let mut second = receiver(&pipeline, 100);
+    let (summary, status) = second.finish(Duration::from_secs(30));
+    assert!(status.success());
+    let s = json(&summary.expect("summary"));
+    assert_eq!(s["received"], 100, "{s}");
+    assert_eq!(s["corrupt"], 0, "{s}");
+    assert!(
+        s["first_id"].as_u64().unwrap() > 50,
+        "the new subscriber gets fresh frames: {s}"
+    );
+
+    // ...and was never stuck: it finished all 800 frames without a long gap between sends.
+    let (p, status) = tx.finish(Duration::from_secs(30));
+    assert!(status.success());
+    let p = json(&p.expect("publisher summary"));
+    assert_eq!(p["sent"], 800, "{p}");
+    assert!(
+        p["max_send_gap_ms"].as_f64().unwrap() < 500.0,
+        "a send blocked on the dead subscriber: {p}"
+    );
+}
+
+#[test]
+fn two_pipelines_on_one_host_do_not_see_each_others_frames() {
+    let a = unique_pipeline("iso-a");
+    let b = unique_pipeline("iso-b");
+    let mut rx_a = receiver(&a, 100);
+    let mut rx_b = receiver(&b, 100);
+    let _tx_a = publisher(&a, 400, 100, 11);
+    let _tx_b = publisher(&b, 400, 100, 22);
+    let sa = json(&rx_a.finish(Duration::from_secs(30)).0.expect("summary a"));
+    let sb = json(&rx_b.finish(Duration::from_secs(30)).0.expect("summary b"));
+    assert_eq!(sa["camera_ids"], serde_json::json!([11]), "{sa}");
+    assert_eq!(sb["camera_ids"], serde_json::json!([22]), "{sb}");
+    assert_eq!(sa["corrupt"], 0);
+    assert_eq!(sb["corrupt"], 0);
+}
+
+#[test]
+fn opening_a_topic_with_the_wrong_type_fails_with_a_clear_error() {
+    let pipeline = unique_pipeline("wrongtype");
+    let mut tx = publisher(&pipeline, 1000, 50, 0);
+    tx.wait_for(Duration::from_secs(20), |l| l == "ready");
+    let out = pixelnav()
+        .args(["bus", "probe", "--pipeline", &pipeline])
+        .args(["--topic", "frame", "--type", "command"])
+        .output()
+        .expect("run probe");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains(&format!("service 'pixelnav/{pipeline}/frame'"))
+            && err.contains("different message type"),
+        "unclear error: {err}"
+    );
+    // The right type opens.
+    let ok = pixelnav()
+        .args(["bus", "probe", "--pipeline", &pipeline])
+        .args(["--topic", "frame", "--type", "frame"])
+        .output()
+        .expect("run probe");
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+}
