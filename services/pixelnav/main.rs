@@ -4,6 +4,9 @@
 mod bench_ipc;
 mod bus_tools;
 mod frame_pattern;
+mod progress;
+mod service_cmd;
+mod sim_cmd;
 
 use clap::{Parser, Subcommand};
 
@@ -26,6 +29,12 @@ enum Command {
     /// Inspect and exercise the shared-memory bus of a pipeline.
     #[command(subcommand)]
     Bus(bus_tools::BusCommand),
+    /// Run one pipeline service in this process (the supervisor starts services this way).
+    #[command(subcommand)]
+    Service(service_cmd::ServiceCommand),
+    /// The simulator: render views, teach routes, benchmark rendering.
+    #[command(subcommand)]
+    Sim(sim_cmd::SimCommand),
 }
 
 #[derive(Subcommand)]
@@ -43,6 +52,8 @@ fn main() {
         Command::Bench(BenchCommand::Ipc(a)) => bench_ipc::run(a),
         Command::Bench(BenchCommand::IpcPeer(a)) => bench_ipc::peer(a),
         Command::Bus(c) => bus_tools::run(c),
+        Command::Sim(c) => sim_cmd::run(c),
+        Command::Service(c) => service_cmd::run(c),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -245,3 +245,42 @@ fn drain_fd(fd: i32) {
         }
     }
 }
+
+/// How [`wait_until`] ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WaitResult {
+    Ready,
+    TimedOut,
+    Shutdown,
+}
+
+/// Blocks until `ready()` returns true (checked at start and whenever a source wakes), the
+/// timeout passes, or shutdown is requested.
+pub fn wait_until<E: From<BusError>>(
+    sources: &[&dyn Source],
+    timeout: Duration,
+    mut ready: impl FnMut() -> Result<bool, E>,
+) -> Result<WaitResult, E> {
+    let start = std::time::Instant::now();
+    let mut result = WaitResult::TimedOut;
+    let tick = timeout
+        .min(Duration::from_millis(20))
+        .max(Duration::from_millis(1));
+    let exit = EventLoop::new()
+        .tick(tick)
+        .run(sources, |_| -> Result<Flow, E> {
+            if ready()? {
+                result = WaitResult::Ready;
+                return Ok(Flow::Stop);
+            }
+            if start.elapsed() >= timeout {
+                result = WaitResult::TimedOut;
+                return Ok(Flow::Stop);
+            }
+            Ok(Flow::Continue)
+        })?;
+    Ok(match exit {
+        Exit::Shutdown => WaitResult::Shutdown,
+        Exit::Stopped => result,
+    })
+}

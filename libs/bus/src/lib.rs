@@ -16,7 +16,7 @@ use iceoryx2::prelude::*;
 use pixelnav_types::PipelineName;
 
 pub use error::BusError;
-pub use event_loop::{EventLoop, Exit, Flow, Source, Wake};
+pub use event_loop::{EventLoop, Exit, Flow, Source, WaitResult, Wake, wait_until};
 pub use heartbeat::HeartbeatPublisher;
 pub use nodes::{cleanup_dead_nodes, pipeline_services};
 pub use port::{Publisher, Received, Subscriber};

@@ -1,0 +1,223 @@
+//! TOML configuration: one loader with errors that name the file, the field and the reason, and
+//! the robot description (camera, footprint, limits) that simulator, subgoal selection and
+//! controller share.
+//!
+//! Method parameters live beside the code that uses them (each service crate defines its own
+//! section type, with the paper's values as defaults); this crate only reads files.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use pixelnav_camera::{GroundCamera, Intrinsics};
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug)]
+pub struct ConfigError {
+    pub file: PathBuf,
+    pub reason: String,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.file.display(), self.reason)
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+impl ConfigError {
+    pub fn new(file: impl AsRef<Path>, reason: impl Into<String>) -> ConfigError {
+        ConfigError {
+            file: file.as_ref().to_path_buf(),
+            reason: reason.into(),
+        }
+    }
+}
+
+/// Parses a whole file as `T`. toml's message names the line, column and field at fault.
+pub fn load<T: DeserializeOwned>(path: impl AsRef<Path>) -> Result<T, ConfigError> {
+    let path = path.as_ref();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| ConfigError::new(path, format!("cannot read: {e}")))?;
+    parse(path, &text)
+}
+
+/// Parses `text` as `T`, reporting errors against `path`.
+pub fn parse<T: DeserializeOwned>(path: impl AsRef<Path>, text: &str) -> Result<T, ConfigError> {
+    toml::from_str(text).map_err(|e| ConfigError::new(path, e.to_string().trim_end().to_string()))
+}
+
+/// Parses one top-level table `[name]` of a file as `T`; a missing table gives `T::default()`.
+pub fn load_section<T: DeserializeOwned + Default>(
+    path: impl AsRef<Path>,
+    name: &str,
+) -> Result<T, ConfigError> {
+    let path = path.as_ref();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| ConfigError::new(path, format!("cannot read: {e}")))?;
+    let table: toml::Table = parse(path, &text)?;
+    match table.get(name) {
+        None => Ok(T::default()),
+        Some(v) => T::deserialize(v.clone())
+            .map_err(|e| ConfigError::new(path, format!("in [{name}]: {}", e.message()))),
+    }
+}
+
+/// Checks a value and names the field when it is out of range.
+pub fn check(ok: bool, field: &str, reason: impl fmt::Display) -> Result<(), String> {
+    if ok {
+        Ok(())
+    } else {
+        Err(format!("{field}: {reason}"))
+    }
+}
+
+/// Velocity and acceleration limits of a unicycle base.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Limits {
+    /// Forward speed range, m/s.
+    pub v_min: f64,
+    pub v_max: f64,
+    /// Turn rate magnitude, rad/s.
+    pub w_max: f64,
+    /// Linear acceleration magnitude, m/s^2.
+    pub a_max: f64,
+    /// Angular acceleration magnitude, rad/s^2.
+    pub alpha_max: f64,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        // An AgileX Tracer indoors, as in the paper's experiments, kept to a walking pace.
+        Limits {
+            v_min: 0.0,
+            v_max: 0.5,
+            w_max: 1.0,
+            a_max: 1.0,
+            alpha_max: 2.5,
+        }
+    }
+}
+
+/// The robot: its camera, footprint and limits.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotConfig {
+    pub camera: GroundCamera,
+    /// Radius of the disk that covers the base, metres.
+    pub radius_m: f64,
+    #[serde(default)]
+    pub limits: Limits,
+    /// Period of the control loop, seconds.
+    pub control_period_s: f64,
+    /// The base stops when no fresh command arrived for this long; 0 = three control periods.
+    #[serde(default)]
+    pub command_timeout_s: f64,
+}
+
+impl Default for RobotConfig {
+    fn default() -> Self {
+        RobotConfig {
+            camera: GroundCamera {
+                intrinsics: Intrinsics::from_hfov(320, 240, 90.0),
+                height_m: 0.5,
+                forward_offset_m: 0.0,
+            },
+            radius_m: 0.3,
+            limits: Limits::default(),
+            control_period_s: 0.1,
+            command_timeout_s: 0.0,
+        }
+    }
+}
+
+impl RobotConfig {
+    pub fn load(path: impl AsRef<Path>) -> Result<RobotConfig, ConfigError> {
+        let path = path.as_ref();
+        let cfg: RobotConfig = load(path)?;
+        cfg.validate().map_err(|r| ConfigError::new(path, r))?;
+        Ok(cfg)
+    }
+
+    /// The watchdog deadline for commands.
+    pub fn command_timeout(&self) -> std::time::Duration {
+        let s = if self.command_timeout_s > 0.0 {
+            self.command_timeout_s
+        } else {
+            3.0 * self.control_period_s
+        };
+        std::time::Duration::from_secs_f64(s)
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        self.camera
+            .intrinsics
+            .validate()
+            .map_err(|r| format!("camera.intrinsics: {r}"))?;
+        let c = &self.camera;
+        check(
+            c.height_m.is_finite() && c.height_m > 0.0,
+            "camera.height_m",
+            "must be positive (the camera is above the ground)",
+        )?;
+        check(
+            self.radius_m.is_finite() && self.radius_m > 0.0,
+            "radius_m",
+            "must be positive",
+        )?;
+        let l = &self.limits;
+        check(
+            l.v_min <= l.v_max && l.v_max > 0.0,
+            "limits.v_max",
+            format!(
+                "must be positive and >= v_min (v_min={}, v_max={})",
+                l.v_min, l.v_max
+            ),
+        )?;
+        for (n, v) in [
+            ("limits.w_max", l.w_max),
+            ("limits.a_max", l.a_max),
+            ("limits.alpha_max", l.alpha_max),
+        ] {
+            check(
+                v.is_finite() && v > 0.0,
+                n,
+                format!("must be positive, got {v}"),
+            )?;
+        }
+        check(
+            self.control_period_s > 0.0 && self.control_period_s < 10.0,
+            "control_period_s",
+            "must be in (0, 10) seconds",
+        )?;
+        check(
+            self.command_timeout_s >= 0.0,
+            "command_timeout_s",
+            "must be >= 0",
+        )?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn errors_name_file_and_field() {
+        let err = parse::<RobotConfig>("robot.toml", "radius_m = \"big\"").unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.starts_with("robot.toml:"), "{msg}");
+        assert!(msg.contains("radius_m") || msg.contains("camera"), "{msg}");
+    }
+
+    #[test]
+    fn validation_names_the_field() {
+        let mut r = RobotConfig::default();
+        r.camera.height_m = -1.0;
+        assert!(r.validate().unwrap_err().contains("camera.height_m"));
+        assert!(RobotConfig::default().validate().is_ok());
+    }
+}

@@ -1,0 +1,341 @@
+//! One evaluation run, scored the way the paper scores it (section 4.2): direct and indirect
+//! collisions, collisions with the target obstacle, freezes, the operator's interventions, and
+//! whether the goal was reached or the robot got lost.
+
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::Vec2;
+use crate::render::Pose;
+use crate::world::{ObjectKind, World};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EpisodeConfig {
+    /// Give up after this much simulated time; 0 = three times the route at full speed plus 30 s.
+    pub max_time_s: f64,
+    /// Farther than this from the route: the robot took a wrong way and is lost.
+    pub lost_distance_m: f64,
+    /// Progress along the route fell this far behind the best so far: going back, lost.
+    pub wrong_way_m: f64,
+    /// Idle (or no) commands for this long count as one freeze.
+    pub freeze_time_s: f64,
+    /// Commands below these magnitudes are idle.
+    pub idle_v: f64,
+    pub idle_w: f64,
+    /// Put the robot back on the route after a collision or freeze, as the paper's operator does.
+    pub interventions: bool,
+}
+
+impl Default for EpisodeConfig {
+    fn default() -> Self {
+        EpisodeConfig {
+            max_time_s: 0.0,
+            lost_distance_m: 1.5,
+            wrong_way_m: 3.0,
+            freeze_time_s: 3.0,
+            idle_v: 0.02,
+            idle_w: 0.05,
+            interventions: true,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    GoalReached,
+    Lost,
+    Timeout,
+    /// Stopped from outside (signal) before an outcome.
+    Aborted,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Event {
+    Collision {
+        t: f64,
+        x: f64,
+        y: f64,
+        object: String,
+        /// The object was visible in the frame at the moment of contact.
+        direct: bool,
+        target: bool,
+    },
+    Freeze {
+        t: f64,
+        x: f64,
+        y: f64,
+    },
+    Intervention {
+        t: f64,
+        from: [f64; 3],
+        to: [f64; 3],
+    },
+}
+
+/// What the simulator should do after a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Action {
+    Continue,
+    /// Move the robot here (the operator's correction).
+    Intervene(Pose),
+    End(Outcome),
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeResult {
+    pub world: String,
+    pub perturbation: Option<String>,
+    pub outcome: Outcome,
+    pub goal_reached: bool,
+    pub time_s: f64,
+    pub path_length_m: f64,
+    pub direct_collisions: u32,
+    pub indirect_collisions: u32,
+    pub target_direct_collisions: u32,
+    pub freezes: u32,
+    pub interventions: u32,
+    pub events: Vec<Event>,
+    /// Ground-truth path, [t, x, y, heading].
+    pub path: Vec<[f64; 4]>,
+}
+
+pub struct Episode {
+    cfg: EpisodeConfig,
+    max_time: f64,
+    idle_since: Option<f64>,
+    best_progress: f64,
+    last_pos: Option<Vec2>,
+    result: EpisodeResult,
+}
+
+/// Clearance an intervention leaves around the footprint.
+const INTERVENTION_MARGIN_M: f64 = 0.2;
+
+impl Episode {
+    pub fn new(
+        cfg: EpisodeConfig,
+        world: &World,
+        perturbation: Option<String>,
+        v_max: f64,
+    ) -> Episode {
+        let max_time = if cfg.max_time_s > 0.0 {
+            cfg.max_time_s
+        } else {
+            3.0 * world.route.length() / v_max.max(0.05) + 30.0
+        };
+        Episode {
+            cfg,
+            max_time,
+            idle_since: None,
+            best_progress: 0.0,
+            last_pos: None,
+            result: EpisodeResult {
+                world: world.name.clone(),
+                perturbation,
+                outcome: Outcome::Aborted,
+                goal_reached: false,
+                time_s: 0.0,
+                path_length_m: 0.0,
+                direct_collisions: 0,
+                indirect_collisions: 0,
+                target_direct_collisions: 0,
+                freezes: 0,
+                interventions: 0,
+                events: Vec::new(),
+                path: Vec::new(),
+            },
+        }
+    }
+
+    pub fn result(&self) -> &EpisodeResult {
+        &self.result
+    }
+
+    pub fn finish(mut self, outcome: Outcome) -> EpisodeResult {
+        self.result.outcome = outcome;
+        self.result.goal_reached = outcome == Outcome::GoalReached;
+        self.result
+    }
+
+    /// Scores one step: `t` simulated time after the step, `pose` the true pose, `idle` whether
+    /// the pipeline gave no or idle commands, `contact` a new collision as (object id, visible).
+    pub fn step(
+        &mut self,
+        world: &World,
+        radius: f64,
+        t: f64,
+        pose: Pose,
+        idle: bool,
+        contact: Option<(u32, bool)>,
+    ) -> Action {
+        let p = pose.position();
+        self.result.time_s = t;
+        if let Some(last) = self.last_pos {
+            self.result.path_length_m += p.minus(last).norm();
+        }
+        self.last_pos = Some(p);
+        if self.result.path.last().is_none_or(|l| t - l[0] >= 0.2) {
+            self.result.path.push([t, p.x, p.y, pose.theta]);
+        }
+
+        if p.minus(world.route.goal()).norm() < world.route.goal_radius_m {
+            return Action::End(Outcome::GoalReached);
+        }
+        let proj = world.route.project(p);
+        if proj.distance > self.cfg.lost_distance_m
+            || proj.s < self.best_progress - self.cfg.wrong_way_m
+        {
+            return Action::End(Outcome::Lost);
+        }
+        self.best_progress = self.best_progress.max(proj.s);
+        if t > self.max_time {
+            return Action::End(Outcome::Timeout);
+        }
+
+        if let Some((object, direct)) = contact {
+            let obj = world.object(object);
+            let target = obj.is_some_and(|o| o.kind == ObjectKind::Target);
+            if direct {
+                self.result.direct_collisions += 1;
+                if target {
+                    self.result.target_direct_collisions += 1;
+                }
+            } else {
+                self.result.indirect_collisions += 1;
+            }
+            self.result.events.push(Event::Collision {
+                t,
+                x: p.x,
+                y: p.y,
+                object: obj.map(|o| o.name.clone()).unwrap_or_default(),
+                direct,
+                target,
+            });
+            self.idle_since = None;
+            return self.intervene(world, radius, t, pose, proj.s);
+        }
+
+        if idle {
+            let since = *self.idle_since.get_or_insert(t);
+            if t - since >= self.cfg.freeze_time_s {
+                self.result.freezes += 1;
+                self.result.events.push(Event::Freeze { t, x: p.x, y: p.y });
+                self.idle_since = None;
+                return self.intervene(world, radius, t, pose, proj.s);
+            }
+        } else {
+            self.idle_since = None;
+        }
+        Action::Continue
+    }
+
+    /// The operator's correction: the first clear spot on the route at least 0.3 m ahead.
+    fn intervene(&mut self, world: &World, radius: f64, t: f64, pose: Pose, s: f64) -> Action {
+        if !self.cfg.interventions {
+            return Action::Continue;
+        }
+        let mut along = s + 0.3;
+        while along < world.route.length() {
+            let (q, heading) = world.route.at(along);
+            if world.clearance(q) > radius + INTERVENTION_MARGIN_M {
+                let to = Pose::new(q.x, q.y, heading);
+                self.result.interventions += 1;
+                self.result.events.push(Event::Intervention {
+                    t,
+                    from: [pose.x, pose.y, pose.theta],
+                    to: [to.x, to.y, to.theta],
+                });
+                self.last_pos = Some(q);
+                return Action::Intervene(to);
+            }
+            along += 0.1;
+        }
+        Action::Continue
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const WORLD: &str = r#"
+name = "w"
+[[walls]]
+points = [[-1, -2], [20, -2], [20, 2], [-1, 2]]
+closed = true
+texture = "plain"
+[route]
+waypoints = [[0, 0], [10, 0]]
+[[perturbations]]
+name = "p"
+obstacles = [{ name = "t", shape = "box", center = [5, 0], size = [0.6, 0.6], height_m = 1, texture = "crate" }]
+"#;
+
+    #[test]
+    fn collisions_split_direct_indirect_and_target_then_intervene_past_the_obstacle() {
+        let w = World::parse("w", WORLD)
+            .unwrap()
+            .with_perturbation("p")
+            .unwrap();
+        let target = w.objects.iter().find(|o| o.name == "t").unwrap().id;
+        let mut e = Episode::new(EpisodeConfig::default(), &w, Some("p".into()), 0.5);
+        let a = e.step(
+            &w,
+            0.3,
+            1.0,
+            Pose::new(4.4, 0.0, 0.0),
+            false,
+            Some((target, true)),
+        );
+        match a {
+            Action::Intervene(p) => assert!(p.x > 5.3 + 0.3, "placed past the crate: {p:?}"),
+            other => panic!("{other:?}"),
+        }
+        e.step(
+            &w,
+            0.3,
+            2.0,
+            Pose::new(6.0, 1.4, 0.0),
+            false,
+            Some((1, false)),
+        );
+        let r = e.result();
+        assert_eq!(
+            (
+                r.direct_collisions,
+                r.indirect_collisions,
+                r.target_direct_collisions
+            ),
+            (1, 1, 1)
+        );
+        assert_eq!(r.interventions, 2);
+    }
+
+    #[test]
+    fn freezes_lost_and_goal() {
+        let w = World::parse("w", WORLD).unwrap();
+        let mut e = Episode::new(EpisodeConfig::default(), &w, None, 0.5);
+        for i in 0..40 {
+            e.step(
+                &w,
+                0.3,
+                i as f64 * 0.1,
+                Pose::new(1.0, 0.0, 0.0),
+                true,
+                None,
+            );
+        }
+        assert_eq!(e.result().freezes, 1);
+        assert_eq!(
+            e.step(&w, 0.3, 5.0, Pose::new(9.5, 0.0, 0.0), false, None),
+            Action::End(Outcome::GoalReached)
+        );
+        let mut e = Episode::new(EpisodeConfig::default(), &w, None, 0.5);
+        assert_eq!(
+            e.step(&w, 0.3, 1.0, Pose::new(3.0, 1.8, 0.0), false, None),
+            Action::End(Outcome::Lost)
+        );
+    }
+}

@@ -1,0 +1,22 @@
+//! The simulator: what stands in for camera and base while there is no robot, and the ground truth
+//! every navigation claim is measured against.
+//!
+//! - [`world`]: indoor worlds read from TOML (walls, floor patches, obstacles, the expert route and
+//!   its perturbations).
+//! - [`render`]: a column renderer for a pinhole camera at fixed height with the image plane
+//!   orthogonal to the ground, exactly the paper's assumptions; it also yields the ground-truth
+//!   traversability mask and which objects are visible.
+//! - [`physics`]: the unicycle base with velocity and acceleration limits and disk-footprint
+//!   collisions.
+//! - [`appearance`]: brightness, colour temperature and sensor noise perturbations.
+//! - [`teach`]: driving the expert route and writing images plus a TUM trajectory.
+
+pub mod appearance;
+pub mod episode;
+pub mod geometry;
+pub mod physics;
+pub mod render;
+pub mod service;
+pub mod teach;
+pub mod texture;
+pub mod world;

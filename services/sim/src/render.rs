@@ -1,0 +1,308 @@
+//! A column renderer for the paper's camera: pinhole, fixed height, image plane orthogonal to
+//! the ground. Every surface of the world is vertical and stands on the floor, so one ray per
+//! column finds all surfaces of that column and each row picks the nearest surface covering it;
+//! rows that no surface covers show the floor (below the horizon) or the ceiling (above).
+//!
+//! The same pass yields the ground-truth traversability mask (the visible floor) and how many
+//! pixels of each object are visible.
+
+use pixelnav_camera::GroundCamera;
+
+use crate::geometry::{Vec2, point_in_polygon, ray_circle, ray_segment};
+use crate::texture::{Rgb, Texture};
+use crate::world::World;
+
+/// Pose of the robot base on the ground: position (m) and heading (rad, counter-clockwise).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Pose {
+    pub x: f64,
+    pub y: f64,
+    pub theta: f64,
+}
+
+impl Pose {
+    pub fn new(x: f64, y: f64, theta: f64) -> Pose {
+        Pose { x, y, theta }
+    }
+
+    pub fn position(&self) -> Vec2 {
+        Vec2::new(self.x, self.y)
+    }
+
+    /// A point given in this pose's frame (x forward, y left), in the world frame.
+    pub fn to_world(&self, local: Vec2) -> Vec2 {
+        self.position().plus(local.rotate(self.theta))
+    }
+
+    /// A world point in this pose's frame.
+    pub fn to_local(&self, world: Vec2) -> Vec2 {
+        world.minus(self.position()).rotate(-self.theta)
+    }
+}
+
+/// One image with its ground truth.
+#[derive(Debug, Clone, Default)]
+pub struct Rendered {
+    pub width: u32,
+    pub height: u32,
+    /// RGB8, row-major, no padding.
+    pub rgb: Vec<u8>,
+    /// 1 where the pixel shows floor, else 0.
+    pub mask: Vec<u8>,
+    /// Visible pixel count per object id (index = id; 0 unused).
+    pub visible_pixels: Vec<u32>,
+}
+
+impl Rendered {
+    /// Whether object `id` covers at least `min_pixels` of the image.
+    pub fn is_visible(&self, id: u32, min_pixels: u32) -> bool {
+        self.visible_pixels.get(id as usize).copied().unwrap_or(0) >= min_pixels
+    }
+}
+
+/// Objects covering fewer pixels than this do not count as "visible" for the collision split.
+pub const VISIBLE_MIN_PIXELS: u32 = 20;
+
+#[derive(Clone, Copy)]
+struct Hit<'w> {
+    depth: f64,
+    object: u32,
+    height: f64,
+    texture: &'w Texture,
+    seed: u32,
+    s: f64,
+    light: f32,
+    v_top: f64,
+    v_bottom: f64,
+}
+
+const MAX_HITS: usize = 24;
+
+pub struct Renderer {
+    camera: GroundCamera,
+}
+
+impl Renderer {
+    /// The simulator renders an ideal pinhole camera; distortion in the intrinsics is refused.
+    pub fn new(camera: GroundCamera) -> Result<Renderer, String> {
+        camera.intrinsics.validate()?;
+        if camera.intrinsics.has_distortion() {
+            return Err(
+                "the simulator renders a distortion-free camera: set camera.intrinsics.distortion to zeros"
+                    .into(),
+            );
+        }
+        Ok(Renderer { camera })
+    }
+
+    pub fn camera(&self) -> &GroundCamera {
+        &self.camera
+    }
+
+    pub fn render(&self, world: &World, pose: Pose) -> Rendered {
+        let mut out = Rendered::default();
+        self.render_into(world, pose, &mut out);
+        out
+    }
+
+    /// Renders into `out`, reusing its buffers.
+    pub fn render_into(&self, world: &World, pose: Pose, out: &mut Rendered) {
+        let k = &self.camera.intrinsics;
+        let (w, h) = (k.width as usize, k.height as usize);
+        out.width = k.width;
+        out.height = k.height;
+        out.rgb.resize(w * h * 3, 0);
+        out.mask.resize(w * h, 0);
+        out.visible_pixels.clear();
+        out.visible_pixels.resize(world.objects.len() + 1, 0);
+
+        let cam = pose.to_world(Vec2::new(self.camera.forward_offset_m, 0.0));
+        let hc = self.camera.height_m;
+        let ceiling_above = world.wall_height_m - hc;
+        let light = world.lighting;
+        let light_dir = Vec2::new(1.0, 0.0).rotate(light.direction_deg.to_radians());
+        let falloff = |d: f64| (1.0 / (1.0 + 0.5 * d / light.falloff_m)) as f32;
+        let floor_light = (light.ambient + 0.5 * light.directional) as f32;
+        let ceiling_light = (light.ambient + 0.3 * light.directional) as f32;
+
+        let mut hits: Vec<Hit> = Vec::with_capacity(MAX_HITS);
+        for u in 0..w {
+            let lateral = -(u as f64 + 0.5 - k.cx) / k.fx;
+            let dir = Vec2::new(1.0, lateral).rotate(pose.theta);
+            hits.clear();
+            for s in &world.segments {
+                if let Some((t, along)) = ray_segment(cam, dir, s.a, s.b) {
+                    let shade = light.ambient + light.directional * s.normal.dot(light_dir).abs();
+                    hits.push(Hit {
+                        depth: t,
+                        object: s.object,
+                        height: s.height,
+                        texture: &s.texture,
+                        seed: s.seed,
+                        s: s.s0 + along * s.b.minus(s.a).norm(),
+                        light: shade as f32 * falloff(t),
+                        v_top: 0.0,
+                        v_bottom: 0.0,
+                    });
+                }
+            }
+            for c in &world.circles {
+                if let Some(t) = ray_circle(cam, dir, c.center, c.radius) {
+                    let p = cam.plus(dir.scale(t));
+                    let n = p.minus(c.center).scale(1.0 / c.radius);
+                    let shade = light.ambient + light.directional * n.dot(light_dir).max(0.0);
+                    hits.push(Hit {
+                        depth: t,
+                        object: c.object,
+                        height: c.height,
+                        texture: &c.texture,
+                        seed: c.seed,
+                        s: n.y.atan2(n.x) * c.radius,
+                        light: shade as f32 * falloff(t),
+                        v_top: 0.0,
+                        v_bottom: 0.0,
+                    });
+                }
+            }
+            hits.sort_unstable_by(|a, b| a.depth.total_cmp(&b.depth));
+            // A surface as tall as the room hides everything behind it.
+            if let Some(i) = hits.iter().position(|h| h.height >= world.wall_height_m) {
+                hits.truncate(i + 1);
+            }
+            for hit in hits.iter_mut() {
+                hit.v_top = k.cy + k.fy * (hc - hit.height) / hit.depth;
+                hit.v_bottom = k.cy + k.fy * hc / hit.depth;
+            }
+
+            for v in 0..h {
+                let vc = v as f64 + 0.5;
+                let px = v * w + u;
+                let covering = hits.iter().find(|h| vc >= h.v_top && vc <= h.v_bottom);
+                let (colour, floor) = match covering {
+                    Some(hit) => {
+                        let z = hc - (vc - k.cy) * hit.depth / k.fy;
+                        out.visible_pixels[hit.object as usize] += 1;
+                        (
+                            scale(hit.texture.sample(hit.s, z, hit.seed), hit.light),
+                            false,
+                        )
+                    }
+                    None if vc > k.cy => {
+                        let depth = k.fy * hc / (vc - k.cy);
+                        let p = cam.plus(dir.scale(depth));
+                        let tex = world
+                            .patches
+                            .iter()
+                            .find(|pa| point_in_polygon(p, &pa.polygon))
+                            .map(|pa| (&pa.texture, pa.seed))
+                            .unwrap_or((&world.floor, 11));
+                        let c = tex.0.sample(p.x, p.y, tex.1);
+                        (scale(c, floor_light * falloff(depth)), true)
+                    }
+                    None => {
+                        let depth = k.fy * ceiling_above / (k.cy - vc).max(1e-6);
+                        let p = cam.plus(dir.scale(depth));
+                        let c = world.ceiling.sample(p.x, p.y, 13);
+                        (scale(c, ceiling_light * falloff(depth)), false)
+                    }
+                };
+                out.mask[px] = floor as u8;
+                let o = px * 3;
+                out.rgb[o] = to_u8(colour[0]);
+                out.rgb[o + 1] = to_u8(colour[1]);
+                out.rgb[o + 2] = to_u8(colour[2]);
+            }
+        }
+    }
+}
+
+fn scale(c: Rgb, k: f32) -> Rgb {
+    [c[0] * k, c[1] * k, c[2] * k]
+}
+
+fn to_u8(v: f32) -> u8 {
+    (v * 255.0).round().clamp(0.0, 255.0) as u8
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pixelnav_camera::Intrinsics;
+
+    fn camera() -> GroundCamera {
+        GroundCamera {
+            intrinsics: Intrinsics::from_hfov(320, 240, 90.0),
+            height_m: 0.5,
+            forward_offset_m: 0.0,
+        }
+    }
+
+    const ROOM: &str = r#"
+name = "test-room"
+floor = "tiles"
+[[walls]]
+points = [[-2, -3], [12, -3], [12, 3], [-2, 3]]
+closed = true
+texture = "plain:white"
+[[obstacles]]
+name = "pillar"
+shape = "box"
+center = [6, 0]
+size = [0.6, 0.6]
+height_m = 1.0
+texture = "plain:red"
+[route]
+waypoints = [[0, 0], [10, 0]]
+"#;
+
+    #[test]
+    fn a_floor_point_renders_where_the_camera_model_projects_it() {
+        let world = World::parse("room", ROOM).unwrap();
+        let cam = camera();
+        let r = Renderer::new(cam).unwrap();
+        let pose = Pose::new(0.0, 0.0, 0.0);
+        let img = r.render(&world, pose);
+        // Ground points in front of the robot: the mask is floor at their projection, and the
+        // back-projection of that pixel centre lands back near the point.
+        for (x, y) in [(1.5, 0.3), (2.5, -0.8), (4.0, 1.0)] {
+            let (u, v) = cam.project(x, y).unwrap();
+            let (ui, vi) = (u.floor() as usize, v.floor() as usize);
+            assert_eq!(img.mask[vi * 320 + ui], 1, "({x},{y}) -> ({u},{v})");
+            let (bx, by) = cam.back_project(ui as f64 + 0.5, vi as f64 + 0.5).unwrap();
+            let err = ((bx - x).powi(2) + (by - y).powi(2)).sqrt();
+            assert!(err < 0.05 * x, "({x},{y}) came back as ({bx},{by})");
+        }
+        // The pillar's front face at x = 5.7 is 1 m tall: its bottom edge is at the row where the
+        // floor at depth 5.7 would be, its top edge where a point 1 m up would be.
+        let col = 160;
+        let v_bottom = cam.intrinsics.cy + cam.intrinsics.fy * 0.5 / 5.7;
+        let v_top = cam.intrinsics.cy + cam.intrinsics.fy * (0.5 - 1.0) / 5.7;
+        let red = |v: usize| {
+            let o = (v * 320 + col) * 3;
+            img.rgb[o] as u32 > 2 * img.rgb[o + 1] as u32
+        };
+        assert!(red(v_bottom.floor() as usize - 1) && red(v_top.ceil() as usize + 1));
+        assert!(!red(v_bottom.ceil() as usize + 1) && !red(v_top.floor() as usize - 1));
+        assert_eq!(img.mask[(v_bottom.floor() as usize - 1) * 320 + col], 0);
+        assert_eq!(img.mask[(v_bottom.ceil() as usize + 1) * 320 + col], 1);
+        assert!(img.is_visible(2, VISIBLE_MIN_PIXELS));
+    }
+
+    #[test]
+    fn visibility_follows_the_field_of_view() {
+        let world = World::parse("room", ROOM).unwrap();
+        let r = Renderer::new(camera()).unwrap();
+        // Facing the pillar: visible. Facing away (or sideways past 45 degrees): not visible.
+        assert!(
+            r.render(&world, Pose::new(0.0, 0.0, 0.0))
+                .is_visible(2, VISIBLE_MIN_PIXELS)
+        );
+        let away = r.render(&world, Pose::new(0.0, 0.0, std::f64::consts::PI));
+        assert!(!away.is_visible(2, 1));
+        let side = r.render(&world, Pose::new(5.0, -2.0, 0.0));
+        assert!(
+            !side.is_visible(2, 1),
+            "the pillar is 90 degrees to the left"
+        );
+    }
+}

@@ -1,0 +1,298 @@
+//! The teach run: drive the expert route, record what the camera saw and where the robot was, as
+//! a visual odometry would report it.
+
+use std::io::Write;
+use std::path::Path;
+
+use crate::appearance::SplitMix64;
+use crate::geometry::{Vec2, wrap_angle};
+use crate::render::Pose;
+use crate::world::Route;
+
+/// Pure pursuit along the route: the velocities that steer toward a point `lookahead` ahead.
+pub fn pure_pursuit(
+    route: &Route,
+    pose: Pose,
+    lookahead: f64,
+    v_max: f64,
+    w_max: f64,
+) -> (f64, f64) {
+    let proj = route.project(pose.position());
+    let (target, _) = route.at(proj.s + lookahead);
+    let local = pose.to_local(target);
+    let dist = local.norm().max(1e-6);
+    let curvature = 2.0 * local.y / (dist * dist);
+    let heading_err = local.y.atan2(local.x);
+    // Slow down in turns and when the target is behind.
+    let v = (v_max * (1.0 - heading_err.abs() / std::f64::consts::FRAC_PI_2)).clamp(0.05, v_max);
+    let w = (v * curvature).clamp(-w_max, w_max);
+    if heading_err.abs() > std::f64::consts::FRAC_PI_2 {
+        return (0.0, w_max * heading_err.signum());
+    }
+    (v, w)
+}
+
+/// How the written trajectory deviates from the truth, like a monocular visual odometry.
+#[derive(Debug, Clone, Copy)]
+pub struct OdometryModel {
+    /// Unknown global scale (monocular VO): positions are multiplied by it.
+    pub scale: f64,
+    /// Random-walk drift, metres per square-root metre travelled.
+    pub drift_m: f64,
+    /// Heading drift, radians per square-root metre travelled.
+    pub yaw_drift_rad: f64,
+    pub seed: u64,
+}
+
+impl Default for OdometryModel {
+    fn default() -> Self {
+        OdometryModel {
+            scale: 1.0,
+            drift_m: 0.0,
+            yaw_drift_rad: 0.0,
+            seed: 1,
+        }
+    }
+}
+
+/// Turns true poses into what the odometry reports, relative to the first pose.
+pub fn odometry_poses(truth: &[Pose], model: &OdometryModel) -> Vec<Pose> {
+    let mut rng = SplitMix64(model.seed);
+    let Some(first) = truth.first() else {
+        return Vec::new();
+    };
+    let mut out = Vec::with_capacity(truth.len());
+    let mut est = Pose::default();
+    out.push(est);
+    for w in truth.windows(2) {
+        // The true motion between frames, in the frame of the earlier pose...
+        let d = w[0].to_local(w[1].position());
+        let dth = wrap_angle(w[1].theta - w[0].theta);
+        let dist = d.norm();
+        let noise = model.drift_m * dist.sqrt();
+        let dn = Vec2::new(d.x + noise * rng.gaussian(), d.y + noise * rng.gaussian());
+        // ...applied to the estimate, with a heading error that accumulates.
+        let pos = est.to_world(dn);
+        let th = est.theta + dth + model.yaw_drift_rad * dist.sqrt() * rng.gaussian();
+        est = Pose::new(pos.x, pos.y, wrap_angle(th));
+        out.push(est);
+    }
+    let _ = first;
+    out
+}
+
+/// Writes poses in the TUM format (`t tx ty tz qx qy qz qw`) in the camera convention a visual
+/// odometry such as DPVO uses: x right, y down, z forward, first frame at the origin. Ground-plane
+/// motion (x forward, y left in the robot frame) becomes (tx, tz) = (-y, x) times `scale`.
+pub fn write_tum(path: &Path, times: &[f64], poses: &[Pose], scale: f64) -> std::io::Result<()> {
+    let mut text = String::new();
+    for (t, p) in times.iter().zip(poses) {
+        // Yaw about the robot's z (up) is a rotation about the camera's -y (y points down).
+        let half = -p.theta / 2.0;
+        text.push_str(&format!(
+            "{t:.6} {:.6} {:.6} {:.6} {:.9} {:.9} {:.9} {:.9}\n",
+            -p.y * scale,
+            0.0,
+            p.x * scale,
+            0.0,
+            half.sin(),
+            0.0,
+            half.cos()
+        ));
+    }
+    write_atomically(path, text.as_bytes())
+}
+
+/// Writes through a temporary file and a rename, so a crash never leaves half a file.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let tmp = path.with_extension(format!(
+        "{}.tmp",
+        path.extension().and_then(|e| e.to_str()).unwrap_or("")
+    ));
+    {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+    }
+    std::fs::rename(&tmp, path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn odometry_without_noise_is_the_truth_relative_to_the_start() {
+        let truth = vec![
+            Pose::new(2.0, 1.0, 0.5),
+            Pose::new(2.5, 1.3, 0.6),
+            Pose::new(3.0, 1.8, 0.9),
+        ];
+        let est = odometry_poses(&truth, &OdometryModel::default());
+        for (t, e) in truth.iter().zip(&est) {
+            let rel = truth[0].to_local(t.position());
+            assert!((rel.x - e.x).abs() < 1e-9 && (rel.y - e.y).abs() < 1e-9);
+            assert!((wrap_angle(t.theta - truth[0].theta) - e.theta).abs() < 1e-9);
+        }
+    }
+}
+
+/// Options of a teach run.
+#[derive(Debug, Clone)]
+pub struct TeachOptions {
+    /// Driving speed along the route, m/s.
+    pub speed: f64,
+    /// Keep every n-th camera frame (1 = all, at the control rate).
+    pub every: usize,
+    /// The visual-odometry-like trajectory written for graph building.
+    pub vo: OdometryModel,
+    pub appearance: crate::appearance::Appearance,
+    pub seed: u64,
+}
+
+impl Default for TeachOptions {
+    fn default() -> Self {
+        TeachOptions {
+            speed: 0.4,
+            every: 1,
+            vo: OdometryModel::default(),
+            appearance: crate::appearance::Appearance::default(),
+            seed: 1,
+        }
+    }
+}
+
+/// What a teach run wrote.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct TeachRecord {
+    pub world: String,
+    pub frames: usize,
+    pub route_length_m: f64,
+    pub image_width: u32,
+    pub image_height: u32,
+    pub intrinsics: pixelnav_camera::Intrinsics,
+    pub camera_height_m: f64,
+    /// Scale the trajectory was multiplied by (unknown to the robot; recorded for evaluation).
+    pub vo_scale: f64,
+    pub files: TeachFiles,
+}
+
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct TeachFiles {
+    pub frames_dir: String,
+    /// Visual-odometry-like poses (TUM, camera convention, scale-free): the graph builder's input.
+    pub trajectory: String,
+    /// Metric wheel odometry (TUM, camera convention): what a blind teach-and-repeat replays.
+    pub odometry: String,
+    /// Ground truth in the world frame, CSV `t,x,y,heading`.
+    pub truth: String,
+}
+
+/// Drives the route with pure pursuit, rendering and recording as it goes. Writes
+/// `frames/NNNNNN.png`, `trajectory.tum`, `odometry.tum`, `truth.csv` and `teach.json` under `out`.
+pub fn teach(
+    world: &crate::world::World,
+    robot: &pixelnav_config::RobotConfig,
+    out: &Path,
+    opts: &TeachOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<TeachRecord, String> {
+    use crate::physics::{BaseState, Physics};
+    use crate::render::Renderer;
+
+    let renderer = Renderer::new(robot.camera)?;
+    let frames_dir = out.join("frames");
+    std::fs::create_dir_all(&frames_dir)
+        .map_err(|e| format!("{}: cannot create: {e}", frames_dir.display()))?;
+    let (start, heading) = world.route.start();
+    let mut state = BaseState {
+        pose: Pose::new(start.x, start.y, heading),
+        ..BaseState::default()
+    };
+    let mut physics = Physics::new(robot.radius_m, robot.limits);
+    let dt = robot.control_period_s;
+    let lookahead = (robot.radius_m * 2.0).max(0.5);
+    let max_steps = (world.route.length() / opts.speed.max(0.05) / dt * 4.0) as usize + 200;
+    let mut truth = Vec::new();
+    let mut times = Vec::new();
+    let mut t = 0.0;
+    let mut img = crate::render::Rendered::default();
+    let mut written = 0usize;
+    for step in 0..max_steps {
+        let proj = world.route.project(state.pose.position());
+        if step % opts.every.max(1) == 0 {
+            renderer.render_into(world, state.pose, &mut img);
+            opts.appearance.apply(&mut img.rgb, opts.seed ^ step as u64);
+            let path = frames_dir.join(format!("{written:06}.png"));
+            image::save_buffer(
+                &path,
+                &img.rgb,
+                img.width,
+                img.height,
+                image::ExtendedColorType::Rgb8,
+            )
+            .map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
+            truth.push(state.pose);
+            times.push(t);
+            written += 1;
+            progress(proj.s / world.route.length());
+        }
+        if state.pose.position().minus(world.route.goal()).norm() < 0.05
+            || proj.s >= world.route.length() - 0.02
+        {
+            break;
+        }
+        let (v, w) = pure_pursuit(
+            &world.route,
+            state.pose,
+            lookahead,
+            opts.speed.min(robot.limits.v_max),
+            robot.limits.w_max,
+        );
+        let o = physics.step(world, &mut state, v, w, dt);
+        if let Some(obj) = o.contact {
+            return Err(format!(
+                "the expert route touches {:?} near ({:.2}, {:.2}): move the route away from it",
+                world.object(obj).map(|o| o.name.as_str()).unwrap_or("?"),
+                state.pose.x,
+                state.pose.y
+            ));
+        }
+        t += dt;
+    }
+    progress(1.0);
+
+    let vo = odometry_poses(&truth, &opts.vo);
+    let wheel = odometry_poses(&truth, &OdometryModel::default());
+    let io = |p: &Path, e: std::io::Error| format!("{}: cannot write: {e}", p.display());
+    let traj = out.join("trajectory.tum");
+    write_tum(&traj, &times, &vo, opts.vo.scale).map_err(|e| io(&traj, e))?;
+    let odo = out.join("odometry.tum");
+    write_tum(&odo, &times, &wheel, 1.0).map_err(|e| io(&odo, e))?;
+    let truth_path = out.join("truth.csv");
+    let mut csv = String::from("t,x,y,heading\n");
+    for (t, p) in times.iter().zip(&truth) {
+        csv.push_str(&format!("{t:.3},{:.5},{:.5},{:.6}\n", p.x, p.y, p.theta));
+    }
+    write_atomically(&truth_path, csv.as_bytes()).map_err(|e| io(&truth_path, e))?;
+    let record = TeachRecord {
+        world: world.name.clone(),
+        frames: written,
+        route_length_m: world.route.length(),
+        image_width: robot.camera.intrinsics.width,
+        image_height: robot.camera.intrinsics.height,
+        intrinsics: robot.camera.intrinsics,
+        camera_height_m: robot.camera.height_m,
+        vo_scale: opts.vo.scale,
+        files: TeachFiles {
+            frames_dir: "frames".into(),
+            trajectory: "trajectory.tum".into(),
+            odometry: "odometry.tum".into(),
+            truth: "truth.csv".into(),
+        },
+    };
+    let meta = out.join("teach.json");
+    let json = serde_json::to_vec_pretty(&record).map_err(|e| e.to_string())?;
+    write_atomically(&meta, &json).map_err(|e| io(&meta, e))?;
+    Ok(record)
+}

@@ -1,0 +1,648 @@
+//! Indoor worlds from TOML files: walls as polylines, floor patches, obstacles (boxes, cylinders,
+//! prisms such as an art object), lighting, the expert route and its perturbations.
+
+use std::path::Path;
+
+use pixelnav_config::ConfigError;
+use serde::Deserialize;
+
+use crate::geometry::{Vec2, point_in_polygon, point_segment_distance};
+use crate::texture::Texture;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WorldFile {
+    name: String,
+    #[serde(default)]
+    description: String,
+    #[serde(default = "default_wall_height")]
+    wall_height_m: f64,
+    #[serde(default = "default_floor")]
+    floor: String,
+    #[serde(default = "default_ceiling")]
+    ceiling: String,
+    #[serde(default)]
+    lighting: Lighting,
+    #[serde(default)]
+    walls: Vec<WallSpec>,
+    #[serde(default)]
+    floor_patches: Vec<PatchSpec>,
+    #[serde(default)]
+    obstacles: Vec<ObstacleSpec>,
+    route: RouteSpec,
+    #[serde(default)]
+    perturbations: Vec<PerturbationSpec>,
+}
+
+fn default_wall_height() -> f64 {
+    2.6
+}
+fn default_floor() -> String {
+    "tiles".into()
+}
+fn default_ceiling() -> String {
+    "ceiling".into()
+}
+
+/// Light: an ambient term, one directional light shading walls by orientation, and a fall-off
+/// with distance like a corridor lit from above.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Lighting {
+    pub ambient: f64,
+    pub directional: f64,
+    /// Azimuth the directional light comes from, degrees.
+    pub direction_deg: f64,
+    /// Distance at which brightness has dropped by a third.
+    pub falloff_m: f64,
+}
+
+impl Default for Lighting {
+    fn default() -> Self {
+        Lighting {
+            ambient: 0.65,
+            directional: 0.35,
+            direction_deg: 30.0,
+            falloff_m: 14.0,
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WallSpec {
+    #[serde(default)]
+    name: Option<String>,
+    points: Vec<[f64; 2]>,
+    #[serde(default)]
+    closed: bool,
+    texture: String,
+    #[serde(default)]
+    seed: Option<u32>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PatchSpec {
+    polygon: Vec<[f64; 2]>,
+    texture: String,
+    #[serde(default)]
+    seed: u32,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleSpec {
+    pub name: String,
+    /// box | cylinder | prism
+    pub shape: String,
+    #[serde(default)]
+    pub center: Option<[f64; 2]>,
+    /// Box width (along its x) and depth, metres.
+    #[serde(default)]
+    pub size: Option<[f64; 2]>,
+    #[serde(default)]
+    pub yaw_deg: f64,
+    #[serde(default)]
+    pub radius: Option<f64>,
+    /// Prism outline (counter-clockwise), metres.
+    #[serde(default)]
+    pub points: Option<Vec<[f64; 2]>>,
+    pub height_m: f64,
+    pub texture: String,
+    #[serde(default)]
+    pub seed: u32,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RouteSpec {
+    waypoints: Vec<[f64; 2]>,
+    #[serde(default = "default_goal_radius")]
+    goal_radius_m: f64,
+}
+
+fn default_goal_radius() -> f64 {
+    0.75
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PerturbationSpec {
+    name: String,
+    #[serde(default)]
+    description: String,
+    obstacles: Vec<ObstacleSpec>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ObjectKind {
+    Wall,
+    Obstacle,
+    /// An obstacle placed by a perturbation on the route: the paper's target obstacle.
+    Target,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Object {
+    /// 1-based; 0 means "no object".
+    pub id: u32,
+    pub name: String,
+    pub kind: ObjectKind,
+}
+
+/// A vertical rectangle standing on the floor.
+#[derive(Debug, Clone)]
+pub struct Segment {
+    pub a: Vec2,
+    pub b: Vec2,
+    pub object: u32,
+    pub height: f64,
+    pub texture: Texture,
+    pub seed: u32,
+    /// Texture coordinate of `a`, so that textures run on across a polyline's corners.
+    pub s0: f64,
+    /// Unit normal (the side facing the renderer does not matter for shading).
+    pub normal: Vec2,
+}
+
+/// A vertical cylinder standing on the floor.
+#[derive(Debug, Clone)]
+pub struct Circle {
+    pub center: Vec2,
+    pub radius: f64,
+    pub object: u32,
+    pub height: f64,
+    pub texture: Texture,
+    pub seed: u32,
+}
+
+#[derive(Debug, Clone)]
+pub struct Patch {
+    pub polygon: Vec<Vec2>,
+    pub texture: Texture,
+    pub seed: u32,
+}
+
+/// The expert route: a polyline from start to goal.
+#[derive(Debug, Clone)]
+pub struct Route {
+    pub points: Vec<Vec2>,
+    /// Arc length at each point.
+    pub cumulative: Vec<f64>,
+    pub goal_radius_m: f64,
+}
+
+/// Where a point lies relative to the route.
+#[derive(Debug, Clone, Copy)]
+pub struct RouteProjection {
+    /// Arc length of the nearest route point.
+    pub s: f64,
+    pub distance: f64,
+    pub point: Vec2,
+    pub heading: f64,
+}
+
+impl Route {
+    fn new(points: Vec<Vec2>, goal_radius_m: f64) -> Route {
+        let mut cumulative = vec![0.0];
+        for w in points.windows(2) {
+            let last = *cumulative.last().expect("non-empty");
+            cumulative.push(last + w[1].minus(w[0]).norm());
+        }
+        Route {
+            points,
+            cumulative,
+            goal_radius_m,
+        }
+    }
+
+    pub fn length(&self) -> f64 {
+        *self.cumulative.last().expect("a route has points")
+    }
+
+    pub fn start(&self) -> (Vec2, f64) {
+        self.at(0.0)
+    }
+
+    pub fn goal(&self) -> Vec2 {
+        *self.points.last().expect("a route has points")
+    }
+
+    /// Position and heading at arc length `s` (clamped to the route).
+    pub fn at(&self, s: f64) -> (Vec2, f64) {
+        let s = s.clamp(0.0, self.length());
+        let i = match self.cumulative.iter().position(|c| *c >= s) {
+            Some(0) | None => 1.min(self.points.len() - 1),
+            Some(i) => i,
+        };
+        let (a, b) = (self.points[i - 1], self.points[i]);
+        let seg = self.cumulative[i] - self.cumulative[i - 1];
+        let t = if seg > 0.0 {
+            (s - self.cumulative[i - 1]) / seg
+        } else {
+            0.0
+        };
+        let d = b.minus(a);
+        (a.plus(d.scale(t)), d.y.atan2(d.x))
+    }
+
+    pub fn project(&self, p: Vec2) -> RouteProjection {
+        let mut best = RouteProjection {
+            s: 0.0,
+            distance: f64::INFINITY,
+            point: self.points[0],
+            heading: 0.0,
+        };
+        for i in 1..self.points.len() {
+            let (a, b) = (self.points[i - 1], self.points[i]);
+            let ab = b.minus(a);
+            let len2 = ab.dot(ab);
+            let t = if len2 > 0.0 {
+                (p.minus(a).dot(ab) / len2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let q = a.plus(ab.scale(t));
+            let d = p.minus(q).norm();
+            if d < best.distance {
+                best = RouteProjection {
+                    s: self.cumulative[i - 1] + t * len2.sqrt(),
+                    distance: d,
+                    point: q,
+                    heading: ab.y.atan2(ab.x),
+                };
+            }
+        }
+        best
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Perturbation {
+    pub name: String,
+    pub description: String,
+    pub obstacles: Vec<ObstacleSpec>,
+}
+
+#[derive(Debug, Clone)]
+pub struct World {
+    pub name: String,
+    pub description: String,
+    pub wall_height_m: f64,
+    pub floor: Texture,
+    pub ceiling: Texture,
+    pub lighting: Lighting,
+    pub objects: Vec<Object>,
+    pub segments: Vec<Segment>,
+    pub circles: Vec<Circle>,
+    /// Closed outlines of box and prism obstacles, so a footprint inside one is a contact too.
+    pub solids: Vec<(Vec<Vec2>, u32)>,
+    pub patches: Vec<Patch>,
+    pub route: Route,
+    pub perturbations: Vec<Perturbation>,
+}
+
+fn positive(x: f64) -> bool {
+    x.is_finite() && x > 0.0
+}
+
+fn v(p: [f64; 2]) -> Vec2 {
+    Vec2::new(p[0], p[1])
+}
+
+impl World {
+    pub fn load(path: impl AsRef<Path>) -> Result<World, ConfigError> {
+        let path = path.as_ref();
+        let file: WorldFile = pixelnav_config::load(path)?;
+        World::from_file(file).map_err(|r| ConfigError::new(path, r))
+    }
+
+    pub fn parse(name_for_errors: &str, text: &str) -> Result<World, ConfigError> {
+        let file: WorldFile = pixelnav_config::parse(name_for_errors, text)?;
+        World::from_file(file).map_err(|r| ConfigError::new(name_for_errors, r))
+    }
+
+    fn from_file(f: WorldFile) -> Result<World, String> {
+        let tex =
+            |field: &str, spec: &str| Texture::parse(spec).map_err(|e| format!("{field}: {e}"));
+        if !positive(f.wall_height_m) {
+            return Err("wall_height_m: must be positive".into());
+        }
+        let mut world = World {
+            name: f.name,
+            description: f.description,
+            wall_height_m: f.wall_height_m,
+            floor: tex("floor", &f.floor)?,
+            ceiling: tex("ceiling", &f.ceiling)?,
+            lighting: f.lighting,
+            objects: Vec::new(),
+            segments: Vec::new(),
+            circles: Vec::new(),
+            solids: Vec::new(),
+            patches: Vec::new(),
+            route: Route::new(Vec::new(), 0.0),
+            perturbations: Vec::new(),
+        };
+        for (i, w) in f.walls.iter().enumerate() {
+            let field = format!("walls[{i}]");
+            if w.points.len() < 2 {
+                return Err(format!("{field}.points: a wall needs at least 2 points"));
+            }
+            let texture = tex(&format!("{field}.texture"), &w.texture)?;
+            let id = world.add_object(
+                w.name.clone().unwrap_or_else(|| format!("wall-{i}")),
+                ObjectKind::Wall,
+            );
+            let mut pts: Vec<Vec2> = w.points.iter().copied().map(v).collect();
+            if w.closed {
+                pts.push(pts[0]);
+            }
+            let seed = w.seed.unwrap_or(i as u32 * 101 + 7);
+            world.add_polyline(&pts, id, f.wall_height_m, &texture, seed);
+        }
+        for (i, o) in f.obstacles.iter().enumerate() {
+            world
+                .add_obstacle(o, ObjectKind::Obstacle)
+                .map_err(|e| format!("obstacles[{i}] ({:?}): {e}", o.name))?;
+        }
+        for (i, p) in f.floor_patches.iter().enumerate() {
+            if p.polygon.len() < 3 {
+                return Err(format!(
+                    "floor_patches[{i}].polygon: needs at least 3 points"
+                ));
+            }
+            world.patches.push(Patch {
+                polygon: p.polygon.iter().copied().map(v).collect(),
+                texture: tex(&format!("floor_patches[{i}].texture"), &p.texture)?,
+                seed: p.seed,
+            });
+        }
+        if f.route.waypoints.len() < 2 {
+            return Err("route.waypoints: a route needs at least 2 points".into());
+        }
+        world.route = Route::new(
+            f.route.waypoints.iter().copied().map(v).collect(),
+            f.route.goal_radius_m,
+        );
+        for (i, p) in f.perturbations.into_iter().enumerate() {
+            // Check each perturbation now, so a bad file fails at load, not mid-evaluation.
+            let mut probe = world.clone();
+            for (j, o) in p.obstacles.iter().enumerate() {
+                probe.add_obstacle(o, ObjectKind::Target).map_err(|e| {
+                    format!("perturbations[{i}].obstacles[{j}] ({:?}): {e}", o.name)
+                })?;
+            }
+            world.perturbations.push(Perturbation {
+                name: p.name,
+                description: p.description,
+                obstacles: p.obstacles,
+            });
+        }
+        let (start, _) = world.route.start();
+        if let Some(o) = world.collides(start, 0.2) {
+            return Err(format!(
+                "route.waypoints[0]: the route starts inside {:?}",
+                world.objects[o as usize - 1].name
+            ));
+        }
+        Ok(world)
+    }
+
+    fn add_object(&mut self, name: String, kind: ObjectKind) -> u32 {
+        let id = self.objects.len() as u32 + 1;
+        self.objects.push(Object { id, name, kind });
+        id
+    }
+
+    fn add_polyline(
+        &mut self,
+        pts: &[Vec2],
+        object: u32,
+        height: f64,
+        texture: &Texture,
+        seed: u32,
+    ) {
+        let mut s0 = 0.0;
+        for w in pts.windows(2) {
+            let d = w[1].minus(w[0]);
+            let len = d.norm();
+            if len <= 0.0 {
+                continue;
+            }
+            self.segments.push(Segment {
+                a: w[0],
+                b: w[1],
+                object,
+                height,
+                texture: texture.clone(),
+                seed,
+                s0,
+                normal: Vec2::new(-d.y / len, d.x / len),
+            });
+            s0 += len;
+        }
+    }
+
+    fn add_obstacle(&mut self, o: &ObstacleSpec, kind: ObjectKind) -> Result<u32, String> {
+        let texture = Texture::parse(&o.texture).map_err(|e| format!("texture: {e}"))?;
+        if !positive(o.height_m) {
+            return Err("height_m: must be positive".into());
+        }
+        let id = self.add_object(o.name.clone(), kind);
+        match o.shape.as_str() {
+            "box" => {
+                let c = v(o.center.ok_or("shape \"box\" needs center")?);
+                let [w, d] = o.size.ok_or("shape \"box\" needs size = [width, depth]")?;
+                if !(positive(w) && positive(d)) {
+                    return Err("size: must be positive".into());
+                }
+                let yaw = o.yaw_deg.to_radians();
+                let corners: Vec<Vec2> = [
+                    (-1.0, -1.0),
+                    (1.0, -1.0),
+                    (1.0, 1.0),
+                    (-1.0, 1.0),
+                    (-1.0, -1.0),
+                ]
+                .iter()
+                .map(|(sx, sy)| c.plus(Vec2::new(sx * w / 2.0, sy * d / 2.0).rotate(yaw)))
+                .collect();
+                self.add_polyline(&corners, id, o.height_m, &texture, o.seed);
+                self.solids.push((corners, id));
+            }
+            "cylinder" => {
+                let r = o.radius.ok_or("shape \"cylinder\" needs radius")?;
+                if !positive(r) {
+                    return Err("radius: must be positive".into());
+                }
+                self.circles.push(Circle {
+                    center: v(o.center.ok_or("shape \"cylinder\" needs center")?),
+                    radius: r,
+                    object: id,
+                    height: o.height_m,
+                    texture,
+                    seed: o.seed,
+                });
+            }
+            "prism" => {
+                let pts = o.points.as_ref().ok_or("shape \"prism\" needs points")?;
+                if pts.len() < 3 {
+                    return Err("points: a prism needs at least 3 points".into());
+                }
+                let mut p: Vec<Vec2> = pts.iter().copied().map(v).collect();
+                p.push(p[0]);
+                self.add_polyline(&p, id, o.height_m, &texture, o.seed);
+                self.solids.push((p, id));
+            }
+            other => return Err(format!("shape {other:?}: use box, cylinder or prism")),
+        }
+        Ok(id)
+    }
+
+    /// This world with a perturbation's obstacles added as target obstacles.
+    pub fn with_perturbation(&self, name: &str) -> Result<World, String> {
+        let p = self
+            .perturbations
+            .iter()
+            .find(|p| p.name == name)
+            .ok_or_else(|| {
+                let known: Vec<_> = self.perturbations.iter().map(|p| p.name.as_str()).collect();
+                format!(
+                    "world {:?} has no perturbation {name:?} (it has {known:?})",
+                    self.name
+                )
+            })?;
+        let mut w = self.clone();
+        for o in &p.obstacles {
+            w.add_obstacle(o, ObjectKind::Target)?;
+        }
+        Ok(w)
+    }
+
+    pub fn object(&self, id: u32) -> Option<&Object> {
+        id.checked_sub(1).and_then(|i| self.objects.get(i as usize))
+    }
+
+    /// The first object a disk of `radius` at `p` touches, if any.
+    pub fn collides(&self, p: Vec2, radius: f64) -> Option<u32> {
+        for s in &self.segments {
+            if point_segment_distance(p, s.a, s.b) < radius {
+                return Some(s.object);
+            }
+        }
+        for c in &self.circles {
+            if p.minus(c.center).norm() < radius + c.radius {
+                return Some(c.object);
+            }
+        }
+        self.solids
+            .iter()
+            .find(|(outline, _)| point_in_polygon(p, outline))
+            .map(|(_, id)| *id)
+    }
+
+    /// Distance from `p` to the nearest surface.
+    pub fn clearance(&self, p: Vec2) -> f64 {
+        let segs = self
+            .segments
+            .iter()
+            .map(|s| point_segment_distance(p, s.a, s.b));
+        let circles = self
+            .circles
+            .iter()
+            .map(|c| (p.minus(c.center).norm() - c.radius).max(0.0));
+        segs.chain(circles).fold(f64::INFINITY, f64::min)
+    }
+
+    /// Axis-aligned bounds of all geometry and the route: (min, max).
+    pub fn bounds(&self) -> (Vec2, Vec2) {
+        let mut lo = Vec2::new(f64::INFINITY, f64::INFINITY);
+        let mut hi = Vec2::new(f64::NEG_INFINITY, f64::NEG_INFINITY);
+        let mut grow = |p: Vec2, r: f64| {
+            lo = Vec2::new(lo.x.min(p.x - r), lo.y.min(p.y - r));
+            hi = Vec2::new(hi.x.max(p.x + r), hi.y.max(p.y + r));
+        };
+        for s in &self.segments {
+            grow(s.a, 0.0);
+            grow(s.b, 0.0);
+        }
+        for c in &self.circles {
+            grow(c.center, c.radius);
+        }
+        for p in &self.route.points {
+            grow(*p, 0.0);
+        }
+        (lo, hi)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SMALL: &str = r#"
+name = "box-room"
+[[walls]]
+points = [[0, 0], [10, 0], [10, 4], [0, 4]]
+closed = true
+texture = "posters"
+[[obstacles]]
+name = "crate"
+shape = "box"
+center = [5, 2]
+size = [1, 1]
+height_m = 0.8
+texture = "crate"
+[route]
+waypoints = [[1, 2], [9, 2]]
+[[perturbations]]
+name = "p1"
+obstacles = [{ name = "bin", shape = "cylinder", center = [7, 2], radius = 0.3, height_m = 0.9, texture = "plain:red" }]
+"#;
+
+    #[test]
+    fn loads_geometry_and_route() {
+        let w = World::parse("small.toml", SMALL).unwrap();
+        assert_eq!(w.segments.len(), 4 + 4);
+        assert_eq!(w.objects.len(), 2);
+        assert!((w.route.length() - 8.0).abs() < 1e-12);
+        let p = w.route.project(Vec2::new(4.0, 2.5));
+        assert!((p.s - 3.0).abs() < 1e-12 && (p.distance - 0.5).abs() < 1e-12);
+        let pw = w.with_perturbation("p1").unwrap();
+        assert_eq!(pw.objects.last().unwrap().kind, ObjectKind::Target);
+        assert!(w.with_perturbation("nope").is_err());
+    }
+
+    #[test]
+    fn collisions_at_known_poses() {
+        let w = World::parse("small.toml", SMALL).unwrap();
+        // Touching the crate's face at x = 4.5 with a 0.3 m disk.
+        assert_eq!(w.collides(Vec2::new(4.25, 2.0), 0.3), Some(2));
+        assert_eq!(w.collides(Vec2::new(4.1, 2.0), 0.3), None);
+        // The outer wall at y = 0.
+        assert_eq!(w.collides(Vec2::new(2.0, 0.2), 0.3), Some(1));
+        let pw = w.with_perturbation("p1").unwrap();
+        assert_eq!(pw.collides(Vec2::new(7.5, 2.0), 0.3), Some(3));
+        assert_eq!(pw.collides(Vec2::new(7.7, 2.0), 0.3), None);
+    }
+
+    #[test]
+    fn bad_files_name_the_field() {
+        let bad = SMALL.replace("size = [1, 1]", "");
+        let e = World::parse("w.toml", &bad).unwrap_err().to_string();
+        assert!(
+            e.contains("w.toml") && e.contains("obstacles[0]") && e.contains("size"),
+            "{e}"
+        );
+        let bad = SMALL.replace("texture = \"crate\"", "texture = \"marble\"");
+        let e = World::parse("w.toml", &bad).unwrap_err().to_string();
+        assert!(e.contains("texture") && e.contains("marble"), "{e}");
+        let bad = SMALL.replace(
+            "waypoints = [[1, 2], [9, 2]]",
+            "waypoints = [[5, 2], [9, 2]]",
+        );
+        let e = World::parse("w.toml", &bad).unwrap_err().to_string();
+        assert!(e.contains("starts inside"), "{e}");
+    }
+}
