@@ -2,6 +2,7 @@
 //! in a process of its own; the other subcommands are tools around them.
 
 mod bench_ipc;
+mod bench_mppi;
 mod bus_tools;
 mod frame_pattern;
 mod progress;
@@ -41,6 +42,8 @@ enum Command {
 enum BenchCommand {
     /// One-way latency of a VGA RGB frame between processes: iceoryx2 against a Unix socket copy.
     Ipc(bench_ipc::IpcArgs),
+    /// Time per control step of the MPPI controller against pytorch-mppi on the same problem.
+    Mppi(bench_mppi::MppiArgs),
     /// A peer process of `bench ipc` (started by it).
     #[command(hide = true)]
     IpcPeer(bench_ipc::PeerArgs),
@@ -51,6 +54,7 @@ fn main() {
     let result = match cli.command {
         Command::Bench(BenchCommand::Ipc(a)) => bench_ipc::run(a),
         Command::Bench(BenchCommand::IpcPeer(a)) => bench_ipc::peer(a),
+        Command::Bench(BenchCommand::Mppi(a)) => bench_mppi::run(a),
         Command::Bus(c) => bus_tools::run(c),
         Command::Sim(c) => sim_cmd::run(c),
         Command::Service(c) => service_cmd::run(c),

@@ -1,0 +1,621 @@
+//! Model Predictive Path Integral control (Williams et al., 2017, information-theoretic MPPI)
+//! over the paper's unicycle model (eq. 4), with the paper's cost (eq. 10):
+//!
+//! ```text
+//! q(x_k, u_k) = w_obst * q_obst(x_k) + w_sg * q_sg(x_k) + u_k^T Q_ctrl u_k
+//! q_sg(x_k)   = || P(x_k) - p_sg ||          (pixels)
+//! q_obst(x_k) = #{ obstacle points within r_safe of x_k }   (via ObstacleGrid, pre-weighted)
+//! ```
+//!
+//! Each solve samples K control sequences around the nominal one, rolls them out T steps of
+//! Delta t, and moves the nominal sequence by the cost-weighted average of the noise
+//! (weights exp(-(S - min S) / lambda)). The sequence is shifted for the next solve (warm start).
+//!
+//! The rollouts are laid out sample-minor in blocks of 64, branch-free and free of libm calls, so
+//! the compiler vectorises them; with AVX2 available the same code is compiled for it at run
+//! time. Per-sample random streams make the result independent of the thread count.
+
+use pixelnav_camera::GroundCamera;
+use pixelnav_config::Limits;
+use serde::{Deserialize, Serialize};
+
+use crate::fastmath::{fclamp, fmax, gaussian_pair, sin_cos_small, xorshift32};
+use crate::obstacles::ObstacleGrid;
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MppiConfig {
+    /// Sampled control sequences per iteration (K).
+    pub samples: usize,
+    /// Steps per sequence (T).
+    pub horizon: usize,
+    /// Planning step Delta t of the unicycle model, seconds (the paper's 0.2).
+    pub dt_s: f64,
+    /// lambda: how sharply low-cost samples dominate the average.
+    pub temperature: f64,
+    /// Standard deviations of the exploration noise on v (m/s) and w (rad/s).
+    pub noise_v: f64,
+    pub noise_w: f64,
+    /// Weight of the information-theoretic control term gamma * u^T Sigma^-1 eps (0 = off).
+    pub gamma: f64,
+    /// Sample-and-update rounds per control step.
+    pub iterations: usize,
+    /// Savitzky-Golay smoothing of the nominal sequence: window (odd, 0 = off) and order.
+    pub smoothing_window: usize,
+    pub smoothing_order: usize,
+    pub seed: u64,
+    /// Threads for the rollouts (1 = the calling thread only).
+    pub threads: usize,
+}
+
+impl Default for MppiConfig {
+    fn default() -> Self {
+        MppiConfig {
+            samples: 1000,
+            horizon: 20,
+            dt_s: 0.2,
+            temperature: 20.0,
+            noise_v: 0.15,
+            noise_w: 0.5,
+            gamma: 0.0,
+            iterations: 1,
+            smoothing_window: 0,
+            smoothing_order: 3,
+            seed: 1,
+            threads: 1,
+        }
+    }
+}
+
+/// The paper's cost weights ("Deployment parameters" table).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CostWeights {
+    pub w_obst: f64,
+    pub w_sg: f64,
+    /// Diagonal of Q_ctrl: weights of v^2 and w^2.
+    pub q_ctrl: [f64; 2],
+    /// Collision threshold distance, metres on the ground plane (IPM with h_cam in metres).
+    /// The paper's 2 is large because its IPM was imprecise; it acts as a repulsive field.
+    pub r_safe_m: f64,
+    /// Ground points nearer than this to the camera are projected as if at this depth.
+    pub min_depth_m: f64,
+    /// Not in the paper (0 = off): the same indicator count at a second, small radius around the
+    /// footprint, with its own weight. With r_safe = 2 m the paper's count saturates once an
+    /// obstacle is within 2 m of every rollout and stops telling near from far; this term does not.
+    pub w_collision: f64,
+    pub r_collision_m: f64,
+}
+
+impl Default for CostWeights {
+    fn default() -> Self {
+        CostWeights {
+            w_obst: 10.0,
+            w_sg: 10.0,
+            q_ctrl: [1.0, 100.0],
+            r_safe_m: 2.0,
+            min_depth_m: 0.05,
+            w_collision: 0.0,
+            r_collision_m: 0.45,
+        }
+    }
+}
+
+/// One control problem: where to go, what to avoid, how the base moves now.
+pub struct Problem<'a> {
+    /// Ideal (undistorted) pinhole camera used by P.
+    pub camera: &'a GroundCamera,
+    /// Subgoal pixel in the ideal image; `None` removes the subgoal term.
+    pub subgoal_px: Option<(f32, f32)>,
+    pub obstacles: &'a ObstacleGrid,
+    pub weights: &'a CostWeights,
+    pub limits: &'a Limits,
+    /// Current velocities of the base.
+    pub v0: f32,
+    pub w0: f32,
+}
+
+/// The result of a solve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Solution {
+    /// The control to apply now.
+    pub v: f32,
+    pub w: f32,
+    /// The optimised sequence (before the warm-start shift).
+    pub sequence: Vec<[f32; 2]>,
+    pub min_cost: f32,
+    /// Effective sample size of the weights, 1..K: low means one sample dominated.
+    pub effective_samples: f32,
+}
+
+const BLOCK: usize = 64;
+
+pub struct Mppi {
+    cfg: MppiConfig,
+    nominal: Vec<[f32; 2]>,
+    /// Per-sample random streams.
+    lanes: Vec<u32>,
+    /// Applied noise, [k * K + i].
+    eps_v: Vec<f32>,
+    eps_w: Vec<f32>,
+    costs: Vec<f32>,
+    weights: Vec<f32>,
+    /// Per-step, per-lane partial sums of the update.
+    dv: Vec<[f32; BLOCK]>,
+    dw: Vec<[f32; BLOCK]>,
+    smoother: Option<Vec<Vec<f32>>>,
+}
+
+#[derive(Clone, Copy)]
+struct Kernel {
+    dt: f32,
+    sigma_v: f32,
+    sigma_w: f32,
+    v_min: f32,
+    v_max: f32,
+    w_max: f32,
+    dv_max: f32,
+    dw_max: f32,
+    v0: f32,
+    w0: f32,
+    fx: f32,
+    fy: f32,
+    cx: f32,
+    cy: f32,
+    h: f32,
+    width: f32,
+    height: f32,
+    offset: f32,
+    min_depth: f32,
+    us: f32,
+    vs: f32,
+    w_sg: f32,
+    q_v: f32,
+    q_w: f32,
+    gamma_v: f32,
+    gamma_w: f32,
+}
+
+impl Mppi {
+    pub fn new(cfg: MppiConfig) -> Result<Mppi, String> {
+        let c = &cfg;
+        if c.samples == 0 || c.horizon == 0 {
+            return Err("mppi: samples and horizon must be at least 1".into());
+        }
+        for (name, v) in [
+            ("dt_s", c.dt_s),
+            ("temperature", c.temperature),
+            ("noise_v", c.noise_v),
+            ("noise_w", c.noise_w),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("mppi.{name}: must be positive, got {v}"));
+            }
+        }
+        if c.iterations == 0 {
+            return Err("mppi.iterations: must be at least 1".into());
+        }
+        let smoother = if c.smoothing_window > 0 {
+            if c.smoothing_window.is_multiple_of(2) || c.smoothing_order >= c.smoothing_window {
+                return Err(
+                    "mppi.smoothing_window must be odd and larger than smoothing_order".into(),
+                );
+            }
+            Some(crate::savgol::edge_coefficients(
+                c.smoothing_window,
+                c.smoothing_order,
+            ))
+        } else {
+            None
+        };
+        let k = c.samples.div_ceil(BLOCK) * BLOCK;
+        let lanes = (0..k)
+            .map(|i| {
+                let mut z = c.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                    ^ (i as u64).wrapping_mul(0xD1B5_4A32_D192_ED03);
+                z ^= z >> 31;
+                z = z.wrapping_mul(0x94D0_49BB_1331_11EB);
+                ((z >> 32) as u32) | 1
+            })
+            .collect();
+        Ok(Mppi {
+            cfg,
+            nominal: vec![[0.0, 0.0]; c.horizon],
+            lanes,
+            eps_v: vec![0.0; k * c.horizon],
+            eps_w: vec![0.0; k * c.horizon],
+            costs: vec![0.0; k],
+            weights: vec![0.0; k],
+            dv: vec![[0.0; BLOCK]; c.horizon],
+            dw: vec![[0.0; BLOCK]; c.horizon],
+            smoother,
+        })
+    }
+
+    pub fn config(&self) -> &MppiConfig {
+        &self.cfg
+    }
+
+    pub fn nominal(&self) -> &[[f32; 2]] {
+        &self.nominal
+    }
+
+    /// Forgets the warm start (after the robot was moved, or a new goal).
+    pub fn reset(&mut self) {
+        self.nominal.iter_mut().for_each(|u| *u = [0.0, 0.0]);
+    }
+
+    /// Shifts the nominal sequence by `elapsed_s` for the next solve, holding the last control.
+    pub fn shift(&mut self, elapsed_s: f64) {
+        let steps = elapsed_s / self.cfg.dt_s;
+        let t = self.nominal.len();
+        let old = self.nominal.clone();
+        for (k, u) in self.nominal.iter_mut().enumerate() {
+            let pos = (k as f64 + steps).min((t - 1) as f64);
+            let i = pos.floor() as usize;
+            let f = (pos - i as f64) as f32;
+            let j = (i + 1).min(t - 1);
+            *u = [
+                old[i][0] + (old[j][0] - old[i][0]) * f,
+                old[i][1] + (old[j][1] - old[i][1]) * f,
+            ];
+        }
+    }
+
+    fn kernel(&self, p: &Problem) -> Kernel {
+        let k = p.camera.intrinsics;
+        let (us, vs, w_sg) = match p.subgoal_px {
+            Some((u, v)) => (u, v, p.weights.w_sg as f32),
+            None => (0.0, 0.0, 0.0),
+        };
+        let dt = self.cfg.dt_s as f32;
+        let sv = self.cfg.noise_v as f32;
+        let sw = self.cfg.noise_w as f32;
+        let gamma = self.cfg.gamma as f32;
+        Kernel {
+            dt,
+            sigma_v: sv,
+            sigma_w: sw,
+            v_min: p.limits.v_min as f32,
+            v_max: p.limits.v_max as f32,
+            w_max: p.limits.w_max as f32,
+            dv_max: (p.limits.a_max * self.cfg.dt_s) as f32,
+            dw_max: (p.limits.alpha_max * self.cfg.dt_s) as f32,
+            v0: p.v0,
+            w0: p.w0,
+            fx: k.fx as f32,
+            fy: k.fy as f32,
+            cx: k.cx as f32,
+            cy: k.cy as f32,
+            h: p.camera.height_m as f32,
+            width: k.width as f32,
+            height: k.height as f32,
+            offset: p.camera.forward_offset_m as f32,
+            min_depth: p.weights.min_depth_m as f32,
+            us,
+            vs,
+            w_sg,
+            q_v: p.weights.q_ctrl[0] as f32,
+            q_w: p.weights.q_ctrl[1] as f32,
+            gamma_v: gamma / (sv * sv),
+            gamma_w: gamma / (sw * sw),
+        }
+    }
+
+    pub fn solve(&mut self, p: &Problem) -> Solution {
+        let mut ess = 0.0;
+        let mut min_cost = 0.0;
+        for _ in 0..self.cfg.iterations {
+            (min_cost, ess) = self.iterate(p);
+        }
+        let l = p.limits;
+        let seq = self.nominal.clone();
+        let dt = self.cfg.dt_s as f32;
+        let v = seq[0][0]
+            .clamp(p.v0 - (l.a_max as f32) * dt, p.v0 + (l.a_max as f32) * dt)
+            .clamp(l.v_min as f32, l.v_max as f32);
+        let w = seq[0][1]
+            .clamp(
+                p.w0 - (l.alpha_max as f32) * dt,
+                p.w0 + (l.alpha_max as f32) * dt,
+            )
+            .clamp(-(l.w_max as f32), l.w_max as f32);
+        Solution {
+            v,
+            w,
+            sequence: seq,
+            min_cost,
+            effective_samples: ess,
+        }
+    }
+
+    fn iterate(&mut self, p: &Problem) -> (f32, f32) {
+        let kern = self.kernel(p);
+        let t = self.cfg.horizon;
+        let k_all = self.lanes.len();
+        let nominal = &self.nominal;
+        let blocks = k_all / BLOCK;
+        let threads = self.cfg.threads.max(1).min(blocks);
+
+        // Rollouts, one block of 64 samples at a time; blocks are independent.
+        {
+            let lanes = &mut self.lanes;
+            let costs = &mut self.costs;
+            let eps_v = &mut self.eps_v;
+            let eps_w = &mut self.eps_w;
+            let run = |b0: usize,
+                       b1: usize,
+                       lanes: &mut [u32],
+                       costs: &mut [f32],
+                       ev: &mut [f32],
+                       ew: &mut [f32]| {
+                for b in 0..(b1 - b0) {
+                    let r = b * BLOCK..(b + 1) * BLOCK;
+                    rollout_block(
+                        &kern,
+                        nominal,
+                        p.obstacles,
+                        &mut lanes[r.clone()],
+                        &mut costs[r],
+                        &mut ev[b * BLOCK * t..(b + 1) * BLOCK * t],
+                        &mut ew[b * BLOCK * t..(b + 1) * BLOCK * t],
+                    );
+                }
+            };
+            if threads <= 1 {
+                run(0, blocks, lanes, costs, eps_v, eps_w);
+            } else {
+                let per = blocks.div_ceil(threads);
+                rayon::scope(|s| {
+                    let mut lanes = &mut lanes[..];
+                    let mut costs = &mut costs[..];
+                    let mut ev = &mut eps_v[..];
+                    let mut ew = &mut eps_w[..];
+                    let mut b0 = 0;
+                    while b0 < blocks {
+                        let b1 = (b0 + per).min(blocks);
+                        let n = (b1 - b0) * BLOCK;
+                        let (l, lr) = lanes.split_at_mut(n);
+                        let (c, cr) = costs.split_at_mut(n);
+                        let (v, vr) = ev.split_at_mut(n * t);
+                        let (w, wr) = ew.split_at_mut(n * t);
+                        (lanes, costs, ev, ew) = (lr, cr, vr, wr);
+                        let run = &run;
+                        s.spawn(move |_| run(b0, b1, l, c, v, w));
+                        b0 = b1;
+                    }
+                });
+            }
+        }
+
+        // Weights over the real samples (the padding of the last block is ignored), then the
+        // update, in sample order so that the result does not depend on the thread count.
+        let k = self.cfg.samples;
+        let lambda = self.cfg.temperature as f32;
+        let min = self.costs[..k]
+            .iter()
+            .copied()
+            .fold(f32::INFINITY, f32::min);
+        let weights = &mut self.weights;
+        for (w, c) in weights[..k].iter_mut().zip(&self.costs[..k]) {
+            *w = (-(c - min) / lambda).exp();
+        }
+        // Padding samples of the last block carry no weight.
+        weights[k..].iter_mut().for_each(|w| *w = 0.0);
+        let eta: f32 = weights[..k].iter().sum();
+        weights[..k].iter_mut().for_each(|w| *w /= eta);
+        let ess = 1.0 / weights[..k].iter().map(|w| w * w).sum::<f32>();
+        let (dv, dw) = (&mut self.dv, &mut self.dw);
+        dv.iter_mut().for_each(|d| *d = [0.0; BLOCK]);
+        dw.iter_mut().for_each(|d| *d = [0.0; BLOCK]);
+        for (b, wb) in weights.chunks_exact(BLOCK).enumerate() {
+            let base = b * BLOCK * t;
+            for step in 0..t {
+                let ev = &self.eps_v[base + step * BLOCK..base + (step + 1) * BLOCK];
+                let ew = &self.eps_w[base + step * BLOCK..base + (step + 1) * BLOCK];
+                for i in 0..BLOCK {
+                    dv[step][i] += wb[i] * ev[i];
+                    dw[step][i] += wb[i] * ew[i];
+                }
+            }
+        }
+        for step in 0..t {
+            self.nominal[step][0] += dv[step].iter().sum::<f32>();
+            self.nominal[step][1] += dw[step].iter().sum::<f32>();
+        }
+        if let Some(coeffs) = &self.smoother {
+            crate::savgol::smooth(&mut self.nominal, coeffs);
+        }
+        let l = p.limits;
+        for u in &mut self.nominal {
+            u[0] = u[0].clamp(l.v_min as f32, l.v_max as f32);
+            u[1] = u[1].clamp(-(l.w_max as f32), l.w_max as f32);
+        }
+        (min, ess)
+    }
+
+    /// The rollout of the current nominal sequence (for pictures): positions (x, y) per step.
+    pub fn nominal_path(&self, v0: f32, w0: f32) -> Vec<(f32, f32)> {
+        let _ = (v0, w0);
+        let dt = self.cfg.dt_s as f32;
+        let (mut x, mut y, mut th) = (0.0f32, 0.0f32, 0.0f32);
+        let mut out = vec![(0.0, 0.0)];
+        for u in &self.nominal {
+            x += u[0] * th.cos() * dt;
+            y += u[0] * th.sin() * dt;
+            th += u[1] * dt;
+            out.push((x, y));
+        }
+        out
+    }
+
+    /// Sampled rollouts of the last iteration (for pictures): `count` paths of (x, y).
+    pub fn sampled_paths(&self, count: usize) -> Vec<Vec<(f32, f32)>> {
+        let t = self.cfg.horizon;
+        let dt = self.cfg.dt_s as f32;
+        let k = self.cfg.samples;
+        (0..count.min(k))
+            .map(|n| {
+                let i = n * k / count.max(1);
+                let b = i / BLOCK;
+                let (mut x, mut y, mut th) = (0.0f32, 0.0f32, 0.0f32);
+                let mut path = vec![(0.0, 0.0)];
+                for step in 0..t {
+                    let o = b * BLOCK * t + step * BLOCK + i % BLOCK;
+                    let v = self.nominal[step][0] + self.eps_v[o];
+                    let w = self.nominal[step][1] + self.eps_w[o];
+                    x += v * th.cos() * dt;
+                    y += v * th.sin() * dt;
+                    th += w * dt;
+                    path.push((x, y));
+                }
+                path
+            })
+            .collect()
+    }
+}
+
+fn rollout_block(
+    k: &Kernel,
+    nominal: &[[f32; 2]],
+    grid: &ObstacleGrid,
+    lanes: &mut [u32],
+    costs: &mut [f32],
+    eps_v: &mut [f32],
+    eps_w: &mut [f32],
+) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F, checked just above.
+            unsafe { rollout_block_avx512(k, nominal, grid, lanes, costs, eps_v, eps_w) };
+            return;
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            unsafe { rollout_block_avx2(k, nominal, grid, lanes, costs, eps_v, eps_w) };
+            return;
+        }
+    }
+    rollout_block_impl(k, nominal, grid, lanes, costs, eps_v, eps_w);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn rollout_block_avx2(
+    k: &Kernel,
+    nominal: &[[f32; 2]],
+    grid: &ObstacleGrid,
+    lanes: &mut [u32],
+    costs: &mut [f32],
+    eps_v: &mut [f32],
+    eps_w: &mut [f32],
+) {
+    rollout_block_impl(k, nominal, grid, lanes, costs, eps_v, eps_w);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn rollout_block_avx512(
+    k: &Kernel,
+    nominal: &[[f32; 2]],
+    grid: &ObstacleGrid,
+    lanes: &mut [u32],
+    costs: &mut [f32],
+    eps_v: &mut [f32],
+    eps_w: &mut [f32],
+) {
+    rollout_block_impl(k, nominal, grid, lanes, costs, eps_v, eps_w);
+}
+
+#[inline(always)]
+fn rollout_block_impl(
+    k: &Kernel,
+    nominal: &[[f32; 2]],
+    grid: &ObstacleGrid,
+    lanes: &mut [u32],
+    costs: &mut [f32],
+    eps_v: &mut [f32],
+    eps_w: &mut [f32],
+) {
+    let lanes: &mut [u32; BLOCK] = lanes.try_into().expect("a block of lanes");
+    let costs: &mut [f32; BLOCK] = costs.try_into().expect("a block of costs");
+    let mut x = [0.0f32; BLOCK];
+    let mut y = [0.0f32; BLOCK];
+    let mut c = [1.0f32; BLOCK];
+    let mut s = [0.0f32; BLOCK];
+    let mut vp = [k.v0; BLOCK];
+    let mut wp = [k.w0; BLOCK];
+    let mut cost = [0.0f32; BLOCK];
+    let mut obst = [0.0f32; BLOCK];
+    let mut cell = [0u32; BLOCK];
+    let (gx0, gy0, ginv) = (grid.x0, grid.y0, grid.inv_cell);
+    let (gmax_i, gmax_j) = ((grid.nx - 1) as f32, (grid.ny - 1) as f32);
+    let gnx = grid.nx as u32;
+    let last_cell = grid.values.len() - 1;
+    for (step, u) in nominal.iter().enumerate() {
+        let ev: &mut [f32; BLOCK] = (&mut eps_v[step * BLOCK..(step + 1) * BLOCK])
+            .try_into()
+            .expect("block");
+        let ew: &mut [f32; BLOCK] = (&mut eps_w[step * BLOCK..(step + 1) * BLOCK])
+            .try_into()
+            .expect("block");
+        for i in 0..BLOCK {
+            let r1 = xorshift32(&mut lanes[i]);
+            let r2 = xorshift32(&mut lanes[i]);
+            let (n1, n2) = gaussian_pair(r1, r2);
+            // Sampled control, within the velocity and acceleration limits of the base.
+            // fclamp, not f32::clamp: clamp checks its bounds, and that branch (and the NaN rules
+            // of f32::max) stop the vectoriser.
+            let v = fclamp(
+                fclamp(u[0] + k.sigma_v * n1, vp[i] - k.dv_max, vp[i] + k.dv_max),
+                k.v_min,
+                k.v_max,
+            );
+            let w = fclamp(
+                fclamp(u[1] + k.sigma_w * n2, wp[i] - k.dw_max, wp[i] + k.dw_max),
+                -k.w_max,
+                k.w_max,
+            );
+            ev[i] = v - u[0];
+            ew[i] = w - u[1];
+            vp[i] = v;
+            wp[i] = w;
+            // Unicycle, eq. 4: position moves along the current heading, then the heading turns.
+            x[i] += v * c[i] * k.dt;
+            y[i] += v * s[i] * k.dt;
+            let (sd, cd) = sin_cos_small(w * k.dt);
+            let cn = c[i] * cd - s[i] * sd;
+            s[i] = s[i] * cd + c[i] * sd;
+            c[i] = cn;
+            // q_sg: pixel distance between P(x_k) and the subgoal pixel.
+            let depth = fmax(x[i] - k.offset, k.min_depth);
+            let inv = 1.0 / depth;
+            // Positions outside the image read the image border: the paper leaves projections
+            // out of view undefined, and unclamped they grow without bound as the depth goes to
+            // zero, which would make standing still look worse than any collision.
+            let du = fclamp(k.cx - k.fx * y[i] * inv, 0.0, k.width) - k.us;
+            let dv = fclamp(k.cy + k.fy * k.h * inv, 0.0, k.height) - k.vs;
+            let q_sg = (du * du + dv * dv).sqrt();
+            cost[i] += k.w_sg * q_sg
+                + k.q_v * v * v
+                + k.q_w * w * w
+                + k.gamma_v * u[0] * ev[i]
+                + k.gamma_w * u[1] * ew[i];
+            // The obstacle grid cell, computed here where it vectorises (same as
+            // ObstacleGrid::value).
+            let gi = fclamp((x[i] - gx0) * ginv, 0.0, gmax_i) as u32;
+            let gj = fclamp((y[i] - gy0) * ginv, 0.0, gmax_j) as u32;
+            cell[i] = gj * gnx + gi;
+        }
+        // w_obst * q_obst (and the optional near-field term): one grid read per sample.
+        for i in 0..BLOCK {
+            let idx = (cell[i] as usize).min(last_cell);
+            // SAFETY: idx <= last_cell = values.len() - 1 by the min above.
+            obst[i] += unsafe { *grid.values.get_unchecked(idx) };
+        }
+    }
+    for i in 0..BLOCK {
+        costs[i] = cost[i] + obst[i];
+    }
+}
