@@ -1,0 +1,169 @@
+//! Keypoints from a score map: NMS, threshold, top-k, sub-pixel soft-argmax; descriptors sampled
+//! bilinearly from the dense map.
+
+use crate::FeaturesConfig;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Keypoint {
+    /// Pixel coordinates (x right, y down).
+    pub x: f32,
+    pub y: f32,
+    pub score: f32,
+}
+
+/// Temperature of ALIKED's soft-argmax refinement.
+const SOFT_ARGMAX_TEMPERATURE: f32 = 0.1;
+
+/// Keypoints of a score map (`w * h`, row-major), strongest first.
+pub fn detect(scores: &[f32], w: usize, h: usize, cfg: &FeaturesConfig) -> Vec<Keypoint> {
+    let r = cfg.nms_radius.max(1) as i64;
+    let border = cfg.border.max(cfg.nms_radius) as i64;
+    // A pixel is a keypoint candidate when it is the maximum of its (2r+1)^2 window.
+    let mut cands: Vec<(f32, usize)> = Vec::new();
+    for y in border..(h as i64 - border) {
+        for x in border..(w as i64 - border) {
+            let s = scores[y as usize * w + x as usize];
+            if s <= 0.0 {
+                continue;
+            }
+            let mut is_max = true;
+            'win: for dy in -r..=r {
+                for dx in -r..=r {
+                    let (xx, yy) = (x + dx, y + dy);
+                    if xx < 0 || yy < 0 || xx >= w as i64 || yy >= h as i64 || (dx == 0 && dy == 0)
+                    {
+                        continue;
+                    }
+                    let o = scores[yy as usize * w + xx as usize];
+                    // Ties go to the first in scan order, so plateaus give one keypoint.
+                    if o > s || (o == s && (dy < 0 || (dy == 0 && dx < 0))) {
+                        is_max = false;
+                        break 'win;
+                    }
+                }
+            }
+            if is_max {
+                cands.push((s, y as usize * w + x as usize));
+            }
+        }
+    }
+    cands.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let above = cands.iter().take_while(|c| c.0 > cfg.threshold).count();
+    let n = above
+        .max(cfg.min_keypoints.min(cands.len()))
+        .min(cfg.max_keypoints);
+    cands
+        .into_iter()
+        .take(n)
+        .map(|(s, idx)| {
+            let (cx, cy) = ((idx % w) as i64, (idx / w) as i64);
+            // Soft-argmax over the window: the score-weighted offset.
+            let mut max_v = f32::MIN;
+            for dy in -r..=r {
+                for dx in -r..=r {
+                    max_v = max_v.max(scores[((cy + dy) as usize) * w + (cx + dx) as usize]);
+                }
+            }
+            let (mut sum, mut ox, mut oy) = (0.0f32, 0.0f32, 0.0f32);
+            for dy in -r..=r {
+                for dx in -r..=r {
+                    let v = scores[((cy + dy) as usize) * w + (cx + dx) as usize];
+                    let e = ((v - max_v) / SOFT_ARGMAX_TEMPERATURE).exp();
+                    sum += e;
+                    ox += e * dx as f32;
+                    oy += e * dy as f32;
+                }
+            }
+            Keypoint {
+                x: cx as f32 + ox / sum,
+                y: cy as f32 + oy / sum,
+                score: s,
+            }
+        })
+        .collect()
+}
+
+/// Descriptors at the keypoints: bilinear samples of the (D, h, w) map, L2-normalised.
+pub fn sample_descriptors(
+    desc: &[f32],
+    dim: usize,
+    w: usize,
+    h: usize,
+    kps: &[Keypoint],
+) -> Vec<f32> {
+    let plane = w * h;
+    let mut out = vec![0f32; kps.len() * dim];
+    for (k, kp) in kps.iter().enumerate() {
+        let x = kp.x.clamp(0.0, (w - 1) as f32);
+        let y = kp.y.clamp(0.0, (h - 1) as f32);
+        let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+        let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+        let (tx, ty) = (x - x0 as f32, y - y0 as f32);
+        let wts = [
+            (1.0 - tx) * (1.0 - ty),
+            tx * (1.0 - ty),
+            (1.0 - tx) * ty,
+            tx * ty,
+        ];
+        let idx = [y0 * w + x0, y0 * w + x1, y1 * w + x0, y1 * w + x1];
+        let d = &mut out[k * dim..(k + 1) * dim];
+        for (c, v) in d.iter_mut().enumerate() {
+            let p = &desc[c * plane..(c + 1) * plane];
+            *v = wts[0] * p[idx[0]] + wts[1] * p[idx[1]] + wts[2] * p[idx[2]] + wts[3] * p[idx[3]];
+        }
+        let n = d.iter().map(|v| v * v).sum::<f32>().sqrt().max(1e-12);
+        d.iter_mut().for_each(|v| *v /= n);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn peaks_are_found_refined_and_ranked() {
+        let (w, h) = (40, 30);
+        let mut s = vec![0.0f32; w * h];
+        // A strong peak with a heavier right neighbour (sub-pixel to the right), and a weak one.
+        s[10 * w + 10] = 0.9;
+        s[10 * w + 11] = 0.85;
+        s[20 * w + 30] = 0.5;
+        s[20 * w + 31] = 0.1;
+        let cfg = FeaturesConfig {
+            min_keypoints: 0,
+            ..FeaturesConfig::default()
+        };
+        let k = detect(&s, w, h, &cfg);
+        assert_eq!(k.len(), 2, "{k:?}");
+        assert!(k[0].score > k[1].score);
+        assert!(
+            k[0].x > 10.0 && k[0].x < 11.0 && (k[0].y - 10.0).abs() < 1e-3,
+            "{:?}",
+            k[0]
+        );
+    }
+
+    #[test]
+    fn descriptors_interpolate_and_are_unit_length() {
+        let (w, h, dim) = (4, 4, 2);
+        let mut d = vec![0.0f32; dim * w * h];
+        for i in 0..w * h {
+            d[i] = (i % w) as f32; // channel 0 grows with x
+            d[w * h + i] = 1.0;
+        }
+        let out = sample_descriptors(
+            &d,
+            dim,
+            w,
+            h,
+            &[Keypoint {
+                x: 1.5,
+                y: 2.0,
+                score: 1.0,
+            }],
+        );
+        let n = (1.5f32 * 1.5 + 1.0).sqrt();
+        assert!((out[0] - 1.5 / n).abs() < 1e-6 && (out[1] - 1.0 / n).abs() < 1e-6);
+    }
+}

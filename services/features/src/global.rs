@@ -1,0 +1,98 @@
+//! Global descriptor for place recognition: Generalized-Mean (GeM) pooling of a dense descriptor
+//! map, per channel `(mean x^p)^(1/p)`, optionally over a grid of image regions (their
+//! concatenation keeps coarse layout), then L2-normalised. With a DINOv2 model this is AnyLoc's
+//! GeM configuration; with ALIKED's map it is the free default.
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GlobalConfig {
+    /// GeM exponent p (3 is the usual choice; 1 is average pooling).
+    pub p: f32,
+    /// Regions across and down; [1, 1] is plain GeM over the whole image.
+    pub grid: [usize; 2],
+    /// Use every n-th pixel in each direction (the mean barely changes, the cost drops n^2).
+    pub stride: usize,
+}
+
+impl Default for GlobalConfig {
+    fn default() -> Self {
+        GlobalConfig {
+            p: 3.0,
+            grid: [2, 2],
+            stride: 2,
+        }
+    }
+}
+
+/// GeM of a (dim, h, w) map; length `dim * grid[0] * grid[1]`, L2-normalised.
+pub fn gem(map: &[f32], dim: usize, w: usize, h: usize, cfg: &GlobalConfig) -> Vec<f32> {
+    let (gx, gy) = (cfg.grid[0].max(1), cfg.grid[1].max(1));
+    let stride = cfg.stride.max(1);
+    let plane = w * h;
+    let mut out = Vec::with_capacity(dim * gx * gy);
+    for ry in 0..gy {
+        for rx in 0..gx {
+            let (x0, x1) = (rx * w / gx, (rx + 1) * w / gx);
+            let (y0, y1) = (ry * h / gy, (ry + 1) * h / gy);
+            for c in 0..dim {
+                let p = &map[c * plane..(c + 1) * plane];
+                let (mut sum, mut n) = (0.0f32, 0usize);
+                for y in (y0..y1).step_by(stride) {
+                    for x in (x0..x1).step_by(stride) {
+                        // GeM is defined on non-negative activations.
+                        let v = p[y * w + x].max(1e-6);
+                        sum += if cfg.p == 3.0 {
+                            v * v * v
+                        } else {
+                            v.powf(cfg.p)
+                        };
+                        n += 1;
+                    }
+                }
+                out.push((sum / n.max(1) as f32).powf(1.0 / cfg.p));
+            }
+        }
+    }
+    let norm = out.iter().map(|v| v * v).sum::<f32>().sqrt().max(1e-12);
+    out.iter_mut().for_each(|v| *v /= norm);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gem_of_a_constant_map_is_the_constant_direction() {
+        let (w, h, dim) = (8, 6, 3);
+        let mut map = vec![0.0f32; dim * w * h];
+        for c in 0..dim {
+            for i in 0..w * h {
+                map[c * w * h + i] = (c + 1) as f32;
+            }
+        }
+        let cfg = GlobalConfig {
+            grid: [1, 1],
+            stride: 1,
+            p: 3.0,
+        };
+        let g = gem(&map, dim, w, h, &cfg);
+        let n = (1.0f32 + 4.0 + 9.0).sqrt();
+        for (c, v) in g.iter().enumerate() {
+            assert!((v - (c + 1) as f32 / n).abs() < 1e-5);
+        }
+        let g4 = gem(
+            &map,
+            dim,
+            w,
+            h,
+            &GlobalConfig {
+                grid: [2, 2],
+                ..cfg
+            },
+        );
+        assert_eq!(g4.len(), 12);
+    }
+}

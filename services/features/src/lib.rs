@@ -1,0 +1,194 @@
+//! Local features and the global descriptor, from one dense model run per frame.
+//!
+//! The ONNX model maps an RGB image to a keypoint score map and a dense descriptor map (ALIKED's
+//! or DISK's convolutional part). Everything after that runs here: non-maximum suppression,
+//! threshold and top-k, sub-pixel refinement by soft-argmax (as ALIKED's DKD), bilinear sampling
+//! of descriptors, and GeM pooling of the descriptor map into a global descriptor for place
+//! recognition. Doing NMS and top-k here is cheaper than inside the graph.
+
+pub mod detect;
+pub mod global;
+pub mod matching;
+pub mod service;
+
+use std::path::PathBuf;
+
+use pixelnav_inference::{InferenceConfig, InferenceError, Model, TensorSpec};
+use serde::{Deserialize, Serialize};
+
+pub use detect::Keypoint;
+
+/// The `[features]` section.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FeaturesConfig {
+    /// ONNX model: input `image` (1, 3, H, W) RGB in 0..1; outputs `scores` (1, 1, H, W) and
+    /// `descriptors` (1, D, H, W).
+    pub model: PathBuf,
+    pub nms_radius: usize,
+    /// Score threshold; if fewer keypoints pass, the best below it are taken up to `min_keypoints`.
+    pub threshold: f32,
+    pub max_keypoints: usize,
+    pub min_keypoints: usize,
+    /// Pixels at the border where no keypoint is taken.
+    pub border: usize,
+    pub global: global::GlobalConfig,
+    pub inference: InferenceConfig,
+}
+
+impl Default for FeaturesConfig {
+    fn default() -> Self {
+        FeaturesConfig {
+            model: PathBuf::from("models/aliked-n16-240x320.onnx"),
+            nms_radius: 2,
+            threshold: 0.2,
+            max_keypoints: 512,
+            min_keypoints: 64,
+            border: 4,
+            global: global::GlobalConfig::default(),
+            inference: InferenceConfig::default(),
+        }
+    }
+}
+
+/// Keypoints, their descriptors and the global descriptor of one image.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FrameFeatures {
+    pub width: u32,
+    pub height: u32,
+    pub keypoints: Vec<Keypoint>,
+    /// `keypoints.len() * dim`, each row L2-normalised.
+    pub descriptors: Vec<f32>,
+    pub dim: usize,
+    /// L2-normalised.
+    pub global: Vec<f32>,
+}
+
+impl FrameFeatures {
+    pub fn descriptor(&self, i: usize) -> &[f32] {
+        &self.descriptors[i * self.dim..(i + 1) * self.dim]
+    }
+}
+
+pub struct Extractor {
+    cfg: FeaturesConfig,
+    model: Model,
+    /// Model input size.
+    pub width: usize,
+    pub height: usize,
+    input: Vec<f32>,
+}
+
+impl Extractor {
+    pub fn new(cfg: FeaturesConfig) -> Result<Extractor, InferenceError> {
+        let model = Model::load(
+            &cfg.model,
+            &cfg.inference,
+            &[TensorSpec {
+                name: Some("image"),
+                rank: 4,
+            }],
+            &[
+                TensorSpec {
+                    name: Some("scores"),
+                    rank: 4,
+                },
+                TensorSpec {
+                    name: Some("descriptors"),
+                    rank: 4,
+                },
+            ],
+        )?;
+        let shape = model.input_shapes[0].clone();
+        let (height, width) = match shape.as_slice() {
+            [_, 3, h, w] if *h > 0 && *w > 0 => (*h as usize, *w as usize),
+            other => {
+                return Err(InferenceError::new(
+                    &cfg.model,
+                    format!(
+                        "input `image` must be (1, 3, H, W) with fixed H and W, found {other:?}"
+                    ),
+                ));
+            }
+        };
+        Ok(Extractor {
+            cfg,
+            model,
+            width,
+            height,
+            input: Vec::new(),
+        })
+    }
+
+    pub fn config(&self) -> &FeaturesConfig {
+        &self.cfg
+    }
+
+    /// Features of an RGB8 image of any size; keypoints come back in that image's pixels.
+    pub fn extract(
+        &mut self,
+        rgb: &[u8],
+        width: usize,
+        height: usize,
+    ) -> Result<FrameFeatures, InferenceError> {
+        assert_eq!(rgb.len(), width * height * 3, "RGB8 buffer size");
+        let (mw, mh) = (self.width, self.height);
+        resize_to_chw(rgb, width, height, mw, mh, &mut self.input);
+        let cfg = &self.cfg;
+        let (sx, sy) = (width as f32 / mw as f32, height as f32 / mh as f32);
+        self.model
+            .run(&[1, 3, mh as i64, mw as i64], &self.input, |out| {
+                let (scores_shape, scores) = out[0];
+                let (desc_shape, desc) = out[1];
+                let dim = desc_shape[1] as usize;
+                let (h, w) = (scores_shape[2] as usize, scores_shape[3] as usize);
+                let mut kps = detect::detect(scores, w, h, cfg);
+                let descriptors = detect::sample_descriptors(desc, dim, w, h, &kps);
+                let global = global::gem(desc, dim, w, h, &cfg.global);
+                for k in &mut kps {
+                    // Pixel centres map onto pixel centres.
+                    k.x = (k.x + 0.5) * sx - 0.5;
+                    k.y = (k.y + 0.5) * sy - 0.5;
+                }
+                FrameFeatures {
+                    width: width as u32,
+                    height: height as u32,
+                    keypoints: kps,
+                    descriptors,
+                    dim,
+                    global,
+                }
+            })
+    }
+}
+
+/// Bilinear resize of RGB8 to a planar f32 tensor (C, H, W) in 0..1.
+pub fn resize_to_chw(rgb: &[u8], w: usize, h: usize, ow: usize, oh: usize, out: &mut Vec<f32>) {
+    out.resize(3 * ow * oh, 0.0);
+    let plane = ow * oh;
+    if w == ow && h == oh {
+        for (i, px) in rgb.chunks_exact(3).enumerate() {
+            for c in 0..3 {
+                out[c * plane + i] = px[c] as f32 / 255.0;
+            }
+        }
+        return;
+    }
+    let (sx, sy) = (w as f32 / ow as f32, h as f32 / oh as f32);
+    for y in 0..oh {
+        let fy = ((y as f32 + 0.5) * sy - 0.5).clamp(0.0, (h - 1) as f32);
+        let (y0, ty) = (fy.floor() as usize, fy.fract());
+        let y1 = (y0 + 1).min(h - 1);
+        for x in 0..ow {
+            let fx = ((x as f32 + 0.5) * sx - 0.5).clamp(0.0, (w - 1) as f32);
+            let (x0, tx) = (fx.floor() as usize, fx.fract());
+            let x1 = (x0 + 1).min(w - 1);
+            for c in 0..3 {
+                let p = |xx: usize, yy: usize| rgb[(yy * w + xx) * 3 + c] as f32;
+                let top = p(x0, y0) * (1.0 - tx) + p(x1, y0) * tx;
+                let bottom = p(x0, y1) * (1.0 - tx) + p(x1, y1) * tx;
+                out[c * plane + y * ow + x] = (top * (1.0 - ty) + bottom * ty) / 255.0;
+            }
+        }
+    }
+}

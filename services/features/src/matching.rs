@@ -1,0 +1,111 @@
+//! Matching two sets of L2-normalised descriptors: mutual nearest neighbours with Lowe's ratio
+//! test (the CPU default; LightGlue is the optional GPU-class matcher).
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MatchConfig {
+    /// Keep a match when best distance < ratio * second-best distance (1 disables the test).
+    pub ratio: f32,
+    /// Keep a match when its cosine similarity is at least this.
+    pub min_similarity: f32,
+}
+
+impl Default for MatchConfig {
+    fn default() -> Self {
+        MatchConfig {
+            ratio: 0.9,
+            min_similarity: 0.5,
+        }
+    }
+}
+
+/// A match: index in A, index in B, cosine similarity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Match {
+    pub a: usize,
+    pub b: usize,
+    pub similarity: f32,
+}
+
+/// Mutual nearest neighbours between `a` (na x dim) and `b` (nb x dim).
+pub fn mutual_nearest(a: &[f32], b: &[f32], dim: usize, cfg: &MatchConfig) -> Vec<Match> {
+    let (na, nb) = (a.len() / dim, b.len() / dim);
+    if na == 0 || nb == 0 {
+        return Vec::new();
+    }
+    // Similarity matrix, row-major na x nb.
+    let mut sim = vec![0f32; na * nb];
+    for i in 0..na {
+        let da = &a[i * dim..(i + 1) * dim];
+        for j in 0..nb {
+            let db = &b[j * dim..(j + 1) * dim];
+            sim[i * nb + j] = da.iter().zip(db).map(|(x, y)| x * y).sum();
+        }
+    }
+    let best_in_b: Vec<usize> = (0..nb)
+        .map(|j| {
+            (0..na)
+                .max_by(|&x, &y| sim[x * nb + j].total_cmp(&sim[y * nb + j]))
+                .unwrap_or(0)
+        })
+        .collect();
+    let mut out = Vec::new();
+    for i in 0..na {
+        let row = &sim[i * nb..(i + 1) * nb];
+        let (mut best, mut second, mut bj) = (f32::MIN, f32::MIN, 0);
+        for (j, s) in row.iter().enumerate() {
+            if *s > best {
+                second = best;
+                best = *s;
+                bj = j;
+            } else if *s > second {
+                second = *s;
+            }
+        }
+        if best_in_b[bj] != i || best < cfg.min_similarity {
+            continue;
+        }
+        // On unit vectors, distance^2 = 2 - 2 similarity.
+        let d1 = (2.0 - 2.0 * best).max(0.0).sqrt();
+        let d2 = (2.0 - 2.0 * second).max(0.0).sqrt();
+        if nb > 1 && d1 >= cfg.ratio * d2 {
+            continue;
+        }
+        out.push(Match {
+            a: i,
+            b: bj,
+            similarity: best,
+        });
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mutual_nearest_neighbours_find_the_permutation() {
+        let dim = 4;
+        let a = [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+        // b is a permuted and slightly perturbed copy of a, plus a distractor.
+        let n = |v: [f32; 4]| {
+            let s = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+            v.map(|x| x / s)
+        };
+        let mut b = Vec::new();
+        for v in [
+            n([0.0, 0.1, 1.0, 0.0]),
+            n([1.0, 0.1, 0.0, 0.0]),
+            n([0.0, 0.0, 0.0, 1.0]),
+            n([0.1, 1.0, 0.0, 0.0]),
+        ] {
+            b.extend_from_slice(&v);
+        }
+        let m = mutual_nearest(&a, &b, dim, &MatchConfig::default());
+        let pairs: Vec<(usize, usize)> = m.iter().map(|m| (m.a, m.b)).collect();
+        assert_eq!(pairs, vec![(0, 1), (1, 3), (2, 0)]);
+    }
+}
