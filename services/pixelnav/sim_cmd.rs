@@ -30,6 +30,8 @@ pub enum SimCommand {
     },
     /// Drive the expert route and write images plus a TUM trajectory (the graph builder's input).
     Teach(TeachArgs),
+    /// Render a training set: frames at random poses with their ground-truth traversability masks.
+    Dataset(DatasetArgs),
     /// Rendering speed at the robot's resolution on one core.
     Bench {
         #[arg(long, default_value = "config/worlds/space1.toml")]
@@ -69,6 +71,99 @@ pub struct TeachArgs {
     quiet: bool,
 }
 
+#[derive(clap::Args)]
+pub struct DatasetArgs {
+    /// World files to sample (repeat the flag).
+    #[arg(long = "world", required = true)]
+    worlds: Vec<PathBuf>,
+    #[arg(long, default_value = "config/robot.toml")]
+    robot: PathBuf,
+    /// Frames per world.
+    #[arg(long, default_value_t = 500)]
+    count: usize,
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Vary brightness, colour temperature and noise per frame.
+    #[arg(long)]
+    vary_appearance: bool,
+}
+
+fn dataset(a: DatasetArgs) -> Result<()> {
+    use pixelnav_sim::appearance::{Appearance, SplitMix64};
+    use pixelnav_sim::geometry::Vec2;
+    let robot = RobotConfig::load(&a.robot)?;
+    let r = Renderer::new(robot.camera).map_err(anyhow::Error::msg)?;
+    std::fs::create_dir_all(a.out.join("images"))?;
+    std::fs::create_dir_all(a.out.join("masks"))?;
+    let mut index = String::from("image,mask,world,x,y,heading\n");
+    let mut rng = SplitMix64(a.seed);
+    let total = a.count * a.worlds.len();
+    let mut bar = crate::progress::Progress::new("dataset", true);
+    let mut n = 0usize;
+    for path in &a.worlds {
+        let w = World::load(path)?;
+        let (lo, hi) = w.bounds();
+        let mut made = 0;
+        let mut tries = 0;
+        while made < a.count {
+            tries += 1;
+            if tries > a.count * 200 {
+                anyhow::bail!(
+                    "{}: cannot find free poses (is the world closed?)",
+                    path.display()
+                );
+            }
+            let p = Vec2::new(
+                lo.x + (hi.x - lo.x) * rng.uniform(),
+                lo.y + (hi.y - lo.y) * rng.uniform(),
+            );
+            if w.collides(p, robot.radius_m).is_some() || !inside(&w, p) {
+                continue;
+            }
+            let pose = Pose::new(p.x, p.y, rng.uniform() * std::f64::consts::TAU);
+            let mut img = r.render(&w, pose);
+            if a.vary_appearance {
+                Appearance {
+                    brightness: 0.6 + 0.8 * rng.uniform(),
+                    temperature_shift_k: -2000.0 + 4000.0 * rng.uniform(),
+                    noise_sigma: 6.0 * rng.uniform(),
+                }
+                .apply(&mut img.rgb, rng.next_u64());
+            }
+            let name = format!("{n:06}.png");
+            Canvas::from_rgb(img.width, img.height, img.rgb)
+                .save_png(a.out.join("images").join(&name))?;
+            Canvas::from_mask(img.width, img.height, &img.mask)
+                .save_png(a.out.join("masks").join(&name))?;
+            index.push_str(&format!(
+                "images/{name},masks/{name},{},{:.3},{:.3},{:.4}\n",
+                w.name, pose.x, pose.y, pose.theta
+            ));
+            made += 1;
+            n += 1;
+            bar.update(n as f64 / total as f64, &format!("{n}/{total} frames"));
+        }
+    }
+    bar.finish("");
+    pixelnav_sim::teach::write_atomically(&a.out.join("index.csv"), index.as_bytes())?;
+    println!("{n} frames -> {}", a.out.display());
+    Ok(())
+}
+
+/// Inside the free space: rays in every direction hit a surface (outside a closed outline some
+/// escape).
+fn inside(w: &World, p: pixelnav_sim::geometry::Vec2) -> bool {
+    use pixelnav_sim::geometry::{Vec2, ray_segment};
+    (0..16).all(|i| {
+        let dir = Vec2::new(1.0, 0.0).rotate(i as f64 * std::f64::consts::TAU / 16.0);
+        w.segments
+            .iter()
+            .any(|s| ray_segment(p, dir, s.a, s.b).is_some())
+    })
+}
+
 pub fn run(cmd: SimCommand) -> Result<()> {
     match cmd {
         SimCommand::Render {
@@ -100,6 +195,7 @@ pub fn run(cmd: SimCommand) -> Result<()> {
             Ok(())
         }
         SimCommand::Teach(a) => teach_cmd(a),
+        SimCommand::Dataset(a) => dataset(a),
         SimCommand::Bench {
             world,
             robot,

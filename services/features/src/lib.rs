@@ -8,7 +8,6 @@
 
 pub mod detect;
 pub mod global;
-pub mod matching;
 pub mod service;
 
 use std::path::PathBuf;

@@ -1,10 +1,10 @@
 //! The shipped ALIKED model through ONNX Runtime on simulator frames.
 
 use pixelnav_config::RobotConfig;
-use pixelnav_features::matching::{MatchConfig, mutual_nearest};
 use pixelnav_features::{Extractor, FeaturesConfig};
 use pixelnav_sim::render::{Pose, Renderer};
 use pixelnav_sim::world::World;
+use pixelnav_twoview::matching::{MatchConfig, mutual_nearest};
 
 fn repo(p: &str) -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR"))

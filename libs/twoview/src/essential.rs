@@ -1,0 +1,501 @@
+//! The essential matrix from point matches with known intrinsics: normalised 8-point inside
+//! RANSAC (Sampson distance), refined on all inliers, decomposed into (R, t) with the cheirality
+//! check (the candidate that puts most triangulated points in front of both cameras wins).
+//!
+//! Conventions, as OpenCV's findEssentialMat + recoverPose: camera coordinates x right, y down,
+//! z forward; `x2 = R x1 + t` maps a point from camera 1 to camera 2; `x2^T E x1 = 0`.
+//!
+//! The relative yaw: positive when camera 2 is turned to the LEFT of camera 1 (counter-clockwise
+//! seen from above, the robot-frame convention, z up). A robot at camera 1 that wants to look
+//! like camera 2 turns left by that angle.
+
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use pixelnav_camera::Intrinsics;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TwoViewConfig {
+    /// Sampson distance threshold for inliers, pixels.
+    pub threshold_px: f64,
+    /// RANSAC stops when this confident that it found the best model.
+    pub confidence: f64,
+    pub max_iterations: usize,
+    /// Iterations run even when the inlier ratio says fewer would do: MSAC keeps improving the
+    /// model among the many that fit at small baselines.
+    pub min_iterations: usize,
+    /// Fewer inliers than this: no pose.
+    pub min_inliers: usize,
+    pub seed: u64,
+}
+
+impl Default for TwoViewConfig {
+    fn default() -> Self {
+        TwoViewConfig {
+            threshold_px: 1.5,
+            confidence: 0.999,
+            max_iterations: 2000,
+            min_iterations: 300,
+            min_inliers: 15,
+            seed: 7,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct RelativePose {
+    pub essential: Matrix3<f64>,
+    pub rotation: Matrix3<f64>,
+    /// Unit translation (scale is unobservable).
+    pub translation: Vector3<f64>,
+    pub inliers: Vec<bool>,
+    pub inlier_count: usize,
+    /// Relative yaw, radians, positive = camera 2 turned left of camera 1.
+    pub yaw: f64,
+}
+
+/// Yaw of a camera-frame rotation `x2 = R x1`: the turn about the vertical axis, positive to the
+/// left (camera 2 counter-clockwise from camera 1 seen from above).
+pub fn yaw_from_rotation(r: &Matrix3<f64>) -> f64 {
+    // Camera 2 turned left by psi about the up axis (-y) gives R = Rot_y(psi), whose first row is
+    // (cos psi, 0, sin psi).
+    r[(0, 2)].atan2(r[(0, 0)])
+}
+
+fn normalized(k: &Intrinsics, p: (f64, f64)) -> Vector3<f64> {
+    let (x, y) = k.undistort_to_normalized(p.0, p.1);
+    Vector3::new(x, y, 1.0)
+}
+
+/// Estimates the relative pose from matched pixels `p1[i] <-> p2[i]` of two images taken with
+/// the same camera `k`. `None` when fewer than `min_inliers` support a model.
+pub fn estimate_relative_pose(
+    k: &Intrinsics,
+    p1: &[(f64, f64)],
+    p2: &[(f64, f64)],
+    cfg: &TwoViewConfig,
+) -> Option<RelativePose> {
+    assert_eq!(p1.len(), p2.len(), "matched point lists");
+    let n = p1.len();
+    if n < 8 {
+        return None;
+    }
+    let x1: Vec<Vector3<f64>> = p1.iter().map(|p| normalized(k, *p)).collect();
+    let x2: Vec<Vector3<f64>> = p2.iter().map(|p| normalized(k, *p)).collect();
+    // A pixel threshold in normalised coordinates; Sampson distance is squared.
+    let f = (k.fx + k.fy) / 2.0;
+    let thr2 = (cfg.threshold_px / f).powi(2);
+
+    let mut rng = cfg.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    let mut next = move |m: usize| {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        (rng % m as u64) as usize
+    };
+    // MSAC: models are ranked by the truncated sum of squared errors, not only the inlier count,
+    // so that of the many near-equivalent models at small baselines the tightest one wins.
+    let mut best: Option<(Matrix3<f64>, f64)> = None;
+    let mut iterations = cfg.max_iterations;
+    let mut it = 0;
+    let mut sample = [0usize; 8];
+    while it < iterations {
+        it += 1;
+        // Eight distinct indices.
+        let mut filled = 0;
+        while filled < 8 {
+            let c = next(n);
+            if !sample[..filled].contains(&c) {
+                sample[filled] = c;
+                filled += 1;
+            }
+        }
+        let a: Vec<Vector3<f64>> = sample.iter().map(|i| x1[*i]).collect();
+        let b: Vec<Vector3<f64>> = sample.iter().map(|i| x2[*i]).collect();
+        let Some(e) = eight_point(&a, &b) else {
+            continue;
+        };
+        let mut count = 0;
+        let mut score = 0.0;
+        for i in 0..n {
+            let d = sampson2(&e, &x1[i], &x2[i]);
+            if d < thr2 {
+                count += 1;
+                score += d;
+            } else {
+                score += thr2;
+            }
+        }
+        if best.as_ref().is_none_or(|(_, s)| score < *s) {
+            best = Some((e, score));
+            // Adaptive number of iterations for the observed inlier ratio.
+            let w = count as f64 / n as f64;
+            let denom = (1.0 - w.powi(8)).max(1e-12).ln();
+            if denom < 0.0 {
+                let need = ((1.0 - cfg.confidence).ln() / denom).ceil();
+                iterations = iterations.min((need as usize).max(it).max(cfg.min_iterations));
+            }
+        }
+    }
+    let (mut e, _) = best?;
+    // Refine on the inliers (twice: the inlier set can grow with the better model).
+    let mut inliers: Vec<bool> = vec![false; n];
+    for _ in 0..2 {
+        inliers = (0..n)
+            .map(|i| sampson2(&e, &x1[i], &x2[i]) < thr2)
+            .collect();
+        let a: Vec<Vector3<f64>> = (0..n).filter(|i| inliers[*i]).map(|i| x1[i]).collect();
+        let b: Vec<Vector3<f64>> = (0..n).filter(|i| inliers[*i]).map(|i| x2[i]).collect();
+        if a.len() < 8 {
+            break;
+        }
+        if let Some(refined) = eight_point(&a, &b) {
+            e = refined;
+        }
+    }
+    inliers = (0..n)
+        .map(|i| sampson2(&e, &x1[i], &x2[i]) < thr2)
+        .collect();
+    let (r, t, _) = recover_pose(&e, &x1, &x2, &inliers)?;
+    // Non-linear refinement of (R, t) on the Sampson error of the inliers: the 8-point solution
+    // minimises an algebraic error, which is biased at small baselines.
+    let (r, t) = refine(r, t, &x1, &x2, &inliers, thr2.sqrt() / 2.0);
+    let e = skew(&t) * r;
+    inliers = (0..n)
+        .map(|i| sampson2(&e, &x1[i], &x2[i]) < thr2)
+        .collect();
+    let (r, t, front) = recover_pose(&e, &x1, &x2, &inliers)?;
+    // Points behind a camera are not inliers of the chosen pose.
+    let inlier_count = front.iter().filter(|v| **v).count();
+    if inlier_count < cfg.min_inliers {
+        return None;
+    }
+    Some(RelativePose {
+        essential: e,
+        yaw: yaw_from_rotation(&r),
+        rotation: r,
+        translation: t,
+        inliers: front,
+        inlier_count,
+    })
+}
+
+fn skew(t: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -t.z, t.y, t.z, 0.0, -t.x, -t.y, t.x, 0.0)
+}
+
+/// Signed Sampson residual (its square is the Sampson distance).
+fn sampson_residual(e: &Matrix3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    let ea = e * a;
+    let etb = e.transpose() * b;
+    b.dot(&ea)
+        / (ea.x * ea.x + ea.y * ea.y + etb.x * etb.x + etb.y * etb.y)
+            .max(1e-30)
+            .sqrt()
+}
+
+/// Levenberg-Marquardt over the five degrees of freedom of (R, unit t), with a Cauchy loss of
+/// scale `sigma`: a few wrong matches inside the RANSAC threshold must not pull the rotation (at
+/// small baselines rotation and translation trade off easily).
+fn refine(
+    r0: Matrix3<f64>,
+    t0: Vector3<f64>,
+    x1: &[Vector3<f64>],
+    x2: &[Vector3<f64>],
+    inliers: &[bool],
+    sigma: f64,
+) -> (Matrix3<f64>, Vector3<f64>) {
+    let idx: Vec<usize> = (0..x1.len()).filter(|i| inliers[*i]).collect();
+    if idx.len() < 8 {
+        return (r0, t0);
+    }
+    // A basis of the tangent plane of the unit sphere at t.
+    let tangent = |t: &Vector3<f64>| {
+        let helper = if t.x.abs() < 0.9 {
+            Vector3::x()
+        } else {
+            Vector3::y()
+        };
+        let b1 = t.cross(&helper).normalize();
+        (b1, t.cross(&b1))
+    };
+    let apply = |r: &Matrix3<f64>, t: &Vector3<f64>, d: &SVector<f64, 5>| {
+        let rot = nalgebra::Rotation3::new(Vector3::new(d[0], d[1], d[2]));
+        let (b1, b2) = tangent(t);
+        (rot.matrix() * r, (t + b1 * d[3] + b2 * d[4]).normalize())
+    };
+    let s2 = sigma * sigma;
+    let cost = |r: &Matrix3<f64>, t: &Vector3<f64>| {
+        let e = skew(t) * r;
+        idx.iter()
+            .map(|i| (1.0 + sampson_residual(&e, &x1[*i], &x2[*i]).powi(2) / s2).ln())
+            .sum::<f64>()
+    };
+    let (mut r, mut t) = (r0, t0);
+    let mut c = cost(&r, &t);
+    let mut lambda = 1e-3;
+    for _ in 0..30 {
+        let e = skew(&t) * r;
+        let res: Vec<f64> = idx
+            .iter()
+            .map(|i| sampson_residual(&e, &x1[*i], &x2[*i]))
+            .collect();
+        // Numerical Jacobian (5 columns).
+        let h = 1e-7;
+        let mut jtj = SMatrix::<f64, 5, 5>::zeros();
+        let mut jtr = SVector::<f64, 5>::zeros();
+        let mut cols = vec![[0.0f64; 5]; idx.len()];
+        for p in 0..5 {
+            let mut d = SVector::<f64, 5>::zeros();
+            d[p] = h;
+            let (rp, tp) = apply(&r, &t, &d);
+            let ep = skew(&tp) * rp;
+            for (k, i) in idx.iter().enumerate() {
+                cols[k][p] = (sampson_residual(&ep, &x1[*i], &x2[*i]) - res[k]) / h;
+            }
+        }
+        // Iteratively reweighted: the Cauchy loss as weighted least squares.
+        for (k, row) in cols.iter().enumerate() {
+            let w = 1.0 / (1.0 + res[k] * res[k] / s2);
+            let j = SVector::<f64, 5>::from_column_slice(row);
+            jtj += w * j * j.transpose();
+            jtr += w * j * res[k];
+        }
+        let mut improved = false;
+        for _ in 0..10 {
+            let mut a = jtj;
+            for d in 0..5 {
+                a[(d, d)] *= 1.0 + lambda;
+            }
+            let Some(step) = a.lu().solve(&(-jtr)) else {
+                break;
+            };
+            let (rn, tn) = apply(&r, &t, &step);
+            let cn = cost(&rn, &tn);
+            if cn < c {
+                (r, t, c) = (rn, tn, cn);
+                lambda = (lambda * 0.3).max(1e-9);
+                improved = true;
+                break;
+            }
+            lambda *= 10.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    (r, t)
+}
+
+/// Squared Sampson distance of a correspondence to the epipolar constraint.
+fn sampson2(e: &Matrix3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    let ea = e * a;
+    let etb = e.transpose() * b;
+    let num = b.dot(&ea);
+    num * num / (ea.x * ea.x + ea.y * ea.y + etb.x * etb.x + etb.y * etb.y).max(1e-30)
+}
+
+/// Hartley normalisation: centroid to the origin, mean distance sqrt(2).
+fn normalizer(pts: &[Vector3<f64>]) -> Matrix3<f64> {
+    let n = pts.len() as f64;
+    let (cx, cy) = pts.iter().fold((0.0, 0.0), |(x, y), p| (x + p.x, y + p.y));
+    let (cx, cy) = (cx / n, cy / n);
+    let mean = pts
+        .iter()
+        .map(|p| ((p.x - cx).powi(2) + (p.y - cy).powi(2)).sqrt())
+        .sum::<f64>()
+        / n;
+    let s = if mean > 1e-12 {
+        std::f64::consts::SQRT_2 / mean
+    } else {
+        1.0
+    };
+    Matrix3::new(s, 0.0, -s * cx, 0.0, s, -s * cy, 0.0, 0.0, 1.0)
+}
+
+/// The normalised 8-point algorithm (least squares for more than 8 points), projected onto the
+/// essential manifold (two equal singular values, one zero).
+fn eight_point(a: &[Vector3<f64>], b: &[Vector3<f64>]) -> Option<Matrix3<f64>> {
+    let ta = normalizer(a);
+    let tb = normalizer(b);
+    let mut ata = SMatrix::<f64, 9, 9>::zeros();
+    for (p, q) in a.iter().zip(b) {
+        let p = ta * p;
+        let q = tb * q;
+        let row = SVector::<f64, 9>::from_column_slice(&[
+            q.x * p.x,
+            q.x * p.y,
+            q.x,
+            q.y * p.x,
+            q.y * p.y,
+            q.y,
+            p.x,
+            p.y,
+            1.0,
+        ]);
+        ata += row * row.transpose();
+    }
+    let eig = ata.symmetric_eigen();
+    let (imin, _) = eig
+        .eigenvalues
+        .iter()
+        .enumerate()
+        .min_by(|x, y| x.1.total_cmp(y.1))?;
+    let v = eig.eigenvectors.column(imin);
+    let en = Matrix3::new(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8]);
+    let e = tb.transpose() * en * ta;
+    let svd = e.svd(true, true);
+    let (u, vt) = (svd.u?, svd.v_t?);
+    let s = (svd.singular_values[0] + svd.singular_values[1]) / 2.0;
+    if s < 1e-12 {
+        return None;
+    }
+    let e = u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 0.0)) * vt;
+    Some(e / e.norm())
+}
+
+/// Depth of a point triangulated from two normalised rays (midpoint method), in camera 1 and 2.
+fn depths(r: &Matrix3<f64>, t: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> (f64, f64) {
+    // Solve s1 * (R a) - s2 * b = -t in least squares.
+    let ra = r * a;
+    let m11 = ra.dot(&ra);
+    let m12 = -ra.dot(b);
+    let m22 = b.dot(b);
+    let r1 = -ra.dot(t);
+    let r2 = b.dot(t);
+    let det = m11 * m22 - m12 * m12;
+    if det.abs() < 1e-15 {
+        return (-1.0, -1.0);
+    }
+    let s1 = (r1 * m22 - m12 * r2) / det;
+    let s2 = (m11 * r2 - m12 * r1) / det;
+    (s1 * a.z, s2 * b.z)
+}
+
+/// The (R, t) of the four decompositions of E that puts most inliers in front of both cameras,
+/// and which inliers that is.
+fn recover_pose(
+    e: &Matrix3<f64>,
+    x1: &[Vector3<f64>],
+    x2: &[Vector3<f64>],
+    inliers: &[bool],
+) -> Option<(Matrix3<f64>, Vector3<f64>, Vec<bool>)> {
+    let svd = e.svd(true, true);
+    let (mut u, mut vt) = (svd.u?, svd.v_t?);
+    if u.determinant() < 0.0 {
+        u = -u;
+    }
+    if vt.determinant() < 0.0 {
+        vt = -vt;
+    }
+    let w = Matrix3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
+    let t = u.column(2).into_owned();
+    let candidates = [
+        (u * w * vt, t),
+        (u * w * vt, -t),
+        (u * w.transpose() * vt, t),
+        (u * w.transpose() * vt, -t),
+    ];
+    let mut best: Option<(Matrix3<f64>, Vector3<f64>, Vec<bool>, usize)> = None;
+    for (r, t) in candidates {
+        let front: Vec<bool> = (0..x1.len())
+            .map(|i| {
+                inliers[i] && {
+                    let (d1, d2) = depths(&r, &t, &x1[i], &x2[i]);
+                    d1 > 0.0 && d2 > 0.0
+                }
+            })
+            .collect();
+        let c = front.iter().filter(|v| **v).count();
+        if best.as_ref().is_none_or(|b| c > b.3) {
+            best = Some((r, t, front, c));
+        }
+    }
+    best.map(|(r, t, f, _)| (r, t, f))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rot_y(a: f64) -> Matrix3<f64> {
+        Matrix3::new(a.cos(), 0.0, a.sin(), 0.0, 1.0, 0.0, -a.sin(), 0.0, a.cos())
+    }
+
+    /// Points in front of camera 1, seen from a camera 2 that moved forward and turned left by
+    /// `yaw` (counter-clockwise from above).
+    fn scene(
+        yaw: f64,
+        noise_px: f64,
+        outliers: usize,
+    ) -> (Intrinsics, Vec<(f64, f64)>, Vec<(f64, f64)>) {
+        let k = Intrinsics::from_hfov(320, 240, 90.0);
+        // Camera 2's centre in camera-1 coordinates: 0.5 m forward, 0.2 m right.
+        let c2 = Vector3::new(0.2, 0.0, 0.5);
+        // Turning left about the up axis (-y) by yaw: camera 2's axes in camera 1 are Rot_y(-yaw).
+        let q = rot_y(-yaw);
+        let r = q.transpose();
+        let mut s = 12345u64;
+        let mut rnd = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s % 100_000) as f64 / 100_000.0
+        };
+        let (mut p1, mut p2) = (Vec::new(), Vec::new());
+        while p1.len() < 200 {
+            let x = Vector3::new(rnd() * 8.0 - 4.0, rnd() * 3.0 - 1.5, 3.0 + rnd() * 8.0);
+            let y = r * (x - c2);
+            if y.z <= 0.5 {
+                continue;
+            }
+            let proj = |v: Vector3<f64>| (k.fx * v.x / v.z + k.cx, k.fy * v.y / v.z + k.cy);
+            let (a, b) = (proj(x), proj(y));
+            let inside = |p: (f64, f64)| p.0 >= 0.0 && p.1 >= 0.0 && p.0 < 320.0 && p.1 < 240.0;
+            if !inside(a) || !inside(b) {
+                continue;
+            }
+            p1.push((
+                a.0 + noise_px * (rnd() - 0.5),
+                a.1 + noise_px * (rnd() - 0.5),
+            ));
+            p2.push((
+                b.0 + noise_px * (rnd() - 0.5),
+                b.1 + noise_px * (rnd() - 0.5),
+            ));
+        }
+        for i in 0..outliers {
+            p2[i] = (rnd() * 320.0, rnd() * 240.0);
+        }
+        (k, p1, p2)
+    }
+
+    #[test]
+    fn recovers_yaw_sign_and_magnitude_with_noise_and_outliers() {
+        for yaw_deg in [-25.0f64, -8.0, 0.0, 5.0, 20.0] {
+            let (k, p1, p2) = scene(yaw_deg.to_radians(), 0.5, 40);
+            let pose = estimate_relative_pose(&k, &p1, &p2, &TwoViewConfig::default()).unwrap();
+            let err = (pose.yaw.to_degrees() - yaw_deg).abs();
+            assert!(
+                err < 1.0,
+                "yaw {yaw_deg}: estimated {:.2}",
+                pose.yaw.to_degrees()
+            );
+            assert!(
+                pose.inlier_count >= 140 && pose.inlier_count <= 165,
+                "{}",
+                pose.inlier_count
+            );
+            // The translation points forward-right (camera 1 -> 2, in camera 2's frame it is -R c2).
+            assert!(pose.translation.norm() > 0.99);
+        }
+    }
+
+    #[test]
+    fn too_few_matches_give_no_pose() {
+        let (k, p1, p2) = scene(0.1, 0.5, 0);
+        assert!(
+            estimate_relative_pose(&k, &p1[..7], &p2[..7], &TwoViewConfig::default()).is_none()
+        );
+    }
+}
