@@ -5,6 +5,7 @@ mod bench_ipc;
 mod bench_mppi;
 mod bus_tools;
 mod frame_pattern;
+mod graph_cmd;
 mod progress;
 mod service_cmd;
 mod sim_cmd;
@@ -33,6 +34,9 @@ enum Command {
     /// Run one pipeline service in this process (the supervisor starts services this way).
     #[command(subcommand)]
     Service(service_cmd::ServiceCommand),
+    /// The topological graph: build from taught runs, inspect, plot.
+    #[command(subcommand)]
+    Graph(graph_cmd::GraphCommand),
     /// The simulator: render views, teach routes, benchmark rendering.
     #[command(subcommand)]
     Sim(sim_cmd::SimCommand),
@@ -58,6 +62,7 @@ fn main() {
         Command::Bus(c) => bus_tools::run(c),
         Command::Sim(c) => sim_cmd::run(c),
         Command::Service(c) => service_cmd::run(c),
+        Command::Graph(c) => graph_cmd::run(c),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

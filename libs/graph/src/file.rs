@@ -1,0 +1,650 @@
+//! The graph and its file: a versioned binary with a SHA-256 of its content, written atomically
+//! (temporary file, then rename). Node features (keypoints, descriptors quantised to i8, global
+//! descriptor) are cached in it, so a robot never recomputes them online.
+//!
+//! Layout: `PIXNAVGR` | version u32 | payload length u64 | sha256(payload) | payload, where the
+//! payload is a JSON header (lengths prefixed) followed by little-endian arrays.
+
+use std::path::{Path, PathBuf};
+
+use pixelnav_camera::Intrinsics;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::build::{BuildParams, build_edges, mean_step, node_directions};
+
+pub const MAGIC: &[u8; 8] = b"PIXNAVGR";
+pub const VERSION: u32 = 1;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct GraphError {
+    pub file: PathBuf,
+    pub reason: String,
+}
+
+impl GraphError {
+    pub fn new(file: impl AsRef<Path>, reason: impl Into<String>) -> GraphError {
+        GraphError {
+            file: file.as_ref().to_path_buf(),
+            reason: reason.into(),
+        }
+    }
+}
+
+impl std::fmt::Display for GraphError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.file.display(), self.reason)
+    }
+}
+
+impl std::error::Error for GraphError {}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Node {
+    /// Which teach run the node comes from.
+    pub run: u32,
+    /// Index of the image in that run (before downsampling).
+    pub frame: u32,
+    /// Image path, relative to the graph file's folder when possible.
+    pub image: String,
+    /// Pose in the run's scale-free frame, divided by the run's mu.
+    pub pose: [f64; 2],
+    pub phi: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EdgeKind {
+    /// Met the Euclidean and angular criteria.
+    Criteria,
+    /// Joins two runs where place recognition and geometric verification agreed.
+    LoopClosure,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Edge {
+    pub a: u32,
+    pub b: u32,
+    pub weight: f32,
+    pub kind: EdgeKind,
+}
+
+/// Cached features of one node's image.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct NodeFeatures {
+    /// (x, y, score) in image pixels.
+    pub keypoints: Vec<[f32; 3]>,
+    /// `keypoints.len() * dim`, each value round(127 * d).
+    pub descriptors: Vec<i8>,
+}
+
+impl NodeFeatures {
+    pub fn from_f32(keypoints: Vec<[f32; 3]>, descriptors: &[f32]) -> NodeFeatures {
+        NodeFeatures {
+            keypoints,
+            descriptors: descriptors
+                .iter()
+                .map(|v| (v * 127.0).round().clamp(-127.0, 127.0) as i8)
+                .collect(),
+        }
+    }
+
+    /// Descriptors back as unit vectors.
+    pub fn descriptors_f32(&self, dim: usize) -> Vec<f32> {
+        let mut out: Vec<f32> = self.descriptors.iter().map(|v| *v as f32 / 127.0).collect();
+        for d in out.chunks_mut(dim.max(1)) {
+            let n = d.iter().map(|v| v * v).sum::<f32>().sqrt().max(1e-12);
+            d.iter_mut().for_each(|v| *v /= n);
+        }
+        out
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunInfo {
+    pub name: String,
+    pub images: usize,
+    /// The run's mu before normalisation, in its own (scale-free) units.
+    pub mu: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GraphMeta {
+    pub version: u32,
+    pub params: BuildParams,
+    pub runs: Vec<RunInfo>,
+    pub intrinsics: Option<Intrinsics>,
+    pub descriptor_dim: usize,
+    pub global_dim: usize,
+    /// What extracted the features (model file), for a consistency check at load.
+    pub feature_model: String,
+}
+
+/// One teach run as input to [`Graph::build`]: already downsampled, poses on the ground plane.
+#[derive(Debug, Clone, Default)]
+pub struct RunInput {
+    pub name: String,
+    pub frames: Vec<u32>,
+    pub images: Vec<String>,
+    pub poses: Vec<[f64; 2]>,
+    pub features: Vec<NodeFeatures>,
+    pub globals: Vec<Vec<f32>>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Graph {
+    pub meta: GraphMeta,
+    pub nodes: Vec<Node>,
+    pub edges: Vec<Edge>,
+    /// Empty, or one per node.
+    pub features: Vec<NodeFeatures>,
+    /// `nodes.len() * global_dim`.
+    pub globals: Vec<f32>,
+    adjacency: Vec<Vec<(u32, f32)>>,
+}
+
+impl Graph {
+    /// Builds nodes and criteria edges for every run.
+    pub fn build(
+        runs: Vec<RunInput>,
+        params: BuildParams,
+        intrinsics: Option<Intrinsics>,
+        feature_model: &str,
+    ) -> Result<Graph, String> {
+        params.validate()?;
+        let mut nodes = Vec::new();
+        let mut edges = Vec::new();
+        let mut features = Vec::new();
+        let mut globals = Vec::new();
+        let mut infos = Vec::new();
+        let mut descriptor_dim = 0;
+        let mut global_dim = 0;
+        for (r, run) in runs.into_iter().enumerate() {
+            let n = run.poses.len();
+            if n < 2 {
+                return Err(format!(
+                    "run {:?}: {n} node(s); a graph needs at least 2",
+                    run.name
+                ));
+            }
+            if run.images.len() != n || run.frames.len() != n {
+                return Err(format!(
+                    "run {:?}: {} images for {n} poses",
+                    run.name,
+                    run.images.len()
+                ));
+            }
+            let mu = mean_step(&run.poses).ok_or_else(|| {
+                format!(
+                    "run {:?}: every pose is the same; no motion to build a graph from",
+                    run.name
+                )
+            })?;
+            let z: Vec<[f64; 2]> = run.poses.iter().map(|p| [p[0] / mu, p[1] / mu]).collect();
+            let phi = node_directions(&z);
+            let base = nodes.len() as u32;
+            let mut run_edges = build_edges(&z, &phi, params.rho, params.phi_max_deg.to_radians());
+            if params.connect_consecutive {
+                for i in 0..n - 1 {
+                    let pair = (i as u32, i as u32 + 1);
+                    if !run_edges.iter().any(|e| (e.0, e.1) == pair) {
+                        let d = ((z[i + 1][0] - z[i][0]).powi(2) + (z[i + 1][1] - z[i][1]).powi(2))
+                            .sqrt();
+                        run_edges.push((pair.0, pair.1, d.max(1e-6)));
+                    }
+                }
+            }
+            for e in run_edges {
+                edges.push(Edge {
+                    a: base + e.0,
+                    b: base + e.1,
+                    weight: e.2 as f32,
+                    kind: EdgeKind::Criteria,
+                });
+            }
+            for i in 0..n {
+                nodes.push(Node {
+                    run: r as u32,
+                    frame: run.frames[i],
+                    image: run.images[i].clone(),
+                    pose: z[i],
+                    phi: phi[i],
+                });
+            }
+            if !run.features.is_empty() {
+                if run.features.len() != n || run.globals.len() != n {
+                    return Err(format!(
+                        "run {:?}: features for {} of {n} nodes",
+                        run.name,
+                        run.features.len()
+                    ));
+                }
+                for (f, g) in run.features.into_iter().zip(run.globals) {
+                    if let Some(k) = f.keypoints.len().checked_sub(0).filter(|k| *k > 0) {
+                        descriptor_dim = f.descriptors.len() / k;
+                    }
+                    global_dim = g.len();
+                    features.push(f);
+                    globals.extend_from_slice(&g);
+                }
+            }
+            infos.push(RunInfo {
+                name: run.name,
+                images: n,
+                mu,
+            });
+        }
+        if !features.is_empty() && features.len() != nodes.len() {
+            return Err("either every run or none must carry features".into());
+        }
+        let mut g = Graph {
+            meta: GraphMeta {
+                version: VERSION,
+                params,
+                runs: infos,
+                intrinsics,
+                descriptor_dim,
+                global_dim,
+                feature_model: feature_model.to_string(),
+            },
+            nodes,
+            edges,
+            features,
+            globals,
+            adjacency: Vec::new(),
+        };
+        g.index();
+        Ok(g)
+    }
+
+    fn index(&mut self) {
+        let mut adj = vec![Vec::new(); self.nodes.len()];
+        for e in &self.edges {
+            adj[e.a as usize].push((e.b, e.weight));
+            adj[e.b as usize].push((e.a, e.weight));
+        }
+        self.adjacency = adj;
+    }
+
+    /// Adds edges between runs (weight: one step).
+    pub fn add_loop_closures(&mut self, pairs: &[(u32, u32)]) {
+        for &(a, b) in pairs {
+            self.edges.push(Edge {
+                a: a.min(b),
+                b: a.max(b),
+                weight: 1.0,
+                kind: EdgeKind::LoopClosure,
+            });
+        }
+        self.index();
+    }
+
+    pub fn len(&self) -> usize {
+        self.nodes.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.nodes.is_empty()
+    }
+
+    pub fn neighbours(&self, i: usize) -> &[(u32, f32)] {
+        &self.adjacency[i]
+    }
+
+    pub fn global(&self, i: usize) -> &[f32] {
+        let d = self.meta.global_dim;
+        &self.globals[i * d..(i + 1) * d]
+    }
+
+    pub fn has_features(&self) -> bool {
+        !self.features.is_empty()
+    }
+
+    /// Connected components (number), so a builder can warn about a route that falls apart.
+    pub fn components(&self) -> usize {
+        let mut seen = vec![false; self.len()];
+        let mut count = 0;
+        for s in 0..self.len() {
+            if seen[s] {
+                continue;
+            }
+            count += 1;
+            let mut stack = vec![s];
+            seen[s] = true;
+            while let Some(u) = stack.pop() {
+                for &(v, _) in self.neighbours(u) {
+                    if !seen[v as usize] {
+                        seen[v as usize] = true;
+                        stack.push(v as usize);
+                    }
+                }
+            }
+        }
+        count
+    }
+
+    /// Image paths resolved against the graph file's folder; error listing the missing ones.
+    pub fn check_images(&self, graph_file: &Path) -> Result<(), GraphError> {
+        let dir = graph_file.parent().unwrap_or(Path::new("."));
+        let missing: Vec<&str> = self
+            .nodes
+            .iter()
+            .map(|n| n.image.as_str())
+            .filter(|img| !dir.join(img).is_file())
+            .collect();
+        if missing.is_empty() {
+            Ok(())
+        } else {
+            Err(GraphError::new(
+                graph_file,
+                format!(
+                    "{} of {} node images are missing (first: {})",
+                    missing.len(),
+                    self.len(),
+                    missing[0]
+                ),
+            ))
+        }
+    }
+
+    pub fn image_path(&self, graph_file: &Path, i: usize) -> PathBuf {
+        graph_file
+            .parent()
+            .unwrap_or(Path::new("."))
+            .join(&self.nodes[i].image)
+    }
+
+    fn payload(&self) -> Vec<u8> {
+        #[derive(Serialize)]
+        struct Header<'a> {
+            meta: &'a GraphMeta,
+            nodes: usize,
+            edges: usize,
+            features: bool,
+        }
+        let header = serde_json::to_vec(&Header {
+            meta: &self.meta,
+            nodes: self.nodes.len(),
+            edges: self.edges.len(),
+            features: self.has_features(),
+        })
+        .expect("serialisable header");
+        let mut w = Vec::with_capacity(header.len() + self.nodes.len() * 64);
+        put_bytes(&mut w, &header);
+        for n in &self.nodes {
+            put_u32(&mut w, n.run);
+            put_u32(&mut w, n.frame);
+            put_f64(&mut w, n.pose[0]);
+            put_f64(&mut w, n.pose[1]);
+            put_f64(&mut w, n.phi);
+            put_bytes(&mut w, n.image.as_bytes());
+        }
+        for e in &self.edges {
+            put_u32(&mut w, e.a);
+            put_u32(&mut w, e.b);
+            w.extend_from_slice(&e.weight.to_le_bytes());
+            put_u32(&mut w, matches!(e.kind, EdgeKind::LoopClosure) as u32);
+        }
+        for f in &self.features {
+            put_u32(&mut w, f.keypoints.len() as u32);
+            for k in &f.keypoints {
+                for v in k {
+                    w.extend_from_slice(&v.to_le_bytes());
+                }
+            }
+            w.extend(f.descriptors.iter().map(|d| *d as u8));
+        }
+        for g in &self.globals {
+            w.extend_from_slice(&g.to_le_bytes());
+        }
+        w
+    }
+
+    /// Writes the graph atomically.
+    pub fn save(&self, path: &Path) -> Result<(), GraphError> {
+        let payload = self.payload();
+        let mut bytes = Vec::with_capacity(payload.len() + 52);
+        bytes.extend_from_slice(MAGIC);
+        put_u32(&mut bytes, VERSION);
+        bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+        bytes.extend_from_slice(&Sha256::digest(&payload));
+        bytes.extend_from_slice(&payload);
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .map_err(|e| GraphError::new(dir, format!("cannot create: {e}")))?;
+        }
+        let tmp = path.with_extension("tmp");
+        std::fs::write(&tmp, &bytes)
+            .map_err(|e| GraphError::new(&tmp, format!("cannot write: {e}")))?;
+        std::fs::rename(&tmp, path)
+            .map_err(|e| GraphError::new(path, format!("cannot rename into place: {e}")))
+    }
+
+    pub fn load(path: &Path) -> Result<Graph, GraphError> {
+        let bytes =
+            std::fs::read(path).map_err(|e| GraphError::new(path, format!("cannot read: {e}")))?;
+        let err = |r: String| GraphError::new(path, r);
+        if bytes.len() < 52 || &bytes[..8] != MAGIC {
+            return Err(err("not a PixelNav graph file (bad magic)".into()));
+        }
+        let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+        if version != VERSION {
+            return Err(err(format!(
+                "graph file version {version}, this build reads version {VERSION}: rebuild it with `pixelnav graph build`"
+            )));
+        }
+        let len = u64::from_le_bytes(bytes[12..20].try_into().expect("8 bytes")) as usize;
+        let payload = &bytes[52..];
+        if payload.len() != len {
+            return Err(err(format!(
+                "truncated: {} of {len} payload bytes",
+                payload.len()
+            )));
+        }
+        if Sha256::digest(payload).as_slice() != &bytes[20..52] {
+            return Err(err("checksum mismatch: the file is corrupted".into()));
+        }
+        let mut r = Reader { b: payload, at: 0 };
+        #[derive(Deserialize)]
+        struct Header {
+            meta: GraphMeta,
+            nodes: usize,
+            edges: usize,
+            features: bool,
+        }
+        let header: Header = serde_json::from_slice(r.bytes().map_err(&err)?)
+            .map_err(|e| err(format!("bad header: {e}")))?;
+        let mut nodes = Vec::with_capacity(header.nodes);
+        for _ in 0..header.nodes {
+            let run = r.u32().map_err(&err)?;
+            let frame = r.u32().map_err(&err)?;
+            let x = r.f64().map_err(&err)?;
+            let y = r.f64().map_err(&err)?;
+            let phi = r.f64().map_err(&err)?;
+            let image = String::from_utf8(r.bytes().map_err(&err)?.to_vec())
+                .map_err(|_| err("image path is not UTF-8".into()))?;
+            nodes.push(Node {
+                run,
+                frame,
+                image,
+                pose: [x, y],
+                phi,
+            });
+        }
+        let mut edges = Vec::with_capacity(header.edges);
+        for _ in 0..header.edges {
+            let a = r.u32().map_err(&err)?;
+            let b = r.u32().map_err(&err)?;
+            let weight = f32::from_bits(r.u32().map_err(&err)?);
+            let kind = if r.u32().map_err(&err)? == 1 {
+                EdgeKind::LoopClosure
+            } else {
+                EdgeKind::Criteria
+            };
+            if a as usize >= nodes.len() || b as usize >= nodes.len() {
+                return Err(err(format!(
+                    "edge {a}-{b} names a node beyond {}",
+                    nodes.len()
+                )));
+            }
+            edges.push(Edge { a, b, weight, kind });
+        }
+        let dim = header.meta.descriptor_dim;
+        let mut features = Vec::new();
+        if header.features {
+            for _ in 0..nodes.len() {
+                let k = r.u32().map_err(&err)? as usize;
+                let mut keypoints = Vec::with_capacity(k);
+                for _ in 0..k {
+                    keypoints.push([
+                        f32::from_bits(r.u32().map_err(&err)?),
+                        f32::from_bits(r.u32().map_err(&err)?),
+                        f32::from_bits(r.u32().map_err(&err)?),
+                    ]);
+                }
+                let d = r.take(k * dim).map_err(&err)?;
+                features.push(NodeFeatures {
+                    keypoints,
+                    descriptors: d.iter().map(|v| *v as i8).collect(),
+                });
+            }
+        }
+        let gdim = header.meta.global_dim;
+        let gbytes = if header.features {
+            r.take(nodes.len() * gdim * 4).map_err(&err)?
+        } else {
+            &[][..]
+        };
+        let globals = gbytes
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+            .collect();
+        if r.at != payload.len() {
+            return Err(err(format!(
+                "{} unexpected bytes after the data",
+                payload.len() - r.at
+            )));
+        }
+        let mut g = Graph {
+            meta: header.meta,
+            nodes,
+            edges,
+            features,
+            globals,
+            adjacency: Vec::new(),
+        };
+        g.index();
+        Ok(g)
+    }
+}
+
+fn put_u32(w: &mut Vec<u8>, v: u32) {
+    w.extend_from_slice(&v.to_le_bytes());
+}
+
+fn put_f64(w: &mut Vec<u8>, v: f64) {
+    w.extend_from_slice(&v.to_le_bytes());
+}
+
+fn put_bytes(w: &mut Vec<u8>, b: &[u8]) {
+    put_u32(w, b.len() as u32);
+    w.extend_from_slice(b);
+}
+
+struct Reader<'a> {
+    b: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8], String> {
+        let end = self
+            .at
+            .checked_add(n)
+            .filter(|e| *e <= self.b.len())
+            .ok_or_else(|| format!("truncated: needed {n} bytes at offset {}", self.at))?;
+        let s = &self.b[self.at..end];
+        self.at = end;
+        Ok(s)
+    }
+    fn u32(&mut self) -> Result<u32, String> {
+        Ok(u32::from_le_bytes(
+            self.take(4)?.try_into().expect("4 bytes"),
+        ))
+    }
+    fn f64(&mut self) -> Result<f64, String> {
+        Ok(f64::from_le_bytes(
+            self.take(8)?.try_into().expect("8 bytes"),
+        ))
+    }
+    fn bytes(&mut self) -> Result<&'a [u8], String> {
+        let n = self.u32()? as usize;
+        self.take(n)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn small() -> Graph {
+        let poses: Vec<[f64; 2]> = (0..10).map(|i| [i as f64 * 0.5, 0.0]).collect();
+        let run = RunInput {
+            name: "r".into(),
+            frames: (0..10).collect(),
+            images: (0..10).map(|i| format!("frames/{i:06}.png")).collect(),
+            poses,
+            features: (0..10)
+                .map(|i| NodeFeatures::from_f32(vec![[i as f32, 2.0, 0.5]], &[0.6, 0.8]))
+                .collect(),
+            globals: (0..10).map(|i| vec![i as f32, 1.0]).collect(),
+        };
+        Graph::build(vec![run], BuildParams::default(), None, "m.onnx").unwrap()
+    }
+
+    #[test]
+    fn round_trip_and_every_kind_of_damage_is_reported() {
+        let dir = std::env::temp_dir().join(format!("pixelnav-graph-{}", std::process::id()));
+        let g = small();
+        assert!(g.edges.iter().all(|e| e.weight > 0.0));
+        assert_eq!(g.components(), 1);
+        let p = dir.join("g.pnvg");
+        g.save(&p).unwrap();
+        let back = Graph::load(&p).unwrap();
+        assert_eq!(back, g);
+
+        let bytes = std::fs::read(&p).unwrap();
+        std::fs::write(&p, &bytes[..bytes.len() - 10]).unwrap();
+        assert!(Graph::load(&p).unwrap_err().reason.contains("truncated"));
+        let mut bad = bytes.clone();
+        let last = bad.len() - 1;
+        bad[last] ^= 1;
+        std::fs::write(&p, &bad).unwrap();
+        assert!(Graph::load(&p).unwrap_err().reason.contains("checksum"));
+        let mut old = bytes.clone();
+        old[8] = 9;
+        std::fs::write(&p, &old).unwrap();
+        assert!(Graph::load(&p).unwrap_err().reason.contains("version 9"));
+        std::fs::write(&p, b"hello").unwrap();
+        assert!(Graph::load(&p).unwrap_err().reason.contains("magic"));
+
+        std::fs::write(&p, &bytes).unwrap();
+        let e = back.check_images(&p).unwrap_err();
+        assert!(
+            e.reason.contains("10 of 10") && e.reason.contains("frames/000000.png"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn downsampled_order_is_kept_and_poses_are_scale_free() {
+        let g = small();
+        let frames: Vec<u32> = g.nodes.iter().map(|n| n.frame).collect();
+        assert!(frames.windows(2).all(|w| w[0] < w[1]));
+        // mu = 0.5 in the input units becomes 1.
+        assert!((g.nodes[1].pose[0] - g.nodes[0].pose[0] - 1.0).abs() < 1e-12);
+        // rho = 3: each node reaches two neighbours on each side (distance 1 and 2, not 3).
+        assert_eq!(g.neighbours(5).len(), 4);
+    }
+}

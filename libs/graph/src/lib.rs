@@ -1,0 +1,22 @@
+//! The topological graph of the paper (section 3.2).
+//!
+//! Nodes are taught images (optionally downsampled, order kept) with 2-D poses from any visual
+//! odometry. With mu the mean of the non-zero distances between consecutive poses and
+//! phi[i] = atan2(z[i+1] - z[i]), an edge joins nodes i and j when
+//!
+//! ```text
+//! || z[i] - z[j] || < rho * mu           (Euclidean criterion)
+//! | wrap(phi[i] - phi[j]) | < phi_max     (angular criterion)
+//! ```
+//!
+//! Poses are scale-free: each run's poses are divided by its own mu, so edge weights of several
+//! runs are comparable and loop-closure edges between runs weigh one step.
+
+pub mod build;
+pub mod file;
+pub mod plan;
+pub mod tum;
+
+pub use build::{BuildParams, build_edges, node_directions};
+pub use file::{Edge, EdgeKind, Graph, GraphError, Node, NodeFeatures};
+pub use plan::shortest_path;

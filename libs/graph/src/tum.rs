@@ -1,0 +1,102 @@
+//! TUM trajectory files: one pose per line, `timestamp tx ty tz qx qy qz qw`; `#` starts a
+//! comment. DPVO and most visual odometries write this.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::GraphError;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TumPose {
+    pub t: f64,
+    pub position: [f64; 3],
+    /// qx, qy, qz, qw
+    pub orientation: [f64; 4],
+}
+
+/// Which plane of the trajectory is the ground.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum GroundPlane {
+    /// Camera convention (x right, y down, z forward), as DPVO writes: ground = (z, -x).
+    #[default]
+    Xz,
+    /// Robot convention (x forward, y left, z up): ground = (x, y).
+    Xy,
+}
+
+impl GroundPlane {
+    /// The 2-D ground position (forward, left) of a 3-D position.
+    pub fn project(self, p: [f64; 3]) -> [f64; 2] {
+        match self {
+            GroundPlane::Xz => [p[2], -p[0]],
+            GroundPlane::Xy => [p[0], p[1]],
+        }
+    }
+}
+
+pub fn read(path: &Path) -> Result<Vec<TumPose>, GraphError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| GraphError::new(path, format!("cannot read: {e}")))?;
+    parse(path, &text)
+}
+
+pub fn parse(path: &Path, text: &str) -> Result<Vec<TumPose>, GraphError> {
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let v: Vec<f64> = line
+            .split_whitespace()
+            .map(|f| f.parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|e| GraphError::new(path, format!("line {}: not a number ({e})", i + 1)))?;
+        if v.len() != 8 {
+            return Err(GraphError::new(
+                path,
+                format!(
+                    "line {}: {} fields, a TUM pose has 8 (t tx ty tz qx qy qz qw)",
+                    i + 1,
+                    v.len()
+                ),
+            ));
+        }
+        if v.iter().any(|x| !x.is_finite()) {
+            return Err(GraphError::new(
+                path,
+                format!("line {}: non-finite value", i + 1),
+            ));
+        }
+        out.push(TumPose {
+            t: v[0],
+            position: [v[1], v[2], v[3]],
+            orientation: [v[4], v[5], v[6], v[7]],
+        });
+    }
+    if out.is_empty() {
+        return Err(GraphError::new(path, "no poses"));
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_and_reports_bad_lines() {
+        let p = Path::new("t.tum");
+        let ok = parse(p, "# header\n0.0 1 2 3 0 0 0 1\n\n0.1 4 5 6 0 0 0 1\n").unwrap();
+        assert_eq!(ok.len(), 2);
+        assert_eq!(GroundPlane::Xz.project(ok[1].position), [6.0, -4.0]);
+        let e = parse(p, "0.0 1 2 3 0 0 0 1\n0.1 1 2 x 0 0 0 1\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("t.tum") && e.contains("line 2"), "{e}");
+        let e = parse(p, "0.0 1 2 3\n").unwrap_err().to_string();
+        assert!(e.contains("8"), "{e}");
+    }
+}

@@ -1,0 +1,317 @@
+//! Where on the graph is the robot, and which image should it head for.
+//!
+//! Every relocalization step scores all nodes by the cosine similarity of their global descriptor
+//! to the current one ([`NodeIndex`], i8-quantised so 100k nodes score in a few milliseconds),
+//! then a discrete Bayesian filter over the graph (as PlaceNav does) keeps the estimate from
+//! jumping: the belief spreads to graph neighbours a few hops away (the robot moved a little),
+//! is multiplied by the measurement likelihood exp((s - s_max) / T), and renormalised. When the
+//! posterior mass around the best node stays low, the localizer reports LOST and restarts from a
+//! uniform belief. The subgoal is the node at offset l_sg on the shortest path to the goal.
+
+pub mod service;
+
+use std::collections::VecDeque;
+
+use pixelnav_graph::{Graph, shortest_path};
+use serde::{Deserialize, Serialize};
+
+/// The `[localizer]` section.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LocalizerConfig {
+    /// Relocalization rate, Hz (the paper relocalizes at a lower rate than it controls).
+    pub rate_hz: f64,
+    /// l_sg: the subgoal is this many nodes ahead on the path.
+    pub subgoal_offset: usize,
+    /// T of the measurement likelihood exp((s - s_max) / T).
+    pub temperature: f64,
+    /// The belief spreads at most this many graph hops per update.
+    pub motion_hops: usize,
+    /// Prior weight of staying put versus moving one hop (each further hop halves it).
+    pub stay_weight: f64,
+    /// Floor mixed into the posterior so a wrong belief can recover.
+    pub uniform_floor: f64,
+    /// Posterior mass within one hop of the best node below this: not confident.
+    pub lost_confidence: f64,
+    /// This many unconfident updates in a row: LOST, restart from a uniform belief.
+    pub lost_updates: usize,
+    /// The goal counts as reached within this many nodes of the goal node.
+    pub goal_tolerance_nodes: usize,
+    /// Off: the best-scoring node, no filter (for comparison).
+    pub filter: bool,
+}
+
+impl Default for LocalizerConfig {
+    fn default() -> Self {
+        LocalizerConfig {
+            rate_hz: 2.0,
+            subgoal_offset: 2,
+            temperature: 0.02,
+            motion_hops: 3,
+            stay_weight: 1.0,
+            uniform_floor: 1e-4,
+            lost_confidence: 0.25,
+            lost_updates: 4,
+            goal_tolerance_nodes: 1,
+            filter: true,
+        }
+    }
+}
+
+/// All nodes' global descriptors, i8-quantised for fast scoring.
+pub struct NodeIndex {
+    dim: usize,
+    codes: Vec<i8>,
+}
+
+/// Dot product of i8 vectors, 32 lanes at a time so the compiler vectorises it.
+fn dot_i8(a: &[i8], b: &[i8]) -> i32 {
+    let mut acc = [0i32; 32];
+    let chunks = a.len() / 32;
+    for c in 0..chunks {
+        let (x, y) = (&a[c * 32..c * 32 + 32], &b[c * 32..c * 32 + 32]);
+        for i in 0..32 {
+            acc[i] += x[i] as i32 * y[i] as i32;
+        }
+    }
+    let mut s: i32 = acc.iter().sum();
+    for i in chunks * 32..a.len() {
+        s += a[i] as i32 * b[i] as i32;
+    }
+    s
+}
+
+pub fn quantize(v: &[f32]) -> Vec<i8> {
+    v.iter()
+        .map(|x| (x * 127.0).round().clamp(-127.0, 127.0) as i8)
+        .collect()
+}
+
+impl NodeIndex {
+    pub fn new(globals: &[f32], dim: usize) -> NodeIndex {
+        NodeIndex {
+            dim,
+            codes: quantize(globals),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.codes.len() / self.dim.max(1)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.codes.is_empty()
+    }
+
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// Cosine similarity of `query` (unit length) to every node.
+    pub fn scores(&self, query: &[f32]) -> Vec<f32> {
+        let q = quantize(query);
+        let scale = 1.0 / (127.0 * 127.0);
+        self.codes
+            .chunks_exact(self.dim)
+            .map(|c| dot_i8(c, &q) as f32 * scale)
+            .collect()
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum State {
+    Tracking,
+    Lost,
+    GoalReached,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Estimate {
+    pub node: usize,
+    /// Posterior mass within one hop of `node`.
+    pub confidence: f64,
+    pub state: State,
+    pub subgoal: Option<usize>,
+    /// Nodes left to the goal.
+    pub path_nodes: usize,
+    /// Best raw similarities: (node, score), best first.
+    pub top: Vec<(usize, f32)>,
+}
+
+pub struct Localizer<'g> {
+    graph: &'g Graph,
+    index: NodeIndex,
+    cfg: LocalizerConfig,
+    belief: Vec<f64>,
+    goal: usize,
+    unconfident: usize,
+    /// Prior weights per hop count (0 = stay).
+    hop_weights: Vec<f64>,
+}
+
+impl<'g> Localizer<'g> {
+    pub fn new(
+        graph: &'g Graph,
+        cfg: LocalizerConfig,
+        goal: usize,
+    ) -> Result<Localizer<'g>, String> {
+        if !graph.has_features() {
+            return Err("the graph has no global descriptors: build it with features".into());
+        }
+        if goal >= graph.len() {
+            return Err(format!(
+                "goal node {goal} does not exist (the graph has {} nodes)",
+                graph.len()
+            ));
+        }
+        if !(cfg.temperature > 0.0) || cfg.subgoal_offset == 0 {
+            return Err(
+                "localizer.temperature must be positive and subgoal_offset at least 1".into(),
+            );
+        }
+        let n = graph.len();
+        let hop_weights = (0..=cfg.motion_hops)
+            .map(|h| {
+                if h == 0 {
+                    cfg.stay_weight
+                } else {
+                    0.5f64.powi(h as i32 - 1)
+                }
+            })
+            .collect();
+        Ok(Localizer {
+            index: NodeIndex::new(&graph.globals, graph.meta.global_dim),
+            graph,
+            cfg,
+            belief: vec![1.0 / n as f64; n],
+            goal,
+            unconfident: 0,
+            hop_weights,
+        })
+    }
+
+    pub fn goal(&self) -> usize {
+        self.goal
+    }
+
+    pub fn index(&self) -> &NodeIndex {
+        &self.index
+    }
+
+    /// Nodes within `hops` of `start` with their hop count.
+    fn within(&self, start: usize, hops: usize) -> Vec<(usize, usize)> {
+        let mut seen = vec![(start, 0usize)];
+        let mut queue = VecDeque::from([(start, 0usize)]);
+        while let Some((u, d)) = queue.pop_front() {
+            if d == hops {
+                continue;
+            }
+            for &(v, _) in self.graph.neighbours(u) {
+                let v = v as usize;
+                if !seen.iter().any(|(s, _)| *s == v) {
+                    seen.push((v, d + 1));
+                    queue.push_back((v, d + 1));
+                }
+            }
+        }
+        seen
+    }
+
+    /// One relocalization step with the current frame's global descriptor.
+    pub fn update(&mut self, query: &[f32]) -> Estimate {
+        let n = self.graph.len();
+        let scores = self.index.scores(query);
+        let mut top: Vec<(usize, f32)> = scores.iter().copied().enumerate().collect();
+        top.select_nth_unstable_by(4.min(n - 1), |a, b| b.1.total_cmp(&a.1));
+        top.truncate(5);
+        top.sort_by(|a, b| b.1.total_cmp(&a.1));
+        let best_score = top[0].1;
+
+        let node = if self.cfg.filter {
+            // Prediction: spread the belief of the likely nodes to their neighbours.
+            let mut predicted = vec![0.0f64; n];
+            let mut order: Vec<usize> = (0..n).filter(|i| self.belief[*i] > 1e-9).collect();
+            let uniform = order.len() == n;
+            if uniform {
+                predicted.copy_from_slice(&self.belief);
+            } else {
+                order.sort_by(|a, b| self.belief[*b].total_cmp(&self.belief[*a]));
+                for &i in order.iter().take(200) {
+                    let reach = self.within(i, self.cfg.motion_hops);
+                    let total: f64 = reach.iter().map(|(_, h)| self.hop_weights[*h]).sum();
+                    for (j, h) in reach {
+                        predicted[j] += self.belief[i] * self.hop_weights[h] / total;
+                    }
+                }
+            }
+            // Update with the measurement, plus a floor so that no node is ever impossible.
+            let mut sum = 0.0;
+            for j in 0..n {
+                let l = ((scores[j] - best_score) as f64 / self.cfg.temperature).exp();
+                self.belief[j] = predicted[j] * l + self.cfg.uniform_floor * l;
+                sum += self.belief[j];
+            }
+            self.belief.iter_mut().for_each(|b| *b /= sum);
+            (0..n)
+                .max_by(|a, b| self.belief[*a].total_cmp(&self.belief[*b]))
+                .unwrap_or(0)
+        } else {
+            top[0].0
+        };
+        let confidence = if self.cfg.filter {
+            self.within(node, 1)
+                .iter()
+                .map(|(j, _)| self.belief[*j])
+                .sum::<f64>()
+        } else {
+            1.0
+        };
+        let mut state = State::Tracking;
+        if confidence < self.cfg.lost_confidence {
+            self.unconfident += 1;
+            if self.unconfident >= self.cfg.lost_updates {
+                state = State::Lost;
+                self.belief.iter_mut().for_each(|b| *b = 1.0 / n as f64);
+                self.unconfident = 0;
+            }
+        } else {
+            self.unconfident = 0;
+        }
+        let path = shortest_path(self.graph, node, self.goal);
+        let (subgoal, path_nodes) = match &path {
+            Some(p) => {
+                let off = self.cfg.subgoal_offset.min(p.len() - 1);
+                (Some(p[off] as usize), p.len() - 1)
+            }
+            None => (None, usize::MAX),
+        };
+        if state == State::Tracking && path_nodes <= self.cfg.goal_tolerance_nodes {
+            state = State::GoalReached;
+        }
+        Estimate {
+            node,
+            confidence,
+            state,
+            subgoal,
+            path_nodes,
+            top,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn i8_scores_track_float_cosines() {
+        let g = [0.6f32, 0.8, 0.0, -1.0, 0.0, 0.0];
+        let idx = NodeIndex::new(&g, 2);
+        let s = idx.scores(&[0.6, 0.8]);
+        assert!(
+            (s[0] - 1.0).abs() < 0.02 && (s[1] + 0.8).abs() < 0.02,
+            "{s:?}"
+        );
+        assert!(s[2].abs() < 1e-6);
+    }
+}

@@ -1,0 +1,381 @@
+//! `pixelnav graph build | info | plot`: the topological graph from taught runs.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::Subcommand;
+use pixelnav_config::RobotConfig;
+use pixelnav_draw::{Canvas, TopView};
+use pixelnav_features::{Extractor, FrameFeatures};
+use pixelnav_graph::file::{EdgeKind, RunInput};
+use pixelnav_graph::tum;
+use pixelnav_graph::{BuildParams, Graph, NodeFeatures, shortest_path};
+use pixelnav_twoview::matching::{MatchConfig, mutual_nearest};
+use pixelnav_twoview::{TwoViewConfig, estimate_relative_pose};
+
+use crate::progress::Progress;
+
+#[derive(Subcommand)]
+pub enum GraphCommand {
+    /// Build a graph from taught runs (images + TUM trajectory), with cached node features.
+    Build(BuildArgs),
+    /// Print what a graph file holds, and check it.
+    Info {
+        graph: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Draw nodes, edges and the route to the goal on a PNG.
+    Plot {
+        graph: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// Highlight the path between these nodes (default: first to last node of run 0).
+        #[arg(long)]
+        from: Option<usize>,
+        #[arg(long)]
+        to: Option<usize>,
+    },
+}
+
+#[derive(clap::Args)]
+pub struct BuildArgs {
+    /// A folder written by `pixelnav sim teach` (frames/ and trajectory.tum); repeat to merge.
+    #[arg(long = "teach")]
+    teach: Vec<PathBuf>,
+    /// An image folder of a run (images sorted by name), with --trajectory; repeat both to merge.
+    #[arg(long = "images")]
+    images: Vec<PathBuf>,
+    /// The TUM trajectory of the run given by --images (one pose per image, in order).
+    #[arg(long = "trajectory")]
+    trajectories: Vec<PathBuf>,
+    #[arg(long)]
+    out: PathBuf,
+    /// Method parameters ([graph] and [features] sections).
+    #[arg(long, default_value = "config/method.toml")]
+    method: PathBuf,
+    #[arg(long, default_value = "config/robot.toml")]
+    robot: PathBuf,
+    /// Overrides [graph].downsample.
+    #[arg(long)]
+    downsample: Option<usize>,
+    /// Build without node features (no localization possible; for geometry checks).
+    #[arg(long)]
+    no_features: bool,
+    #[arg(long)]
+    quiet: bool,
+}
+
+pub fn run(cmd: GraphCommand) -> Result<()> {
+    match cmd {
+        GraphCommand::Build(a) => build(a),
+        GraphCommand::Info { graph, json } => info(&graph, json),
+        GraphCommand::Plot {
+            graph,
+            out,
+            from,
+            to,
+        } => plot(&graph, &out, from, to),
+    }
+}
+
+fn list_images(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("{}: cannot list images", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            matches!(
+                p.extension()
+                    .and_then(|e| e.to_str())
+                    .map(|e| e.to_ascii_lowercase())
+                    .as_deref(),
+                Some("png" | "jpg" | "jpeg")
+            )
+        })
+        .collect();
+    v.sort();
+    if v.is_empty() {
+        bail!("{}: no .png or .jpg images", dir.display());
+    }
+    Ok(v)
+}
+
+/// A path as written into the graph: relative to the graph file's folder when below it.
+fn relative_to(path: &Path, base: &Path) -> String {
+    let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+    let (p, b) = (abs(path), abs(base));
+    match p.strip_prefix(&b) {
+        Ok(rel) => rel.display().to_string(),
+        Err(_) => {
+            // Walk up from the base until the path is below it.
+            let mut up = PathBuf::new();
+            for anc in b.ancestors().skip(1) {
+                up.push("..");
+                if let Ok(rel) = p.strip_prefix(anc) {
+                    return up.join(rel).display().to_string();
+                }
+            }
+            p.display().to_string()
+        }
+    }
+}
+
+fn to_node_features(f: &FrameFeatures) -> NodeFeatures {
+    NodeFeatures::from_f32(
+        f.keypoints.iter().map(|k| [k.x, k.y, k.score]).collect(),
+        &f.descriptors,
+    )
+}
+
+fn build(a: BuildArgs) -> Result<()> {
+    let mut params: BuildParams = pixelnav_config::load_section(&a.method, "graph")?;
+    if let Some(d) = a.downsample {
+        params.downsample = d;
+    }
+    params.validate().map_err(anyhow::Error::msg)?;
+    if a.images.len() != a.trajectories.len() {
+        bail!("give one --trajectory per --images folder");
+    }
+    let mut sources: Vec<(String, PathBuf, PathBuf)> = a
+        .teach
+        .iter()
+        .map(|d| {
+            (
+                d.display().to_string(),
+                d.join("frames"),
+                d.join("trajectory.tum"),
+            )
+        })
+        .collect();
+    for (i, t) in a.images.iter().zip(&a.trajectories) {
+        sources.push((i.display().to_string(), i.clone(), t.clone()));
+    }
+    if sources.is_empty() {
+        bail!("nothing to build from: give --teach DIR or --images DIR --trajectory FILE");
+    }
+    let robot = RobotConfig::load(&a.robot)?;
+    let features_cfg = pixelnav_features::service::load_config(&a.method)?;
+    let mut extractor = if a.no_features {
+        None
+    } else {
+        pixelnav_inference::runtime::ensure(features_cfg.inference.library.as_deref())?;
+        Some(Extractor::new(features_cfg.clone())?)
+    };
+    let out_dir = a
+        .out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(out_dir)?;
+
+    let mut runs = Vec::new();
+    for (name, images_dir, traj) in &sources {
+        let images = list_images(images_dir)?;
+        let poses = tum::read(traj)?;
+        if poses.len() != images.len() {
+            bail!(
+                "{}: {} poses for {} images in {}: the trajectory needs one pose per image",
+                traj.display(),
+                poses.len(),
+                images.len(),
+                images_dir.display()
+            );
+        }
+        let keep: Vec<usize> = (0..images.len()).step_by(params.downsample).collect();
+        let mut run = RunInput {
+            name: name.clone(),
+            frames: keep.iter().map(|i| *i as u32).collect(),
+            images: keep
+                .iter()
+                .map(|i| relative_to(&images[*i], out_dir))
+                .collect(),
+            poses: keep
+                .iter()
+                .map(|i| params.plane.project(poses[*i].position))
+                .collect(),
+            ..RunInput::default()
+        };
+        if let Some(ex) = extractor.as_mut() {
+            let mut bar = Progress::new(&format!("features {name}"), !a.quiet);
+            for (k, i) in keep.iter().enumerate() {
+                let img = pixelnav_draw::Canvas::load(&images[*i])?;
+                let f = ex.extract(&img.rgb, img.width as usize, img.height as usize)?;
+                run.features.push(to_node_features(&f));
+                run.globals.push(f.global);
+                bar.update(
+                    (k + 1) as f64 / keep.len() as f64,
+                    &format!("{}/{} nodes", k + 1, keep.len()),
+                );
+            }
+            bar.finish("");
+        }
+        runs.push(run);
+    }
+    let model = if a.no_features {
+        String::new()
+    } else {
+        features_cfg.model.display().to_string()
+    };
+    let mut graph = Graph::build(runs, params, Some(robot.camera.intrinsics), &model)
+        .map_err(anyhow::Error::msg)?;
+    if graph.meta.runs.len() > 1 && graph.has_features() {
+        let closures = loop_closures(&graph, &robot);
+        eprintln!("loop closures between runs: {}", closures.len());
+        graph.add_loop_closures(&closures);
+    }
+    graph.save(&a.out)?;
+    let comps = graph.components();
+    println!(
+        "graph: {} nodes, {} edges, {} run(s), {} component(s) -> {}",
+        graph.len(),
+        graph.edges.len(),
+        graph.meta.runs.len(),
+        comps,
+        a.out.display()
+    );
+    if comps > 1 {
+        eprintln!("warning: the graph falls apart into {comps} pieces; some goals are unreachable");
+    }
+    Ok(())
+}
+
+/// Place recognition (global descriptors) proposes, geometric verification (essential matrix
+/// inliers) confirms: edges between nodes of different runs that show the same place.
+fn loop_closures(g: &Graph, robot: &RobotConfig) -> Vec<(u32, u32)> {
+    const CANDIDATES: usize = 3;
+    const MIN_INLIERS: usize = 40;
+    let dim = g.meta.descriptor_dim;
+    let dot = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f32>();
+    let mut out = Vec::new();
+    for i in 0..g.len() {
+        let mut cands: Vec<(usize, f32)> = (0..g.len())
+            .filter(|j| g.nodes[*j].run < g.nodes[i].run)
+            .map(|j| (j, dot(g.global(i), g.global(j))))
+            .collect();
+        cands.sort_by(|a, b| b.1.total_cmp(&a.1));
+        let di = g.features[i].descriptors_f32(dim);
+        for (j, _) in cands.into_iter().take(CANDIDATES) {
+            let dj = g.features[j].descriptors_f32(dim);
+            let m = mutual_nearest(&di, &dj, dim, &MatchConfig::default());
+            let p1: Vec<(f64, f64)> = m
+                .iter()
+                .map(|m| {
+                    let k = g.features[i].keypoints[m.a];
+                    (k[0] as f64, k[1] as f64)
+                })
+                .collect();
+            let p2: Vec<(f64, f64)> = m
+                .iter()
+                .map(|m| {
+                    let k = g.features[j].keypoints[m.b];
+                    (k[0] as f64, k[1] as f64)
+                })
+                .collect();
+            if let Some(pose) = estimate_relative_pose(
+                &robot.camera.intrinsics,
+                &p1,
+                &p2,
+                &TwoViewConfig::default(),
+            ) && pose.inlier_count >= MIN_INLIERS
+            {
+                out.push((j as u32, i as u32));
+                break;
+            }
+        }
+    }
+    out
+}
+
+fn info(path: &Path, json: bool) -> Result<()> {
+    let g = Graph::load(path)?;
+    let images = g.check_images(path);
+    let loops = g
+        .edges
+        .iter()
+        .filter(|e| e.kind == EdgeKind::LoopClosure)
+        .count();
+    let report = serde_json::json!({
+        "file": path.display().to_string(),
+        "version": g.meta.version,
+        "nodes": g.len(),
+        "edges": g.edges.len(),
+        "loop_closures": loops,
+        "components": g.components(),
+        "runs": g.meta.runs,
+        "params": g.meta.params,
+        "features": g.has_features(),
+        "feature_model": g.meta.feature_model,
+        "descriptor_dim": g.meta.descriptor_dim,
+        "global_dim": g.meta.global_dim,
+        "images_ok": images.is_ok(),
+    });
+    if json {
+        println!("{report}");
+    } else {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    }
+    images?;
+    Ok(())
+}
+
+fn plot(path: &Path, out: &Path, from: Option<usize>, to: Option<usize>) -> Result<()> {
+    let g = Graph::load(path)?;
+    let (mut lo, mut hi) = ((f64::MAX, f64::MAX), (f64::MIN, f64::MIN));
+    for n in &g.nodes {
+        lo = (lo.0.min(n.pose[0]), lo.1.min(n.pose[1]));
+        hi = (hi.0.max(n.pose[0]), hi.1.max(n.pose[1]));
+    }
+    let (view, w, h) = TopView::fit(lo, hi, 900, 40);
+    let mut c = Canvas::new(w, h, pixelnav_draw::WHITE);
+    for e in &g.edges {
+        let (a, b) = (g.nodes[e.a as usize].pose, g.nodes[e.b as usize].pose);
+        let (pa, pb) = (view.px(a[0], a[1]), view.px(b[0], b[1]));
+        let col = if e.kind == EdgeKind::LoopClosure {
+            pixelnav_draw::RED
+        } else {
+            [200, 200, 200]
+        };
+        c.line(pa.0, pa.1, pb.0, pb.1, col, 1);
+    }
+    let start = from.unwrap_or(0);
+    let goal = to.unwrap_or_else(|| pixelnav_localizer::service::default_goal(&g));
+    if let Some(p) = shortest_path(&g, start, goal) {
+        let pts: Vec<(f64, f64)> = p
+            .iter()
+            .map(|i| {
+                let q = g.nodes[*i as usize].pose;
+                view.px(q[0], q[1])
+            })
+            .collect();
+        c.polyline(&pts, pixelnav_draw::BLUE, 3);
+    }
+    let colours = [
+        pixelnav_draw::BLACK,
+        pixelnav_draw::ORANGE,
+        pixelnav_draw::MAGENTA,
+        pixelnav_draw::GREEN,
+    ];
+    for n in &g.nodes {
+        let p = view.px(n.pose[0], n.pose[1]);
+        c.disk(p.0, p.1, 3.0, colours[n.run as usize % colours.len()]);
+    }
+    let s = view.px(g.nodes[start].pose[0], g.nodes[start].pose[1]);
+    let t = view.px(g.nodes[goal].pose[0], g.nodes[goal].pose[1]);
+    c.circle(s.0, s.1, 9.0, pixelnav_draw::GREEN);
+    c.circle(t.0, t.1, 9.0, pixelnav_draw::RED);
+    c.label(
+        8,
+        8,
+        &format!(
+            "{} nodes, {} edges; blue: path {start} -> {goal}",
+            g.len(),
+            g.edges.len()
+        ),
+        pixelnav_draw::BLACK,
+        [235, 235, 235],
+        2,
+    );
+    c.save_png(out)?;
+    println!("{}", out.display());
+    Ok(())
+}
