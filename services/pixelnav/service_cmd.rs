@@ -8,10 +8,25 @@ use clap::Subcommand;
 pub enum ServiceCommand {
     /// Camera and base of a simulated robot.
     Sim(pixelnav_sim::service::SimArgs),
+    /// Frame -> traversability mask.
+    Traversability(pixelnav_traversability::service::TraversabilityArgs),
+    /// Frame -> keypoints, descriptors, global descriptor.
+    Features(pixelnav_features::service::FeaturesArgs),
+    /// Global descriptor -> graph node, path, subgoal node.
+    Localizer(pixelnav_localizer::service::LocalizerArgs),
+    /// Features + mask + subgoal node -> subgoal pixel.
+    Subgoal(pixelnav_subgoal::service::SubgoalArgs),
+    /// Mask + subgoal pixel -> velocity command (MPPI).
+    Controller(pixelnav_controller::service::ControllerArgs),
 }
 
 pub fn run(cmd: ServiceCommand) -> Result<()> {
     match cmd {
         ServiceCommand::Sim(a) => pixelnav_sim::service::run(a),
+        ServiceCommand::Traversability(a) => pixelnav_traversability::service::run(a),
+        ServiceCommand::Features(a) => pixelnav_features::service::run(a),
+        ServiceCommand::Localizer(a) => pixelnav_localizer::service::run(a),
+        ServiceCommand::Subgoal(a) => pixelnav_subgoal::service::run(a),
+        ServiceCommand::Controller(a) => pixelnav_controller::service::run(a),
     }
 }

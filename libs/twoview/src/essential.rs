@@ -396,7 +396,9 @@ fn recover_pose(
         (u * w.transpose() * vt, t),
         (u * w.transpose() * vt, -t),
     ];
-    let mut best: Option<(Matrix3<f64>, Vector3<f64>, Vec<bool>, usize)> = None;
+    // (R, t, points in front, their count)
+    type Candidate = (Matrix3<f64>, Vector3<f64>, Vec<bool>, usize);
+    let mut best: Option<Candidate> = None;
     for (r, t) in candidates {
         let front: Vec<bool> = (0..x1.len())
             .map(|i| {

@@ -164,7 +164,7 @@ impl<'g> Localizer<'g> {
                 graph.len()
             ));
         }
-        if !(cfg.temperature > 0.0) || cfg.subgoal_offset == 0 {
+        if !(cfg.temperature.is_finite() && cfg.temperature > 0.0) || cfg.subgoal_offset == 0 {
             return Err(
                 "localizer.temperature must be positive and subgoal_offset at least 1".into(),
             );

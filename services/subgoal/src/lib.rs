@@ -1,0 +1,278 @@
+//! Subgoal pixel selection (paper section 3.4).
+//!
+//! 1. alpha: the relative yaw from the current frame to the subgoal image, from mutual-nearest
+//!    matches and the essential matrix ([`relative_yaw`]); positive = turn left.
+//! 2. A ray leaves the bottom centre of the image at angle alpha from the vertical (tilted left for
+//!    a left turn) and is traced through the traversability mask to the mask's upper border; the
+//!    subgoal pixel is the point at `fraction` (about 2/3) of that segment, away from the
+//!    "dangerous" mask edge ([`select_pixel`]).
+//! 3. If the ray crosses no traversable pixel, the mask pixel nearest to the ray is taken.
+
+pub mod service;
+
+use pixelnav_camera::Intrinsics;
+use pixelnav_twoview::matching::{MatchConfig, mutual_nearest};
+use pixelnav_twoview::{TwoViewConfig, estimate_relative_pose};
+use serde::{Deserialize, Serialize};
+
+/// The `[subgoal]` section.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SubgoalConfig {
+    pub matching: MatchConfig,
+    pub two_view: TwoViewConfig,
+    /// Fewer mutual matches than this: no yaw (reported, not guessed).
+    pub min_matches: usize,
+    /// Where on the traced segment the subgoal pixel lies (the paper: about 2/3).
+    pub fraction: f64,
+    /// `image`: a straight image ray from the bottom centre at angle alpha from the vertical (the
+    /// paper's heuristic); `ground`: the image of the ground ray at heading alpha, a vertical line
+    /// at u = cx - fx tan(alpha).
+    pub ray: RayMode,
+    /// Turns larger than this are clamped (the ray would leave the image sideways).
+    pub max_alpha_deg: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RayMode {
+    Image,
+    Ground,
+}
+
+impl Default for SubgoalConfig {
+    fn default() -> Self {
+        SubgoalConfig {
+            matching: MatchConfig::default(),
+            two_view: TwoViewConfig::default(),
+            min_matches: 20,
+            fraction: 2.0 / 3.0,
+            ray: RayMode::Image,
+            max_alpha_deg: 60.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum YawStatus {
+    Ok,
+    TooFewMatches,
+    TooFewInliers,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Yaw {
+    /// Radians, positive = the subgoal view is turned left of the current one.
+    pub alpha: f64,
+    pub matches: usize,
+    pub inliers: usize,
+    pub status: YawStatus,
+}
+
+/// Keypoints (x, y) and unit descriptors (n x dim) of one image.
+pub struct Features<'a> {
+    pub points: &'a [(f64, f64)],
+    pub descriptors: &'a [f32],
+    pub dim: usize,
+}
+
+/// alpha between the current image and the subgoal image (same camera `k`).
+pub fn relative_yaw(
+    k: &Intrinsics,
+    current: &Features,
+    subgoal: &Features,
+    cfg: &SubgoalConfig,
+) -> Yaw {
+    let m = mutual_nearest(
+        current.descriptors,
+        subgoal.descriptors,
+        current.dim,
+        &cfg.matching,
+    );
+    if m.len() < cfg.min_matches.max(8) {
+        return Yaw {
+            alpha: 0.0,
+            matches: m.len(),
+            inliers: 0,
+            status: YawStatus::TooFewMatches,
+        };
+    }
+    let p1: Vec<(f64, f64)> = m.iter().map(|m| current.points[m.a]).collect();
+    let p2: Vec<(f64, f64)> = m.iter().map(|m| subgoal.points[m.b]).collect();
+    match estimate_relative_pose(k, &p1, &p2, &cfg.two_view) {
+        Some(pose) => Yaw {
+            alpha: pose.yaw,
+            matches: m.len(),
+            inliers: pose.inlier_count,
+            status: YawStatus::Ok,
+        },
+        None => Yaw {
+            alpha: 0.0,
+            matches: m.len(),
+            inliers: 0,
+            status: YawStatus::TooFewInliers,
+        },
+    }
+}
+
+/// The chosen pixel and how it was found (for pictures).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PixelChoice {
+    pub u: f64,
+    pub v: f64,
+    /// Where the ray starts and the direction it runs (unit, pixels).
+    pub origin: (f64, f64),
+    pub direction: (f64, f64),
+    /// The traversable segment along the ray (start, end), if the ray crossed the mask.
+    pub segment: Option<((f64, f64), (f64, f64))>,
+}
+
+/// The subgoal pixel for heading change `alpha` in a `w x h` mask (1 = traversable), with the
+/// camera `k` at the mask's resolution. `None` if the mask has no traversable pixel.
+pub fn select_pixel(
+    mask: &[u8],
+    w: usize,
+    h: usize,
+    k: &Intrinsics,
+    alpha: f64,
+    cfg: &SubgoalConfig,
+) -> Option<PixelChoice> {
+    assert_eq!(mask.len(), w * h, "mask size");
+    let a = alpha.clamp(
+        -cfg.max_alpha_deg.to_radians(),
+        cfg.max_alpha_deg.to_radians(),
+    );
+    let (origin, direction) = match cfg.ray {
+        RayMode::Image => ((k.cx, h as f64 - 0.5), (-a.sin(), -a.cos())),
+        RayMode::Ground => ((k.cx - k.fx * a.tan(), h as f64 - 0.5), (0.0, -1.0)),
+    };
+    let at = |p: (f64, f64)| -> bool {
+        let (x, y) = (p.0.floor(), p.1.floor());
+        x >= 0.0
+            && y >= 0.0
+            && (x as usize) < w
+            && (y as usize) < h
+            && mask[y as usize * w + x as usize] != 0
+    };
+    // March in half-pixel steps: the first traversable run along the ray, up to its upper end.
+    let step = 0.5;
+    let mut start = None;
+    let mut end = None;
+    let mut t = 0.0;
+    loop {
+        let p = (origin.0 + direction.0 * t, origin.1 + direction.1 * t);
+        if p.0 < 0.0 || p.1 < 0.0 || p.0 >= w as f64 || p.1 >= h as f64 {
+            break;
+        }
+        if at(p) {
+            start.get_or_insert(t);
+            end = Some(t);
+        } else if start.is_some() {
+            break;
+        }
+        t += step;
+    }
+    if let (Some(s), Some(e)) = (start, end) {
+        let f = s + cfg.fraction * (e - s);
+        let pt = |t: f64| (origin.0 + direction.0 * t, origin.1 + direction.1 * t);
+        let (u, v) = pt(f);
+        return Some(PixelChoice {
+            u,
+            v,
+            origin,
+            direction,
+            segment: Some((pt(s), pt(e))),
+        });
+    }
+    // No crossing: the traversable pixel nearest to the ray (a half-line from the origin).
+    let mut best: Option<(f64, f64, f64)> = None;
+    for y in 0..h {
+        for x in 0..w {
+            if mask[y * w + x] == 0 {
+                continue;
+            }
+            let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
+            let (dx, dy) = (px - origin.0, py - origin.1);
+            let along = (dx * direction.0 + dy * direction.1).max(0.0);
+            let (qx, qy) = (
+                origin.0 + direction.0 * along,
+                origin.1 + direction.1 * along,
+            );
+            let d2 = (px - qx).powi(2) + (py - qy).powi(2);
+            if best.is_none_or(|b| d2 < b.2) {
+                best = Some((px, py, d2));
+            }
+        }
+    }
+    best.map(|(u, v, _)| PixelChoice {
+        u,
+        v,
+        origin,
+        direction,
+        segment: None,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn k() -> Intrinsics {
+        Intrinsics::from_hfov(40, 30, 90.0)
+    }
+
+    #[test]
+    fn straight_ahead_takes_two_thirds_of_the_vertical_run() {
+        // Traversable rows 10..30 (the bottom 20 rows).
+        let (w, h) = (40, 30);
+        let mut m = vec![0u8; w * h];
+        for y in 10..h {
+            for x in 0..w {
+                m[y * w + x] = 1;
+            }
+        }
+        let c = select_pixel(&m, w, h, &k(), 0.0, &SubgoalConfig::default()).unwrap();
+        let ((_, y0), (_, y1)) = c.segment.unwrap();
+        assert!(
+            (y0 - 29.5).abs() < 0.6 && (y1 - 10.0).abs() < 0.6,
+            "{y0} {y1}"
+        );
+        assert!((c.u - 20.0).abs() < 1e-9);
+        assert!((c.v - (y0 + (y1 - y0) * 2.0 / 3.0)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_left_turn_tilts_the_ray_left_and_a_blocked_ray_takes_the_nearest_mask_pixel() {
+        let (w, h) = (40, 30);
+        let mut m = vec![0u8; w * h];
+        for y in 10..h {
+            for x in 0..w {
+                m[y * w + x] = 1;
+            }
+        }
+        let c = select_pixel(&m, w, h, &k(), 0.4, &SubgoalConfig::default()).unwrap();
+        assert!(c.u < 20.0, "left turn, pixel left of centre: {}", c.u);
+        // Only a patch on the right is traversable; the ray (straight up) misses it.
+        let mut m = vec![0u8; w * h];
+        for y in 20..25 {
+            for x in 30..35 {
+                m[y * w + x] = 1;
+            }
+        }
+        let c = select_pixel(&m, w, h, &k(), 0.0, &SubgoalConfig::default()).unwrap();
+        assert!(c.segment.is_none());
+        assert_eq!(c.u, 30.5, "the patch column nearest the vertical ray");
+        assert!((20.0..25.0).contains(&c.v));
+        assert!(
+            select_pixel(
+                &vec![0u8; w * h],
+                w,
+                h,
+                &k(),
+                0.0,
+                &SubgoalConfig::default()
+            )
+            .is_none()
+        );
+    }
+}

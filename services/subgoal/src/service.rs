@@ -1,0 +1,162 @@
+//! The `subgoal` service: on every frame's features, the relative yaw to the current subgoal
+//! image (its features cached in the graph) and the subgoal pixel in the newest mask.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Result;
+use pixelnav_bus::{Bus, EventLoop, Flow, HeartbeatPublisher, Source};
+use pixelnav_config::RobotConfig;
+use pixelnav_graph::Graph;
+use pixelnav_types::{
+    PipelineName, Stage, Subgoal, SubgoalPixel, monotonic_ns, service_state, subgoal_pixel_status,
+    topics,
+};
+
+use crate::{Features, SubgoalConfig, YawStatus, relative_yaw, select_pixel};
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct SubgoalArgs {
+    #[arg(long, default_value = "default")]
+    pub pipeline: String,
+    #[arg(long)]
+    pub graph: PathBuf,
+    #[arg(long, default_value = "config/robot.toml")]
+    pub robot: PathBuf,
+    #[arg(long, default_value = "config/method.toml")]
+    pub method: PathBuf,
+}
+
+pub fn load_config(path: &PathBuf) -> Result<SubgoalConfig> {
+    Ok(pixelnav_config::load_section(path, "subgoal")?)
+}
+
+pub fn run(args: SubgoalArgs) -> Result<()> {
+    let cfg = load_config(&args.method)?;
+    let robot = RobotConfig::load(&args.robot)?;
+    let graph = Graph::load(&args.graph)?;
+    if !graph.has_features() {
+        anyhow::bail!(
+            "{}: the graph has no node features; rebuild it without --no-features",
+            args.graph.display()
+        );
+    }
+    let dim = graph.meta.descriptor_dim;
+    // Node descriptors are decoded once, when a node first becomes the subgoal: (node, points,
+    // descriptors).
+    type NodeCache = (u32, Vec<(f64, f64)>, Vec<f32>);
+    let mut cache: Option<NodeCache> = None;
+    let bus = Bus::open(&PipelineName::new(&args.pipeline)?, "subgoal")?;
+    let features = bus.slice_subscriber(&topics::FEATURES)?;
+    let masks = bus.slice_subscriber(&topics::MASK)?;
+    let subgoals = bus.subscriber(&topics::SUBGOAL)?;
+    let pixels = bus.publisher(&topics::SUBGOAL_PIXEL)?;
+    let mut heartbeat = HeartbeatPublisher::new(&bus, "subgoal", Duration::from_millis(250))?;
+    heartbeat.beat(service_state::READY, 0)?;
+    let mut last_subgoal: Option<Subgoal> = None;
+    let mut last_mask: Option<(u32, u32, Vec<u8>)> = None;
+    let sources: [&dyn Source; 3] = [&features, &masks, &subgoals];
+    EventLoop::new()
+        .tick(Duration::from_millis(250))
+        .run(&sources, |_| -> Result<Flow> {
+            while let Some(s) = subgoals.receive()? {
+                last_subgoal = Some(*s.payload());
+            }
+            if let Some((m, _)) = masks.latest()? {
+                let h = m.user_header();
+                last_mask = Some((h.width, h.height, m.payload().to_vec()));
+            }
+            let Some((f, _)) = features.latest()? else {
+                heartbeat.beat_if_due(pixels.sent())?;
+                return Ok(Flow::Continue);
+            };
+            let received = monotonic_ns();
+            let fh = *f.user_header();
+            let mut out = SubgoalPixel {
+                subgoal_node: u32::MAX,
+                ..SubgoalPixel::default()
+            };
+            match (&last_subgoal, &last_mask) {
+                (None, _) => out.status = subgoal_pixel_status::NO_SUBGOAL,
+                (Some(s), _) if s.goal_reached => {
+                    out.status = subgoal_pixel_status::GOAL_REACHED;
+                    out.goal_reached = true;
+                }
+                (Some(s), _) if s.subgoal_node as usize >= graph.len() => {
+                    out.status = subgoal_pixel_status::NO_SUBGOAL
+                }
+                (Some(_), None) => out.status = subgoal_pixel_status::EMPTY_MASK,
+                (Some(s), Some((mw, mh, mask))) => {
+                    let node = s.subgoal_node;
+                    if cache.as_ref().is_none_or(|c| c.0 != node) {
+                        let nf = &graph.features[node as usize];
+                        let pts = nf
+                            .keypoints
+                            .iter()
+                            .map(|k| (k[0] as f64, k[1] as f64))
+                            .collect();
+                        cache = Some((node, pts, nf.descriptors_f32(dim)));
+                    }
+                    let (_, sub_pts, sub_desc) = cache.as_ref().expect("filled above");
+                    let pts: Vec<(f64, f64)> = f
+                        .payload()
+                        .iter()
+                        .map(|p| (p.x as f64, p.y as f64))
+                        .collect();
+                    let fd = fh.descriptor_dim as usize;
+                    let desc: Vec<f32> = f
+                        .payload()
+                        .iter()
+                        .flat_map(|p| p.descriptor[..fd].iter().copied())
+                        .collect();
+                    let k = robot
+                        .camera
+                        .intrinsics
+                        .scaled(fh.image_width, fh.image_height);
+                    let yaw = relative_yaw(
+                        &k,
+                        &Features {
+                            points: &pts,
+                            descriptors: &desc,
+                            dim: fd,
+                        },
+                        &Features {
+                            points: sub_pts,
+                            descriptors: sub_desc,
+                            dim,
+                        },
+                        &cfg,
+                    );
+                    out.subgoal_node = node;
+                    out.matches = yaw.matches as u32;
+                    out.inliers = yaw.inliers as u32;
+                    out.alpha = yaw.alpha as f32;
+                    out.status = match yaw.status {
+                        YawStatus::Ok => subgoal_pixel_status::OK,
+                        YawStatus::TooFewMatches => subgoal_pixel_status::TOO_FEW_MATCHES,
+                        YawStatus::TooFewInliers => subgoal_pixel_status::TOO_FEW_INLIERS,
+                    };
+                    if yaw.status == YawStatus::Ok {
+                        let km = robot.camera.intrinsics.scaled(*mw, *mh);
+                        match select_pixel(mask, *mw as usize, *mh as usize, &km, yaw.alpha, &cfg) {
+                            Some(c) => {
+                                // Report the pixel in the camera's resolution.
+                                let sx = robot.camera.intrinsics.width as f64 / *mw as f64;
+                                let sy = robot.camera.intrinsics.height as f64 / *mh as f64;
+                                out.u = (c.u * sx) as f32;
+                                out.v = (c.v * sy) as f32;
+                                out.valid = true;
+                            }
+                            None => out.status = subgoal_pixel_status::EMPTY_MASK,
+                        }
+                    }
+                }
+            }
+            out.trace = fh.trace.derive(Stage::Subgoal, received, monotonic_ns());
+            pixels.send(out)?;
+            heartbeat.beat_if_due(pixels.sent())?;
+            Ok(Flow::Continue)
+        })?;
+    heartbeat.beat(service_state::STOPPING, pixels.sent())?;
+    Ok(())
+}

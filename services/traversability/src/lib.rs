@@ -1,0 +1,255 @@
+//! Traversability estimation: T_t = tau(O_t), a binary mask of safe ground.
+//!
+//! Any SegFormer-compatible ONNX model works: input `pixel_values` (1, 3, H, W) normalised with
+//! a mean and standard deviation (ImageNet's by default, as Hugging Face's SegformerImageProcessor),
+//! output `logits` (1, C, h, w), usually at 1/4 resolution. The probability of "traversable" is the
+//! softmax mass of the classes configured as traversable (class 1 for PixelNav's own model; floor,
+//! road, sidewalk, path, rug, grass, ... for an ADE20K SegFormer), upsampled bilinearly to the
+//! frame and cut at the threshold (the paper: 0.95).
+
+pub mod service;
+
+use std::path::PathBuf;
+
+use pixelnav_inference::{InferenceConfig, InferenceError, Model, TensorSpec};
+use serde::{Deserialize, Serialize};
+
+/// ADE20K (150 classes, 0-based) classes one can drive on: floor 3, road 6, grass 9, sidewalk 11,
+/// earth 13, rug 28, field 29, sand 46, path 52, runway 54, dirt track 91.
+pub const ADE20K_TRAVERSABLE: [usize; 11] = [3, 6, 9, 11, 13, 28, 29, 46, 52, 54, 91];
+
+/// The `[traversability]` section.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TraversabilityConfig {
+    pub model: PathBuf,
+    /// Probability threshold of the binary mask (the paper's 0.95).
+    pub threshold: f32,
+    /// Output classes that count as traversable.
+    pub traversable_classes: Vec<usize>,
+    pub mean: [f32; 3],
+    pub std: [f32; 3],
+    /// Model input size when the model accepts any size; [0, 0] = the frame's size.
+    pub input_size: [usize; 2],
+    pub inference: InferenceConfig,
+}
+
+impl Default for TraversabilityConfig {
+    fn default() -> Self {
+        TraversabilityConfig {
+            model: PathBuf::from("models/traversability-tiny.onnx"),
+            threshold: 0.95,
+            traversable_classes: vec![1],
+            mean: [0.485, 0.456, 0.406],
+            std: [0.229, 0.224, 0.225],
+            input_size: [0, 0],
+            inference: InferenceConfig::default(),
+        }
+    }
+}
+
+pub struct Segmenter {
+    cfg: TraversabilityConfig,
+    model: Model,
+    /// Fixed model input (width, height), if the model has one.
+    fixed: Option<(usize, usize)>,
+    input: Vec<f32>,
+}
+
+impl Segmenter {
+    pub fn new(cfg: TraversabilityConfig) -> Result<Segmenter, InferenceError> {
+        if !(cfg.threshold > 0.0 && cfg.threshold < 1.0) {
+            return Err(InferenceError::new(
+                &cfg.model,
+                format!(
+                    "traversability.threshold {} must be in (0, 1)",
+                    cfg.threshold
+                ),
+            ));
+        }
+        if cfg.traversable_classes.is_empty() {
+            return Err(InferenceError::new(
+                &cfg.model,
+                "traversability.traversable_classes is empty",
+            ));
+        }
+        let model = Model::load(
+            &cfg.model,
+            &cfg.inference,
+            &[TensorSpec {
+                name: Some("pixel_values"),
+                rank: 4,
+            }],
+            &[TensorSpec {
+                name: Some("logits"),
+                rank: 4,
+            }],
+        )?;
+        let fixed = match model.input_shapes[0].as_slice() {
+            [_, 3, h, w] if *h > 0 && *w > 0 => Some((*w as usize, *h as usize)),
+            [_, 3, _, _] => None,
+            other => {
+                return Err(InferenceError::new(
+                    &cfg.model,
+                    format!("input pixel_values must be (N, 3, H, W), found {other:?}"),
+                ));
+            }
+        };
+        Ok(Segmenter {
+            cfg,
+            model,
+            fixed,
+            input: Vec::new(),
+        })
+    }
+
+    pub fn config(&self) -> &TraversabilityConfig {
+        &self.cfg
+    }
+
+    /// Probability of traversable for every pixel of an RGB8 frame (`w * h`).
+    pub fn probability(
+        &mut self,
+        rgb: &[u8],
+        w: usize,
+        h: usize,
+    ) -> Result<Vec<f32>, InferenceError> {
+        assert_eq!(rgb.len(), w * h * 3, "RGB8 buffer size");
+        let (iw, ih) = self.fixed.unwrap_or(match self.cfg.input_size {
+            [0, 0] => (w, h),
+            [a, b] => (a, b),
+        });
+        resize_normalized(
+            rgb,
+            w,
+            h,
+            iw,
+            ih,
+            &self.cfg.mean,
+            &self.cfg.std,
+            &mut self.input,
+        );
+        let path = self.cfg.model.clone();
+        let classes = self.cfg.traversable_classes.clone();
+        self.model
+            .run(&[1, 3, ih as i64, iw as i64], &self.input, |out| {
+                let (shape, logits) = out[0];
+                let (c, lh, lw) = (shape[1] as usize, shape[2] as usize, shape[3] as usize);
+                if let Some(bad) = classes.iter().find(|k| **k >= c) {
+                    return Err(InferenceError::new(
+                        &path,
+                        format!("traversable class {bad} but the model has {c} classes"),
+                    ));
+                }
+                // Softmax mass of the traversable classes at the logits' resolution.
+                let plane = lh * lw;
+                let mut low = vec![0f32; plane];
+                for (i, p) in low.iter_mut().enumerate() {
+                    let max = (0..c)
+                        .map(|k| logits[k * plane + i])
+                        .fold(f32::MIN, f32::max);
+                    let mut total = 0.0;
+                    let mut trav = 0.0;
+                    for k in 0..c {
+                        let e = (logits[k * plane + i] - max).exp();
+                        total += e;
+                        if classes.contains(&k) {
+                            trav += e;
+                        }
+                    }
+                    *p = trav / total;
+                }
+                Ok(upsample(&low, lw, lh, w, h))
+            })?
+    }
+
+    /// The binary mask (1 = traversable).
+    pub fn mask(&mut self, rgb: &[u8], w: usize, h: usize) -> Result<Vec<u8>, InferenceError> {
+        let t = self.cfg.threshold;
+        Ok(self
+            .probability(rgb, w, h)?
+            .iter()
+            .map(|p| (*p >= t) as u8)
+            .collect())
+    }
+}
+
+/// Bilinear upsampling with pixel centres aligned (align_corners = false).
+pub fn upsample(src: &[f32], sw: usize, sh: usize, w: usize, h: usize) -> Vec<f32> {
+    let mut out = vec![0f32; w * h];
+    let (fx, fy) = (sw as f32 / w as f32, sh as f32 / h as f32);
+    for y in 0..h {
+        let sy = ((y as f32 + 0.5) * fy - 0.5).clamp(0.0, (sh - 1) as f32);
+        let (y0, ty) = (sy.floor() as usize, sy.fract());
+        let y1 = (y0 + 1).min(sh - 1);
+        for x in 0..w {
+            let sx = ((x as f32 + 0.5) * fx - 0.5).clamp(0.0, (sw - 1) as f32);
+            let (x0, tx) = (sx.floor() as usize, sx.fract());
+            let x1 = (x0 + 1).min(sw - 1);
+            let top = src[y0 * sw + x0] * (1.0 - tx) + src[y0 * sw + x1] * tx;
+            let bot = src[y1 * sw + x0] * (1.0 - tx) + src[y1 * sw + x1] * tx;
+            out[y * w + x] = top * (1.0 - ty) + bot * ty;
+        }
+    }
+    out
+}
+
+/// RGB8 -> normalised planar f32 at (ow, oh), bilinear.
+#[allow(clippy::too_many_arguments)]
+fn resize_normalized(
+    rgb: &[u8],
+    w: usize,
+    h: usize,
+    ow: usize,
+    oh: usize,
+    mean: &[f32; 3],
+    std: &[f32; 3],
+    out: &mut Vec<f32>,
+) {
+    out.resize(3 * ow * oh, 0.0);
+    let plane = ow * oh;
+    let (fx, fy) = (w as f32 / ow as f32, h as f32 / oh as f32);
+    for y in 0..oh {
+        let sy = ((y as f32 + 0.5) * fy - 0.5).clamp(0.0, (h - 1) as f32);
+        let (y0, ty) = (sy.floor() as usize, sy.fract());
+        let y1 = (y0 + 1).min(h - 1);
+        for x in 0..ow {
+            let sx = ((x as f32 + 0.5) * fx - 0.5).clamp(0.0, (w - 1) as f32);
+            let (x0, tx) = (sx.floor() as usize, sx.fract());
+            let x1 = (x0 + 1).min(w - 1);
+            for c in 0..3 {
+                let p = |xx: usize, yy: usize| rgb[(yy * w + xx) * 3 + c] as f32;
+                let v = (p(x0, y0) * (1.0 - tx) + p(x1, y0) * tx) * (1.0 - ty)
+                    + (p(x0, y1) * (1.0 - tx) + p(x1, y1) * tx) * ty;
+                out[c * plane + y * ow + x] = (v / 255.0 - mean[c]) / std[c];
+            }
+        }
+    }
+}
+
+/// Intersection over union of two binary masks (non-zero = positive).
+pub fn iou(a: &[u8], b: &[u8]) -> f64 {
+    let (mut inter, mut union) = (0usize, 0usize);
+    for (x, y) in a.iter().zip(b) {
+        let (x, y) = (*x != 0, *y != 0);
+        inter += (x && y) as usize;
+        union += (x || y) as usize;
+    }
+    if union == 0 {
+        1.0
+    } else {
+        inter as f64 / union as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn upsampling_keeps_constants_and_iou_counts() {
+        let up = upsample(&[0.5; 4], 2, 2, 8, 8);
+        assert!(up.iter().all(|v| (*v - 0.5).abs() < 1e-6));
+        assert_eq!(iou(&[1, 1, 0, 0], &[1, 0, 1, 0]), 1.0 / 3.0);
+    }
+}
