@@ -6,6 +6,8 @@ mod bench_mppi;
 mod bus_tools;
 mod frame_pattern;
 mod graph_cmd;
+mod inspect_cmd;
+mod pipeline_cmd;
 mod progress;
 mod service_cmd;
 mod sim_cmd;
@@ -31,6 +33,17 @@ enum Command {
     /// Inspect and exercise the shared-memory bus of a pipeline.
     #[command(subcommand)]
     Bus(bus_tools::BusCommand),
+    /// Run one stage on image files and look at what it does.
+    #[command(subcommand)]
+    Inspect(inspect_cmd::InspectCommand),
+    /// Start the pipeline under the supervisor (foreground; Ctrl-C stops it cleanly).
+    Up(pixelnav_supervisor::SupervisorArgs),
+    /// State of every service of a running pipeline.
+    Status(pipeline_cmd::StatusArgs),
+    /// Stop a running pipeline.
+    Down(pipeline_cmd::DownArgs),
+    /// Replace the service of a stage while the pipeline runs (make-before-break).
+    Swap(pipeline_cmd::SwapArgs),
     /// Run one pipeline service in this process (the supervisor starts services this way).
     #[command(subcommand)]
     Service(service_cmd::ServiceCommand),
@@ -63,6 +76,11 @@ fn main() {
         Command::Sim(c) => sim_cmd::run(c),
         Command::Service(c) => service_cmd::run(c),
         Command::Graph(c) => graph_cmd::run(c),
+        Command::Up(a) => pipeline_cmd::up(a),
+        Command::Inspect(c) => inspect_cmd::run(c),
+        Command::Status(a) => pipeline_cmd::status(a),
+        Command::Down(a) => pipeline_cmd::down(a),
+        Command::Swap(a) => pipeline_cmd::swap(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -27,6 +27,12 @@ pub enum SimCommand {
         robot: PathBuf,
         #[arg(long)]
         out: PathBuf,
+        /// Also write the frame alone here.
+        #[arg(long)]
+        frame_out: Option<PathBuf>,
+        /// Also write the ground-truth mask alone here.
+        #[arg(long)]
+        mask_out: Option<PathBuf>,
     },
     /// Drive the expert route and write images plus a TUM trajectory (the graph builder's input).
     Teach(TeachArgs),
@@ -173,6 +179,8 @@ pub fn run(cmd: SimCommand) -> Result<()> {
             at,
             robot,
             out,
+            frame_out,
+            mask_out,
         } => {
             let robot = RobotConfig::load(&robot)?;
             let mut w = World::load(&world)?;
@@ -191,6 +199,12 @@ pub fn run(cmd: SimCommand) -> Result<()> {
             let frame = Canvas::from_rgb(img.width, img.height, img.rgb.clone());
             let mask = Canvas::from_mask(img.width, img.height, &img.mask);
             Canvas::hstack(&[&frame, &mask], 8).save_png(&out)?;
+            if let Some(p) = frame_out {
+                frame.save_png(p)?;
+            }
+            if let Some(p) = mask_out {
+                mask.save_png(p)?;
+            }
             println!("{}", out.display());
             Ok(())
         }

@@ -31,9 +31,10 @@ pub struct ObstacleSampling {
 impl Default for ObstacleSampling {
     fn default() -> Self {
         ObstacleSampling {
-            sample_fraction: 0.3,
+            // Few points: with r_safe = 2 m a dense count would swamp the subgoal term.
+            sample_fraction: 0.05,
             min_per_contour: 4,
-            max_per_contour: 400,
+            max_per_contour: 40,
             max_points: 1500,
             exclude_image_border: true,
             max_range_m: 12.0,

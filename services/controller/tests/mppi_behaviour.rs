@@ -27,12 +27,19 @@ fn closed_loop(cfg: MppiConfig, target: (f64, f64), obstacles: &[(f64, f64)], st
     closed_loop_with(cfg, shipped_weights(), target, obstacles, steps)
 }
 
+fn shipped() -> pixelnav_controller::ControllerConfig {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/method.toml");
+    pixelnav_controller::service::load_config(&path.into()).expect("config/method.toml")
+}
+
 /// The cost weights of the shipped config/method.toml.
 fn shipped_weights() -> CostWeights {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/method.toml");
-    pixelnav_controller::service::load_config(&path.into())
-        .expect("config/method.toml")
-        .cost
+    shipped().cost
+}
+
+/// The MPPI settings of the shipped config/method.toml.
+fn shipped_mppi() -> MppiConfig {
+    shipped().mppi
 }
 
 fn closed_loop_with(
@@ -111,7 +118,7 @@ fn closed_loop_with(
 
 #[test]
 fn drives_straight_to_a_pixel_ahead() {
-    let r = closed_loop(MppiConfig::default(), (6.0, 0.0), &[], 60);
+    let r = closed_loop(shipped_mppi(), (6.0, 0.0), &[], 60);
     let (x, y, th) = *r.poses.last().unwrap();
     assert!(x > 2.0, "made progress: x = {x}");
     assert!(
@@ -122,10 +129,10 @@ fn drives_straight_to_a_pixel_ahead() {
 
 #[test]
 fn turns_toward_a_pixel_to_the_side() {
-    let left = closed_loop(MppiConfig::default(), (3.0, 2.0), &[], 30);
+    let left = closed_loop(shipped_mppi(), (3.0, 2.0), &[], 30);
     assert!(left.commands.iter().take(10).all(|(_, w)| *w >= 0.0));
     assert!(left.poses.last().unwrap().2 > 0.2, "turned left");
-    let right = closed_loop(MppiConfig::default(), (3.0, -2.0), &[], 30);
+    let right = closed_loop(shipped_mppi(), (3.0, -2.0), &[], 30);
     assert!(right.poses.last().unwrap().2 < -0.2, "turned right");
 }
 
@@ -133,7 +140,7 @@ fn turns_toward_a_pixel_to_the_side() {
 fn avoids_or_stops_before_an_obstacle_in_the_way() {
     // A 1 m wide obstacle across the way at 2.5 m, the target behind it.
     let wall: Vec<(f64, f64)> = (0..=20).map(|i| (2.5, -0.5 + i as f64 * 0.05)).collect();
-    let r = closed_loop(MppiConfig::default(), (6.0, 0.0), &wall, 100);
+    let r = closed_loop(shipped_mppi(), (6.0, 0.0), &wall, 100);
     assert!(
         r.min_clearance > 0.3,
         "the 0.3 m footprint touched the obstacle: clearance {:.2}",
@@ -144,7 +151,7 @@ fn avoids_or_stops_before_an_obstacle_in_the_way() {
 #[test]
 fn never_exceeds_the_limits() {
     let l = Limits::default();
-    let r = closed_loop(MppiConfig::default(), (2.0, 3.0), &[], 60);
+    let r = closed_loop(shipped_mppi(), (2.0, 3.0), &[], 60);
     let mut prev = (0.0f32, 0.0f32);
     for (v, w) in &r.commands {
         assert!(*v >= l.v_min as f32 - 1e-6 && *v <= l.v_max as f32 + 1e-6);
@@ -159,13 +166,13 @@ fn never_exceeds_the_limits() {
 #[test]
 fn same_seed_same_commands_and_thread_count_does_not_matter() {
     let wall: Vec<(f64, f64)> = (0..=10).map(|i| (2.0, -0.3 + i as f64 * 0.06)).collect();
-    let a = closed_loop(MppiConfig::default(), (5.0, 0.5), &wall, 20);
-    let b = closed_loop(MppiConfig::default(), (5.0, 0.5), &wall, 20);
+    let a = closed_loop(shipped_mppi(), (5.0, 0.5), &wall, 20);
+    let b = closed_loop(shipped_mppi(), (5.0, 0.5), &wall, 20);
     assert_eq!(a.commands, b.commands);
     let threaded = closed_loop(
         MppiConfig {
             threads: 2,
-            ..MppiConfig::default()
+            ..shipped_mppi()
         },
         (5.0, 0.5),
         &wall,
@@ -175,24 +182,11 @@ fn same_seed_same_commands_and_thread_count_does_not_matter() {
     let other = closed_loop(
         MppiConfig {
             seed: 99,
-            ..MppiConfig::default()
+            ..shipped_mppi()
         },
         (5.0, 0.5),
         &wall,
         20,
     );
     assert_ne!(a.commands, other.commands);
-}
-
-#[test]
-#[ignore]
-fn debug_wall() {
-    let wall: Vec<(f64, f64)> = (0..=20).map(|i| (2.5, -0.5 + i as f64 * 0.05)).collect();
-    let r = closed_loop(MppiConfig::default(), (6.0, 0.0), &wall, 100);
-    for (i, (p, c)) in r.poses.iter().zip(&r.commands).enumerate().step_by(5) {
-        eprintln!(
-            "{i} pose {:.2} {:.2} {:.2} cmd {:.2} {:.2}",
-            p.0, p.1, p.2, c.0, c.1
-        );
-    }
 }

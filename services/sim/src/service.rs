@@ -33,7 +33,7 @@ pub struct SimArgs {
     /// World file (TOML).
     #[arg(long)]
     pub world: PathBuf,
-    /// Name of one of the world's perturbations to add.
+    /// Name of one of the world's perturbations to add ("none" for none).
     #[arg(long)]
     pub perturbation: Option<String>,
     #[arg(long, default_value = "config/robot.toml")]
@@ -118,7 +118,8 @@ pub fn run(args: SimArgs) -> Result<()> {
         settings.seed = seed;
     }
     let mut world = World::load(&args.world)?;
-    if let Some(p) = &args.perturbation {
+    let perturbation = args.perturbation.clone().filter(|p| p != "none");
+    if let Some(p) = &perturbation {
         world = world.with_perturbation(p).map_err(anyhow::Error::msg)?;
     }
     let renderer = Renderer::new(robot.camera).map_err(anyhow::Error::msg)?;
@@ -158,7 +159,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         Episode::new(
             episode_cfg,
             &world,
-            args.perturbation.clone(),
+            perturbation.clone(),
             robot.limits.v_max,
         )
     });

@@ -1,0 +1,217 @@
+//! `pixelnav inspect ...`: every stage on plain image files, with a picture and numbers.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Result, bail};
+use clap::Subcommand;
+use pixelnav_camera::GroundCamera;
+use pixelnav_config::RobotConfig;
+use pixelnav_draw::{Canvas, TopView};
+use serde_json::json;
+
+#[derive(Subcommand)]
+pub enum InspectCommand {
+    /// Contour points, their IPM back-projection (top view), sampled MPPI rollouts and the chosen
+    /// trajectory, in the image and in the top view.
+    Controller(ControllerArgs),
+}
+
+#[derive(clap::Args)]
+pub struct Common {
+    /// Where to write the picture.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+    #[arg(long, default_value = "config/robot.toml")]
+    robot: PathBuf,
+    #[arg(long, default_value = "config/method.toml")]
+    method: PathBuf,
+}
+
+#[derive(clap::Args)]
+pub struct ControllerArgs {
+    image: PathBuf,
+    /// Subgoal pixel, in the image's pixels.
+    #[arg(long, value_name = "U,V")]
+    subgoal: String,
+    /// A traversability mask (white = traversable) instead of running the model.
+    #[arg(long)]
+    mask: Option<PathBuf>,
+    /// Solves before reporting (a running controller is warm-started by its previous solve).
+    #[arg(long, default_value_t = 10)]
+    solves: usize,
+    #[command(flatten)]
+    common: Common,
+}
+
+pub fn run(cmd: InspectCommand) -> Result<()> {
+    match cmd {
+        InspectCommand::Controller(a) => controller(a),
+    }
+}
+
+fn parse_pair(s: &str, what: &str) -> Result<(f64, f64)> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| anyhow::anyhow!("{what} {s:?}: expected two numbers like 160,150"))?;
+    match v.as_slice() {
+        [a, b] => Ok((*a, *b)),
+        _ => bail!("{what} {s:?}: expected two numbers like 160,150"),
+    }
+}
+
+/// The robot's camera at the size of `img`, so that any image size works.
+fn camera_for(robot: &RobotConfig, img: &Canvas) -> GroundCamera {
+    let mut cam = robot.camera;
+    cam.intrinsics = cam.intrinsics.scaled(img.width, img.height);
+    cam
+}
+
+/// A binary mask for `img`: the given file (same size required) or the traversability model.
+pub fn mask_for(img: &Canvas, mask: Option<&Path>, method: &Path) -> Result<Vec<u8>> {
+    match mask {
+        Some(p) => {
+            let m = Canvas::load(p)?;
+            if (m.width, m.height) != (img.width, img.height) {
+                bail!(
+                    "{}: mask is {}x{}, the image {}x{}: they must be the same size",
+                    p.display(),
+                    m.width,
+                    m.height,
+                    img.width,
+                    img.height
+                );
+            }
+            Ok(m.rgb
+                .chunks_exact(3)
+                .map(|px| (px[0] > 127) as u8)
+                .collect())
+        }
+        None => {
+            let cfg = pixelnav_traversability::service::load_config(&method.to_path_buf())?;
+            pixelnav_inference::runtime::ensure(cfg.inference.library.as_deref())?;
+            let mut seg = pixelnav_traversability::Segmenter::new(cfg)?;
+            Ok(seg.mask(&img.rgb, img.width as usize, img.height as usize)?)
+        }
+    }
+}
+
+fn emit(common: &Common, picture: Option<Canvas>, report: serde_json::Value) -> Result<()> {
+    if let (Some(p), Some(c)) = (&common.out, picture) {
+        c.save_png(p)?;
+    }
+    if common.json {
+        println!("{report}");
+    } else {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        if let Some(p) = &common.out {
+            println!("picture: {}", p.display());
+        }
+    }
+    Ok(())
+}
+
+fn controller(a: ControllerArgs) -> Result<()> {
+    use pixelnav_controller::{PlanInput, Planner};
+    let robot = RobotConfig::load(&a.common.robot)?;
+    let cfg = pixelnav_controller::service::load_config(&a.common.method)?;
+    let img = Canvas::load(&a.image)?;
+    let (w, h) = (img.width as usize, img.height as usize);
+    let mask = mask_for(&img, a.mask.as_deref(), &a.common.method)?;
+    let (su, sv) = parse_pair(&a.subgoal, "--subgoal")?;
+    let cam = camera_for(&robot, &img);
+    let mut planner = Planner::new(cfg, cam, robot.limits).map_err(anyhow::Error::msg)?;
+    let mut plan = None;
+    for i in 0..a.solves.max(1) {
+        if i > 0 {
+            planner.advance(0.0);
+        }
+        plan = Some(planner.plan(&PlanInput {
+            mask: &mask,
+            width: w,
+            height: h,
+            subgoal_px: Some((su as f32, sv as f32)),
+            v0: 0.0,
+            w0: 0.0,
+            seed: 1,
+        }));
+    }
+    let plan = plan.expect("at least one solve");
+    let chosen = planner.mppi().nominal_path(0.0, 0.0);
+    let samples = planner.mppi().sampled_paths(40);
+
+    // Left: the image with mask, contour points, subgoal and the trajectories projected by P.
+    let mut left = img.clone();
+    left.overlay_mask(&mask, pixelnav_draw::GREEN, 0.35);
+    let project = |p: &(f32, f32)| cam.project(p.0 as f64, p.1 as f64);
+    for path in &samples {
+        let pts: Vec<(f64, f64)> = path.iter().filter_map(project).collect();
+        left.polyline(&pts, [180, 180, 255], 1);
+    }
+    let pts: Vec<(f64, f64)> = chosen.iter().filter_map(project).collect();
+    left.polyline(&pts, pixelnav_draw::BLUE, 2);
+    for (u, v) in &plan.obstacles.pixels {
+        left.disk(*u as f64, *v as f64, 1.5, pixelnav_draw::RED);
+    }
+    left.cross(su, sv, 5.0, pixelnav_draw::YELLOW, 2);
+
+    // Right: top view of the ground in the robot frame (x forward = up, y left = left).
+    let reach = 6.0;
+    let size = img.height.max(240);
+    let (view, tw, th) = TopView::fit((-reach / 2.0, -0.5), (reach / 2.0, reach), size, 10);
+    let mut top = Canvas::new(tw, th, pixelnav_draw::WHITE);
+    // Robot frame (x, y) -> top-view axes (right = -y, up = x).
+    let tp = |x: f64, y: f64| view.px(-y, x);
+    for path in &samples {
+        let pts: Vec<(f64, f64)> = path.iter().map(|p| tp(p.0 as f64, p.1 as f64)).collect();
+        top.polyline(&pts, [180, 180, 255], 1);
+    }
+    let pts: Vec<(f64, f64)> = chosen.iter().map(|p| tp(p.0 as f64, p.1 as f64)).collect();
+    top.polyline(&pts, pixelnav_draw::BLUE, 2);
+    for (x, y) in &plan.obstacles.ground {
+        let (px, py) = tp(*x as f64, *y as f64);
+        top.disk(px, py, 2.0, pixelnav_draw::RED);
+    }
+    let (rx, ry) = tp(0.0, 0.0);
+    top.circle(rx, ry, robot.radius_m * view.px_per_m, pixelnav_draw::BLACK);
+    top.circle(
+        rx,
+        ry,
+        cfg.cost.r_safe_m * view.px_per_m,
+        pixelnav_draw::GREY,
+    );
+    if let Some((gx, gy)) = cam.back_project(su, sv) {
+        let (px, py) = tp(gx, gy);
+        top.cross(px, py, 5.0, pixelnav_draw::ORANGE, 2);
+    }
+    let mut pic = Canvas::hstack(&[&left, &top], 6);
+    pic.label(
+        4,
+        4,
+        &format!(
+            "v {:.2} m/s  w {:.2} rad/s  {} points",
+            plan.v,
+            plan.w,
+            plan.obstacles.ground.len()
+        ),
+        pixelnav_draw::BLACK,
+        [240, 240, 240],
+        1,
+    );
+    let report = json!({
+        "image": a.image.display().to_string(),
+        "v": plan.v,
+        "w": plan.w,
+        "idle": plan.idle,
+        "obstacle_points": plan.obstacles.ground.len(),
+        "contour_pixels": plan.obstacles.contour_pixels,
+        "min_cost": plan.solution.min_cost,
+        "effective_samples": plan.solution.effective_samples,
+        "trajectory": chosen.iter().map(|p| [p.0, p.1]).collect::<Vec<_>>(),
+    });
+    emit(&a.common, Some(pic), report)
+}

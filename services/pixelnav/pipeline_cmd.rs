@@ -1,0 +1,118 @@
+//! `pixelnav up | status | down | swap`: the supervised pipeline.
+
+use std::time::Duration;
+
+use anyhow::{Result, bail};
+use pixelnav_supervisor::control::{self, Request, Status};
+
+#[derive(clap::Args)]
+pub struct StatusArgs {
+    #[arg(long, default_value = "default")]
+    pipeline: String,
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args)]
+pub struct DownArgs {
+    #[arg(long, default_value = "default")]
+    pipeline: String,
+}
+
+#[derive(clap::Args)]
+pub struct SwapArgs {
+    /// The stage to give a new service (e.g. traversability).
+    stage: String,
+    #[arg(long, default_value = "default")]
+    pipeline: String,
+    /// Seconds to wait for the answer (the replacement must publish within its ready timeout).
+    #[arg(long, default_value_t = 60.0)]
+    timeout_s: f64,
+    /// The replacement's command and arguments, after `--`.
+    #[arg(last = true, required = true)]
+    command: Vec<String>,
+}
+
+pub fn up(args: pixelnav_supervisor::SupervisorArgs) -> Result<()> {
+    let code = pixelnav_supervisor::run(args)?;
+    if code != 0 {
+        std::process::exit(code);
+    }
+    Ok(())
+}
+
+pub fn status(a: StatusArgs) -> Result<()> {
+    let v = control::request(&a.pipeline, &Request::Status, Duration::from_secs(5))?;
+    if a.json {
+        println!("{v}");
+        return Ok(());
+    }
+    let s: Status = serde_json::from_value(v)?;
+    println!(
+        "pipeline {} (supervisor pid {})",
+        s.pipeline, s.supervisor_pid
+    );
+    println!(
+        "{:<16} {:<16} {:<10} {:>8} {:>9} {:>10}  last exit",
+        "service", "stage", "state", "pid", "restarts", "uptime"
+    );
+    for x in s.services {
+        println!(
+            "{:<16} {:<16} {:<10} {:>8} {:>9} {:>9.1}s  {}",
+            x.name,
+            x.stage,
+            x.state,
+            x.pid.map(|p| p.to_string()).unwrap_or("-".into()),
+            x.restarts,
+            x.uptime_s,
+            x.last_exit.unwrap_or_default()
+        );
+    }
+    Ok(())
+}
+
+pub fn down(a: DownArgs) -> Result<()> {
+    control::request(&a.pipeline, &Request::Down, Duration::from_secs(5))?;
+    // Wait until the supervisor has stopped everything and removed its socket.
+    let sock = control::socket_path(&a.pipeline);
+    for _ in 0..600 {
+        if !sock.exists() {
+            println!("pipeline {} is down", a.pipeline);
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    bail!(
+        "the supervisor of {} did not finish within 30 s",
+        a.pipeline
+    )
+}
+
+pub fn swap(a: SwapArgs) -> Result<()> {
+    let (command, args) = a.command.split_first().expect("required");
+    let v = control::request(
+        &a.pipeline,
+        &Request::Swap {
+            stage: a.stage.clone(),
+            command: command.clone(),
+            args: args.to_vec(),
+        },
+        Duration::from_secs_f64(a.timeout_s),
+    )?;
+    if v["ok"].as_bool() == Some(true) {
+        println!(
+            "swapped {}: pid {} -> {} (replacement published after {:.2} s)",
+            a.stage,
+            v["old_pid"],
+            v["new_pid"],
+            v["ready_after_s"].as_f64().unwrap_or(0.0)
+        );
+        Ok(())
+    } else {
+        bail!(
+            "swap of {} failed: {}",
+            a.stage,
+            v["error"].as_str().unwrap_or("?")
+        )
+    }
+}

@@ -1,0 +1,260 @@
+//! config/pipeline.toml: the services of a pipeline and how to keep them running.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use pixelnav_config::ConfigError;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartPolicy {
+    Never,
+    OnFailure,
+    Always,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Backoff {
+    pub initial_s: f64,
+    pub factor: f64,
+    pub max_s: f64,
+    /// A run this long resets the backoff.
+    pub reset_after_s: f64,
+}
+
+impl Default for Backoff {
+    fn default() -> Self {
+        Backoff {
+            initial_s: 0.1,
+            factor: 2.0,
+            max_s: 5.0,
+            reset_after_s: 10.0,
+        }
+    }
+}
+
+/// "At most `restarts` restarts in `window_s` seconds" (Erlang/OTP, systemd StartLimitBurst).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Intensity {
+    pub restarts: usize,
+    pub window_s: f64,
+}
+
+impl Default for Intensity {
+    fn default() -> Self {
+        Intensity {
+            restarts: 5,
+            window_s: 30.0,
+        }
+    }
+}
+
+/// What the pipeline does when this service ends for good.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum OnExit {
+    /// Nothing: the rest keeps running.
+    #[default]
+    Continue,
+    /// A clean exit (0) of this service ends the pipeline cleanly (e.g. an evaluation episode).
+    StopPipeline,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServiceDef {
+    pub name: String,
+    /// The stage this service serves (what `pixelnav swap <stage>` names); default: its name.
+    #[serde(default)]
+    pub stage: Option<String>,
+    /// Program: a name next to the supervisor's own executable, on PATH, or a path.
+    pub command: String,
+    #[serde(default)]
+    pub args: Vec<String>,
+    #[serde(default)]
+    pub env: BTreeMap<String, String>,
+    #[serde(default = "default_restart")]
+    pub restart: RestartPolicy,
+    #[serde(default)]
+    pub backoff: Backoff,
+    #[serde(default)]
+    pub intensity: Intensity,
+    /// An exit with this code is a permanent failure: no restart (like s6's 125).
+    #[serde(default = "default_permanent")]
+    pub permanent_failure_exit_code: i32,
+    /// Time to the first READY heartbeat.
+    #[serde(default = "default_ready")]
+    pub ready_timeout_s: f64,
+    /// A running service silent for this long is hung: killed and restarted (0 = no check).
+    #[serde(default = "default_liveness")]
+    pub liveness_timeout_s: f64,
+    /// When a critical service fails for good, the pipeline safe-stops.
+    #[serde(default = "default_true")]
+    pub critical: bool,
+    #[serde(default)]
+    pub on_exit: OnExit,
+}
+
+fn default_restart() -> RestartPolicy {
+    RestartPolicy::OnFailure
+}
+fn default_permanent() -> i32 {
+    125
+}
+fn default_ready() -> f64 {
+    30.0
+}
+fn default_liveness() -> f64 {
+    3.0
+}
+fn default_true() -> bool {
+    true
+}
+
+impl ServiceDef {
+    pub fn stage(&self) -> &str {
+        self.stage.as_deref().unwrap_or(&self.name)
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SupervisorSettings {
+    /// Grace between SIGTERM and SIGKILL when stopping a service.
+    pub stop_timeout_s: f64,
+    /// Lines of each service's stderr kept for error reports.
+    pub stderr_lines: usize,
+}
+
+impl Default for SupervisorSettings {
+    fn default() -> Self {
+        SupervisorSettings {
+            stop_timeout_s: 3.0,
+            stderr_lines: 20,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PipelineConfig {
+    /// Namespace of every topic of this pipeline.
+    pub pipeline: String,
+    /// `{name}` in commands, args and env values is replaced by these values.
+    #[serde(default)]
+    pub vars: BTreeMap<String, String>,
+    #[serde(default)]
+    pub supervisor: SupervisorSettings,
+    /// Services in start order (stopped in reverse).
+    #[serde(rename = "service")]
+    pub services: Vec<ServiceDef>,
+}
+
+impl PipelineConfig {
+    pub fn load(
+        path: &Path,
+        overrides: &BTreeMap<String, String>,
+    ) -> Result<PipelineConfig, ConfigError> {
+        let mut cfg: PipelineConfig = pixelnav_config::load(path)?;
+        cfg.vars
+            .extend(overrides.iter().map(|(k, v)| (k.clone(), v.clone())));
+        if let Some(p) = overrides.get("pipeline") {
+            cfg.pipeline = p.clone();
+        }
+        cfg.resolve().map_err(|r| ConfigError::new(path, r))?;
+        Ok(cfg)
+    }
+
+    /// Substitutes variables and checks names and limits.
+    pub fn resolve(&mut self) -> Result<(), String> {
+        pixelnav_types::PipelineName::new(&self.pipeline).map_err(|e| format!("pipeline: {e}"))?;
+        let mut vars = self.vars.clone();
+        vars.insert("pipeline".into(), self.pipeline.clone());
+        let subst = |s: &str, field: &str| -> Result<String, String> {
+            let mut out = String::new();
+            let mut rest = s;
+            while let Some(i) = rest.find('{') {
+                out.push_str(&rest[..i]);
+                let end = rest[i..]
+                    .find('}')
+                    .ok_or_else(|| format!("{field}: unclosed '{{' in {s:?}"))?;
+                let key = &rest[i + 1..i + end];
+                let val = vars
+                    .get(key)
+                    .ok_or_else(|| format!("{field}: unknown variable {{{key}}} in {s:?}"))?;
+                out.push_str(val);
+                rest = &rest[i + end + 1..];
+            }
+            out.push_str(rest);
+            Ok(out)
+        };
+        let mut names = std::collections::HashSet::new();
+        for (i, s) in self.services.iter_mut().enumerate() {
+            let f = format!("service[{i}] ({})", s.name);
+            if s.name.is_empty() || !names.insert(s.name.clone()) {
+                return Err(format!("{f}: names must be unique and non-empty"));
+            }
+            s.command = subst(&s.command, &format!("{f}.command"))?;
+            for a in s.args.iter_mut() {
+                *a = subst(a, &format!("{f}.args"))?;
+            }
+            for v in s.env.values_mut() {
+                *v = subst(v, &format!("{f}.env"))?;
+            }
+            if !(s.backoff.initial_s >= 0.0
+                && s.backoff.factor >= 1.0
+                && s.backoff.max_s >= s.backoff.initial_s)
+            {
+                return Err(format!(
+                    "{f}.backoff: need initial_s >= 0, factor >= 1, max_s >= initial_s"
+                ));
+            }
+            if s.intensity.restarts == 0 || s.intensity.window_s <= 0.0 {
+                return Err(format!(
+                    "{f}.intensity: restarts and window_s must be positive"
+                ));
+            }
+            if s.ready_timeout_s <= 0.0 || s.liveness_timeout_s < 0.0 {
+                return Err(format!(
+                    "{f}: ready_timeout_s must be positive, liveness_timeout_s >= 0"
+                ));
+            }
+        }
+        if self.services.is_empty() {
+            return Err("no [[service]] entries".into());
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn variables_are_substituted_and_errors_name_the_field() {
+        let text = r#"
+pipeline = "p1"
+vars = { world = "w.toml" }
+[[service]]
+name = "sim"
+command = "pixelnav"
+args = ["service", "sim", "--pipeline", "{pipeline}", "--world", "{world}"]
+"#;
+        let mut c: PipelineConfig = pixelnav_config::parse("p.toml", text).unwrap();
+        c.resolve().unwrap();
+        assert_eq!(c.services[0].args[3], "p1");
+        assert_eq!(c.services[0].args[5], "w.toml");
+        assert_eq!(c.services[0].restart, RestartPolicy::OnFailure);
+        let mut bad: PipelineConfig =
+            pixelnav_config::parse("p.toml", &text.replace("{world}", "{nope}")).unwrap();
+        let e = bad.resolve().unwrap_err();
+        assert!(
+            e.contains("service[0] (sim).args") && e.contains("{nope}"),
+            "{e}"
+        );
+    }
+}
