@@ -127,6 +127,27 @@ fn to_node_features(f: &FrameFeatures) -> NodeFeatures {
     )
 }
 
+/// Builds a graph from `pixelnav sim teach` folders (what `eval` and `demo` use).
+pub fn build_from_teach(
+    teach: &[PathBuf],
+    out: &Path,
+    method: &Path,
+    robot: &Path,
+    quiet: bool,
+) -> Result<()> {
+    build(BuildArgs {
+        teach: teach.to_vec(),
+        images: vec![],
+        trajectories: vec![],
+        out: out.to_path_buf(),
+        method: method.to_path_buf(),
+        robot: robot.to_path_buf(),
+        downsample: None,
+        no_features: false,
+        quiet,
+    })
+}
+
 fn build(a: BuildArgs) -> Result<()> {
     let mut params: BuildParams = pixelnav_config::load_section(&a.method, "graph")?;
     if let Some(d) = a.downsample {

@@ -14,6 +14,60 @@ pub enum InspectCommand {
     /// Contour points, their IPM back-projection (top view), sampled MPPI rollouts and the chosen
     /// trajectory, in the image and in the top view.
     Controller(ControllerArgs),
+    /// Keypoints and matches of two images, the essential matrix, the relative rotation and yaw.
+    ///
+    /// Yaw sign: the rotation of the camera of IMAGE_B relative to that of IMAGE_A about the
+    /// vertical axis, in degrees; POSITIVE means B is turned to the LEFT of A (counter-clockwise
+    /// seen from above), i.e. a robot at A turns left by that much to face like B. Rotation and
+    /// translation follow OpenCV: x_B = R x_A + t, camera axes x right, y down, z forward.
+    Match(MatchArgs),
+}
+
+#[derive(clap::Args)]
+pub struct Intrinsics {
+    /// Focal length x, pixels of the input images (default: the robot's camera scaled to them).
+    #[arg(long)]
+    fx: Option<f64>,
+    #[arg(long)]
+    fy: Option<f64>,
+    #[arg(long)]
+    cx: Option<f64>,
+    #[arg(long)]
+    cy: Option<f64>,
+}
+
+impl Intrinsics {
+    /// The intrinsics for an image of this size: given on the command line (all four), or the
+    /// robot's camera scaled to the image.
+    fn resolve(&self, robot: &RobotConfig, w: u32, h: u32) -> Result<pixelnav_camera::Intrinsics> {
+        match (self.fx, self.fy, self.cx, self.cy) {
+            (Some(fx), Some(fy), Some(cx), Some(cy)) => {
+                let k = pixelnav_camera::Intrinsics {
+                    width: w,
+                    height: h,
+                    fx,
+                    fy,
+                    cx,
+                    cy,
+                    distortion: [0.0; 5],
+                };
+                k.validate().map_err(anyhow::Error::msg)?;
+                Ok(k)
+            }
+            (None, None, None, None) => Ok(robot.camera.intrinsics.scaled(w, h)),
+            _ => bail!("give all of --fx --fy --cx --cy, or none (the robot's camera is used)"),
+        }
+    }
+}
+
+#[derive(clap::Args)]
+pub struct MatchArgs {
+    image_a: PathBuf,
+    image_b: PathBuf,
+    #[command(flatten)]
+    intrinsics: Intrinsics,
+    #[command(flatten)]
+    common: Common,
 }
 
 #[derive(clap::Args)]
@@ -49,6 +103,7 @@ pub struct ControllerArgs {
 pub fn run(cmd: InspectCommand) -> Result<()> {
     match cmd {
         InspectCommand::Controller(a) => controller(a),
+        InspectCommand::Match(a) => match_cmd(a),
     }
 }
 
@@ -212,6 +267,129 @@ fn controller(a: ControllerArgs) -> Result<()> {
         "min_cost": plan.solution.min_cost,
         "effective_samples": plan.solution.effective_samples,
         "trajectory": chosen.iter().map(|p| [p.0, p.1]).collect::<Vec<_>>(),
+    });
+    emit(&a.common, Some(pic), report)
+}
+
+/// Features of one image with the shipped extractor.
+pub fn extractor(method: &Path) -> Result<pixelnav_features::Extractor> {
+    let cfg = pixelnav_features::service::load_config(&method.to_path_buf())?;
+    pixelnav_inference::runtime::ensure(cfg.inference.library.as_deref())?;
+    Ok(pixelnav_features::Extractor::new(cfg)?)
+}
+
+/// Matches, pose and yaw between two feature sets.
+pub fn two_view(
+    k: &pixelnav_camera::Intrinsics,
+    fa: &pixelnav_features::FrameFeatures,
+    fb: &pixelnav_features::FrameFeatures,
+    method: &Path,
+) -> Result<(
+    Vec<pixelnav_twoview::matching::Match>,
+    Option<pixelnav_twoview::RelativePose>,
+)> {
+    let cfg = pixelnav_subgoal::service::load_config(&method.to_path_buf())?;
+    let m = pixelnav_twoview::matching::mutual_nearest(
+        &fa.descriptors,
+        &fb.descriptors,
+        fa.dim,
+        &cfg.matching,
+    );
+    let p1: Vec<(f64, f64)> = m
+        .iter()
+        .map(|m| (fa.keypoints[m.a].x as f64, fa.keypoints[m.a].y as f64))
+        .collect();
+    let p2: Vec<(f64, f64)> = m
+        .iter()
+        .map(|m| (fb.keypoints[m.b].x as f64, fb.keypoints[m.b].y as f64))
+        .collect();
+    let pose = pixelnav_twoview::estimate_relative_pose(k, &p1, &p2, &cfg.two_view);
+    Ok((m, pose))
+}
+
+fn match_cmd(a: MatchArgs) -> Result<()> {
+    let robot = RobotConfig::load(&a.common.robot)?;
+    let ia = Canvas::load(&a.image_a)?;
+    let ib = Canvas::load(&a.image_b)?;
+    if (ia.width, ia.height) != (ib.width, ib.height) {
+        bail!(
+            "{} is {}x{} but {} is {}x{}: two views of one camera must have the same size",
+            a.image_a.display(),
+            ia.width,
+            ia.height,
+            a.image_b.display(),
+            ib.width,
+            ib.height
+        );
+    }
+    let k = a.intrinsics.resolve(&robot, ia.width, ia.height)?;
+    let mut ex = extractor(&a.common.method)?;
+    let fa = ex.extract(&ia.rgb, ia.width as usize, ia.height as usize)?;
+    let fb = ex.extract(&ib.rgb, ib.width as usize, ib.height as usize)?;
+    let (matches, pose) = two_view(&k, &fa, &fb, &a.common.method)?;
+    let inlier = |i: usize| pose.as_ref().is_some_and(|p| p.inliers[i]);
+
+    let mut pic = Canvas::hstack(&[&ia, &ib], 0);
+    let off = ia.width as f64;
+    for kp in &fa.keypoints {
+        pic.disk(kp.x as f64, kp.y as f64, 1.5, pixelnav_draw::YELLOW);
+    }
+    for kp in &fb.keypoints {
+        pic.disk(kp.x as f64 + off, kp.y as f64, 1.5, pixelnav_draw::YELLOW);
+    }
+    for (i, m) in matches.iter().enumerate() {
+        let (pa, pb) = (fa.keypoints[m.a], fb.keypoints[m.b]);
+        let col = if inlier(i) {
+            pixelnav_draw::GREEN
+        } else {
+            pixelnav_draw::RED
+        };
+        pic.line(
+            pa.x as f64,
+            pa.y as f64,
+            pb.x as f64 + off,
+            pb.y as f64,
+            col,
+            1,
+        );
+    }
+    let yaw_deg = pose.as_ref().map(|p| p.yaw.to_degrees());
+    pic.label(
+        4,
+        4,
+        &match &pose {
+            Some(p) => format!(
+                "yaw {:+.2} deg (B left of A > 0), {} inliers of {} matches",
+                p.yaw.to_degrees(),
+                p.inlier_count,
+                matches.len()
+            ),
+            None => format!("no pose: {} matches", matches.len()),
+        },
+        pixelnav_draw::BLACK,
+        [240, 240, 240],
+        1,
+    );
+    let mat = |m: &nalgebra::Matrix3<f64>| {
+        (0..3)
+            .map(|r| (0..3).map(|c| m[(r, c)]).collect::<Vec<_>>())
+            .collect::<Vec<_>>()
+    };
+    let report = json!({
+        "image_a": a.image_a.display().to_string(),
+        "image_b": a.image_b.display().to_string(),
+        "intrinsics": {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy},
+        "keypoints_a": fa.keypoints.len(),
+        "keypoints_b": fb.keypoints.len(),
+        "matches": matches.len(),
+        "inliers": pose.as_ref().map(|p| p.inlier_count),
+        "yaw_deg": yaw_deg,
+        "yaw_convention": "rotation of B relative to A about the vertical axis; positive = B turned left (counter-clockwise from above)",
+        "essential": pose.as_ref().map(|p| mat(&p.essential)),
+        "rotation": pose.as_ref().map(|p| mat(&p.rotation)),
+        "translation": pose.as_ref().map(|p| [p.translation.x, p.translation.y, p.translation.z]),
+        "points_a": matches.iter().map(|m| [fa.keypoints[m.a].x, fa.keypoints[m.a].y]).collect::<Vec<_>>(),
+        "points_b": matches.iter().map(|m| [fb.keypoints[m.b].x, fb.keypoints[m.b].y]).collect::<Vec<_>>(),
     });
     emit(&a.common, Some(pic), report)
 }

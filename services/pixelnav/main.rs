@@ -4,6 +4,7 @@
 mod bench_ipc;
 mod bench_mppi;
 mod bus_tools;
+mod eval_cmd;
 mod frame_pattern;
 mod graph_cmd;
 mod inspect_cmd;
@@ -33,6 +34,8 @@ enum Command {
     /// Inspect and exercise the shared-memory bus of a pipeline.
     #[command(subcommand)]
     Bus(bus_tools::BusCommand),
+    /// The paper's evaluation protocol in simulation: tables of ADC, AIC, TDCR, AF, GRR.
+    Eval(eval_cmd::EvalArgs),
     /// Run one stage on image files and look at what it does.
     #[command(subcommand)]
     Inspect(inspect_cmd::InspectCommand),
@@ -44,6 +47,8 @@ enum Command {
     Down(pipeline_cmd::DownArgs),
     /// Replace the service of a stage while the pipeline runs (make-before-break).
     Swap(pipeline_cmd::SwapArgs),
+    /// Per-stage and end-to-end latency of a running pipeline (live table, JSON, CSV, PNG).
+    Latency(pixelnav_monitor::service::MonitorArgs),
     /// Run one pipeline service in this process (the supervisor starts services this way).
     #[command(subcommand)]
     Service(service_cmd::ServiceCommand),
@@ -78,6 +83,8 @@ fn main() {
         Command::Graph(c) => graph_cmd::run(c),
         Command::Up(a) => pipeline_cmd::up(a),
         Command::Inspect(c) => inspect_cmd::run(c),
+        Command::Eval(a) => eval_cmd::run(a),
+        Command::Latency(a) => pixelnav_monitor::service::run(a),
         Command::Status(a) => pipeline_cmd::status(a),
         Command::Down(a) => pipeline_cmd::down(a),
         Command::Swap(a) => pipeline_cmd::swap(a),

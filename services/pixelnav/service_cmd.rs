@@ -18,6 +18,10 @@ pub enum ServiceCommand {
     Subgoal(pixelnav_subgoal::service::SubgoalArgs),
     /// Mask + subgoal pixel -> velocity command (MPPI).
     Controller(pixelnav_controller::service::ControllerArgs),
+    /// The blind baseline: odometry -> command along the taught trajectory.
+    TeachRepeat(pixelnav_teach_repeat::TeachRepeatArgs),
+    /// Latency, rates, drops and restarts from the traces of every topic.
+    Monitor(pixelnav_monitor::service::MonitorArgs),
 }
 
 pub fn run(cmd: ServiceCommand) -> Result<()> {
@@ -28,5 +32,7 @@ pub fn run(cmd: ServiceCommand) -> Result<()> {
         ServiceCommand::Localizer(a) => pixelnav_localizer::service::run(a),
         ServiceCommand::Subgoal(a) => pixelnav_subgoal::service::run(a),
         ServiceCommand::Controller(a) => pixelnav_controller::service::run(a),
+        ServiceCommand::TeachRepeat(a) => pixelnav_teach_repeat::run(a),
+        ServiceCommand::Monitor(a) => pixelnav_monitor::service::run(a),
     }
 }

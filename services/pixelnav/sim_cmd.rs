@@ -33,6 +33,15 @@ pub enum SimCommand {
         /// Also write the ground-truth mask alone here.
         #[arg(long)]
         mask_out: Option<PathBuf>,
+        /// Lighting change: brightness factor.
+        #[arg(long, default_value_t = 1.0)]
+        brightness: f64,
+        /// Lighting change: colour temperature shift, kelvin.
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+        temperature: f64,
+        /// Sensor noise, 8-bit levels.
+        #[arg(long, default_value_t = 0.0)]
+        noise: f64,
     },
     /// Drive the expert route and write images plus a TUM trajectory (the graph builder's input).
     Teach(TeachArgs),
@@ -181,6 +190,9 @@ pub fn run(cmd: SimCommand) -> Result<()> {
             out,
             frame_out,
             mask_out,
+            brightness,
+            temperature,
+            noise,
         } => {
             let robot = RobotConfig::load(&robot)?;
             let mut w = World::load(&world)?;
@@ -195,7 +207,13 @@ pub fn run(cmd: SimCommand) -> Result<()> {
                 }
             };
             let r = Renderer::new(robot.camera).map_err(anyhow::Error::msg)?;
-            let img = r.render(&w, pose);
+            let mut img = r.render(&w, pose);
+            pixelnav_sim::appearance::Appearance {
+                brightness,
+                temperature_shift_k: temperature,
+                noise_sigma: noise,
+            }
+            .apply(&mut img.rgb, 1);
             let frame = Canvas::from_rgb(img.width, img.height, img.rgb.clone());
             let mask = Canvas::from_mask(img.width, img.height, &img.mask);
             Canvas::hstack(&[&frame, &mask], 8).save_png(&out)?;

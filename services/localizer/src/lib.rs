@@ -25,10 +25,12 @@ pub struct LocalizerConfig {
     pub subgoal_offset: usize,
     /// T of the measurement likelihood exp((s - s_max) / T).
     pub temperature: f64,
-    /// The belief spreads at most this many graph hops per update.
+    /// The belief spreads at most this many nodes (graph hops across runs) per update.
     pub motion_hops: usize,
-    /// Prior weight of staying put versus moving one hop (each further hop halves it).
+    /// Prior weight of staying put versus moving one node forward (each further node halves it).
     pub stay_weight: f64,
+    /// Prior weight of moving one node backward along the taught order (robots rarely reverse).
+    pub backward_weight: f64,
     /// Floor mixed into the posterior so a wrong belief can recover.
     pub uniform_floor: f64,
     /// Posterior mass within one hop of the best node below this: not confident.
@@ -49,7 +51,8 @@ impl Default for LocalizerConfig {
             temperature: 0.02,
             motion_hops: 3,
             stay_weight: 1.0,
-            uniform_floor: 1e-4,
+            backward_weight: 0.3,
+            uniform_floor: 1e-6,
             lost_confidence: 0.25,
             lost_updates: 4,
             goal_tolerance_nodes: 1,
@@ -58,10 +61,22 @@ impl Default for LocalizerConfig {
     }
 }
 
-/// All nodes' global descriptors, i8-quantised for fast scoring.
+/// All nodes' global descriptors, centred on their mean and i8-quantised for fast scoring.
+///
+/// Centring matters: GeM of a local-feature map shares a large common component across all
+/// images (raw cosines all near 0.999); what tells places apart is the deviation from it.
 pub struct NodeIndex {
     dim: usize,
+    mean: Vec<f32>,
     codes: Vec<i8>,
+}
+
+/// `v - mean`, L2-normalised.
+fn centred(v: &[f32], mean: &[f32]) -> Vec<f32> {
+    let mut c: Vec<f32> = v.iter().zip(mean).map(|(a, m)| a - m).collect();
+    let n = c.iter().map(|x| x * x).sum::<f32>().sqrt().max(1e-12);
+    c.iter_mut().for_each(|x| *x /= n);
+    c
 }
 
 /// Dot product of i8 vectors, 32 lanes at a time so the compiler vectorises it.
@@ -89,10 +104,16 @@ pub fn quantize(v: &[f32]) -> Vec<i8> {
 
 impl NodeIndex {
     pub fn new(globals: &[f32], dim: usize) -> NodeIndex {
-        NodeIndex {
-            dim,
-            codes: quantize(globals),
+        let n = globals.len() / dim.max(1);
+        let mut mean = vec![0f32; dim];
+        for g in globals.chunks_exact(dim) {
+            mean.iter_mut().zip(g).for_each(|(m, x)| *m += x / n as f32);
         }
+        let codes = globals
+            .chunks_exact(dim)
+            .flat_map(|g| quantize(&centred(g, &mean)))
+            .collect();
+        NodeIndex { dim, mean, codes }
     }
 
     pub fn len(&self) -> usize {
@@ -109,7 +130,7 @@ impl NodeIndex {
 
     /// Cosine similarity of `query` (unit length) to every node.
     pub fn scores(&self, query: &[f32]) -> Vec<f32> {
-        let q = quantize(query);
+        let q = quantize(&centred(query, &self.mean));
         let scale = 1.0 / (127.0 * 127.0);
         self.codes
             .chunks_exact(self.dim)
@@ -145,8 +166,6 @@ pub struct Localizer<'g> {
     belief: Vec<f64>,
     goal: usize,
     unconfident: usize,
-    /// Prior weights per hop count (0 = stay).
-    hop_weights: Vec<f64>,
 }
 
 impl<'g> Localizer<'g> {
@@ -170,15 +189,6 @@ impl<'g> Localizer<'g> {
             );
         }
         let n = graph.len();
-        let hop_weights = (0..=cfg.motion_hops)
-            .map(|h| {
-                if h == 0 {
-                    cfg.stay_weight
-                } else {
-                    0.5f64.powi(h as i32 - 1)
-                }
-            })
-            .collect();
         Ok(Localizer {
             index: NodeIndex::new(&graph.globals, graph.meta.global_dim),
             graph,
@@ -186,7 +196,6 @@ impl<'g> Localizer<'g> {
             belief: vec![1.0 / n as f64; n],
             goal,
             unconfident: 0,
-            hop_weights,
         })
     }
 
@@ -196,6 +205,25 @@ impl<'g> Localizer<'g> {
 
     pub fn index(&self) -> &NodeIndex {
         &self.index
+    }
+
+    /// Prior weight of moving from node `i` to node `j`, `hops` graph hops apart: along a run the
+    /// robot mostly moves forward in the taught order; across runs only the hop count is known.
+    fn transition(&self, i: usize, j: usize, hops: usize) -> f64 {
+        let (a, b) = (&self.graph.nodes[i], &self.graph.nodes[j]);
+        if a.run != b.run {
+            return 0.5f64.powi(hops as i32);
+        }
+        let d = j as i64 - i as i64;
+        if d.unsigned_abs() as usize > self.cfg.motion_hops {
+            // Graph hops can span several nodes; the motion bound is in nodes.
+            return 0.0;
+        }
+        match d {
+            0 => self.cfg.stay_weight,
+            d if d > 0 => 0.5f64.powi(d as i32 - 1),
+            d => self.cfg.backward_weight * 0.5f64.powi((-d) as i32 - 1),
+        }
     }
 
     /// Nodes within `hops` of `start` with their hop count.
@@ -238,9 +266,13 @@ impl<'g> Localizer<'g> {
                 order.sort_by(|a, b| self.belief[*b].total_cmp(&self.belief[*a]));
                 for &i in order.iter().take(200) {
                     let reach = self.within(i, self.cfg.motion_hops);
-                    let total: f64 = reach.iter().map(|(_, h)| self.hop_weights[*h]).sum();
-                    for (j, h) in reach {
-                        predicted[j] += self.belief[i] * self.hop_weights[h] / total;
+                    let w: Vec<f64> = reach
+                        .iter()
+                        .map(|(j, h)| self.transition(i, *j, *h))
+                        .collect();
+                    let total: f64 = w.iter().sum();
+                    for ((j, _), wj) in reach.iter().zip(&w) {
+                        predicted[*j] += self.belief[i] * wj / total;
                     }
                 }
             }
@@ -304,14 +336,13 @@ mod tests {
     use super::*;
 
     #[test]
-    fn i8_scores_track_float_cosines() {
-        let g = [0.6f32, 0.8, 0.0, -1.0, 0.0, 0.0];
-        let idx = NodeIndex::new(&g, 2);
-        let s = idx.scores(&[0.6, 0.8]);
-        assert!(
-            (s[0] - 1.0).abs() < 0.02 && (s[1] + 0.8).abs() < 0.02,
-            "{s:?}"
-        );
-        assert!(s[2].abs() < 1e-6);
+    fn scores_are_cosines_of_mean_centred_descriptors() {
+        // Three nodes sharing a large common component; they differ in the last two coordinates.
+        let g = [0.9f32, 0.1, 0.0, 0.9, -0.1, 0.0, 0.9, 0.0, 0.1];
+        let idx = NodeIndex::new(&g, 3);
+        let s = idx.scores(&[0.9, 0.1, 0.0]);
+        assert!(s[0] > 0.9, "{s:?}");
+        assert!(s[1] < -0.5, "opposite deviation: {s:?}");
+        assert!(s[0] > s[2] && s[2] > s[1]);
     }
 }

@@ -1,39 +1,6 @@
-//! 2-D primitives of the world: points, segments, ray casts, distances.
+//! 2-D primitives of the world: segments, ray casts, distances.
 
-/// A point or vector on the ground plane, metres.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Vec2 {
-    pub x: f64,
-    pub y: f64,
-}
-
-impl Vec2 {
-    pub const fn new(x: f64, y: f64) -> Vec2 {
-        Vec2 { x, y }
-    }
-    pub fn plus(self, o: Vec2) -> Vec2 {
-        Vec2::new(self.x + o.x, self.y + o.y)
-    }
-    pub fn minus(self, o: Vec2) -> Vec2 {
-        Vec2::new(self.x - o.x, self.y - o.y)
-    }
-    pub fn scale(self, s: f64) -> Vec2 {
-        Vec2::new(self.x * s, self.y * s)
-    }
-    pub fn dot(self, o: Vec2) -> f64 {
-        self.x * o.x + self.y * o.y
-    }
-    pub fn cross(self, o: Vec2) -> f64 {
-        self.x * o.y - self.y * o.x
-    }
-    pub fn norm(self) -> f64 {
-        self.dot(self).sqrt()
-    }
-    pub fn rotate(self, a: f64) -> Vec2 {
-        let (s, c) = a.sin_cos();
-        Vec2::new(c * self.x - s * self.y, s * self.x + c * self.y)
-    }
-}
+pub use pixelnav_route::{Vec2, wrap_angle};
 
 /// Distance from `p` to the segment `a`-`b`.
 pub fn point_segment_distance(p: Vec2, a: Vec2, b: Vec2) -> f64 {
@@ -91,17 +58,6 @@ pub fn point_in_polygon(p: Vec2, poly: &[Vec2]) -> bool {
         j = i;
     }
     inside
-}
-
-/// Wraps an angle to (-pi, pi].
-pub fn wrap_angle(a: f64) -> f64 {
-    let mut a = a % std::f64::consts::TAU;
-    if a > std::f64::consts::PI {
-        a -= std::f64::consts::TAU;
-    } else if a <= -std::f64::consts::PI {
-        a += std::f64::consts::TAU;
-    }
-    a
 }
 
 #[cfg(test)]

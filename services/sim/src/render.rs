@@ -12,33 +12,7 @@ use crate::geometry::{Vec2, point_in_polygon, ray_circle, ray_segment};
 use crate::texture::{Rgb, Texture};
 use crate::world::World;
 
-/// Pose of the robot base on the ground: position (m) and heading (rad, counter-clockwise).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Pose {
-    pub x: f64,
-    pub y: f64,
-    pub theta: f64,
-}
-
-impl Pose {
-    pub fn new(x: f64, y: f64, theta: f64) -> Pose {
-        Pose { x, y, theta }
-    }
-
-    pub fn position(&self) -> Vec2 {
-        Vec2::new(self.x, self.y)
-    }
-
-    /// A point given in this pose's frame (x forward, y left), in the world frame.
-    pub fn to_world(&self, local: Vec2) -> Vec2 {
-        self.position().plus(local.rotate(self.theta))
-    }
-
-    /// A world point in this pose's frame.
-    pub fn to_local(&self, world: Vec2) -> Vec2 {
-        world.minus(self.position()).rotate(-self.theta)
-    }
-}
+pub use pixelnav_route::Pose;
 
 /// One image with its ground truth.
 #[derive(Debug, Clone, Default)]

@@ -54,6 +54,10 @@ pub struct SimArgs {
 pub struct SimSettings {
     /// Wait for the command of each frame before advancing (deterministic evaluation).
     pub lockstep: bool,
+    /// Lockstep: a step takes at least this much wall time, so that stages running at their own
+    /// rate (features, localization) see the world move at its real speed; 0 = as fast as the
+    /// pipeline answers.
+    pub min_step_wall_s: f64,
     /// Lockstep: how long a step waits for its command before the watchdog stops the base.
     pub step_timeout_s: f64,
     /// Lockstep: how long to wait for the pipeline's first command.
@@ -76,6 +80,7 @@ impl Default for SimSettings {
     fn default() -> Self {
         SimSettings {
             lockstep: true,
+            min_step_wall_s: 0.0,
             step_timeout_s: 2.0,
             startup_timeout_s: 300.0,
             truth_as_mask: false,
@@ -171,6 +176,7 @@ pub fn run(args: SimArgs) -> Result<()> {
     let mut collisions = 0u32;
     let mut last_collision = (0u32, false);
     let mut got_first_command = false;
+    let mut episode_start: Option<f64> = None;
     let timeout = robot.command_timeout();
     let mut next_tick = Instant::now();
     let sources: [&dyn Source; 1] = [&commands];
@@ -273,6 +279,14 @@ pub fn run(args: SimArgs) -> Result<()> {
             if latest.is_some_and(|c| c.trace.frame_id < frame_id) {
                 latest = None;
             }
+            // Pace: no faster than min_step_wall_s per step.
+            next_tick += Duration::from_secs_f64(settings.min_step_wall_s);
+            let now = Instant::now();
+            if next_tick > now {
+                std::thread::sleep(next_tick - now);
+            } else {
+                next_tick = now;
+            }
         } else {
             next_tick += Duration::from_secs_f64(dt);
             let wait = next_tick.saturating_duration_since(Instant::now());
@@ -317,10 +331,20 @@ pub fn run(args: SimArgs) -> Result<()> {
         odom = integrate(odom, state.v * scale, state.w, dt);
         odom.theta += settings.odometry_yaw_drift_rad_per_m * moved * odom_rng.gaussian();
 
-        if let Some(ep) = episode.as_mut() {
-            let idle =
-                idle || (v_cmd.abs() < episode_cfg.idle_v && w_cmd.abs() < episode_cfg.idle_w);
-            match ep.step(&world, robot.radius_m, sim_time, state.pose, idle, contact) {
+        let idle = idle || (v_cmd.abs() < episode_cfg.idle_v && w_cmd.abs() < episode_cfg.idle_w);
+        // The episode starts with the pipeline's first motion: warming up is not a freeze.
+        if !idle && episode_start.is_none() {
+            episode_start = Some(sim_time - dt);
+        }
+        if let (Some(ep), Some(t0)) = (episode.as_mut(), episode_start) {
+            match ep.step(
+                &world,
+                robot.radius_m,
+                sim_time - t0,
+                state.pose,
+                idle,
+                contact,
+            ) {
                 Action::Continue => {}
                 Action::Intervene(p) => {
                     state = BaseState {

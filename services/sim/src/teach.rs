@@ -7,30 +7,8 @@ use std::path::Path;
 use crate::appearance::SplitMix64;
 use crate::geometry::{Vec2, wrap_angle};
 use crate::render::Pose;
-use crate::world::Route;
 
-/// Pure pursuit along the route: the velocities that steer toward a point `lookahead` ahead.
-pub fn pure_pursuit(
-    route: &Route,
-    pose: Pose,
-    lookahead: f64,
-    v_max: f64,
-    w_max: f64,
-) -> (f64, f64) {
-    let proj = route.project(pose.position());
-    let (target, _) = route.at(proj.s + lookahead);
-    let local = pose.to_local(target);
-    let dist = local.norm().max(1e-6);
-    let curvature = 2.0 * local.y / (dist * dist);
-    let heading_err = local.y.atan2(local.x);
-    // Slow down in turns and when the target is behind.
-    let v = (v_max * (1.0 - heading_err.abs() / std::f64::consts::FRAC_PI_2)).clamp(0.05, v_max);
-    let w = (v * curvature).clamp(-w_max, w_max);
-    if heading_err.abs() > std::f64::consts::FRAC_PI_2 {
-        return (0.0, w_max * heading_err.signum());
-    }
-    (v, w)
-}
+pub use pixelnav_route::pure_pursuit;
 
 /// How the written trajectory deviates from the truth, like a monocular visual odometry.
 #[derive(Debug, Clone, Copy)]

@@ -31,6 +31,17 @@ pub struct SubgoalConfig {
     pub ray: RayMode,
     /// Turns larger than this are clamped (the ray would leave the image sideways).
     pub max_alpha_deg: f64,
+    /// Which part of the ray is "the segment": `full` runs from the first traversable pixel to
+    /// the upper border of the mask along the whole ray (past obstacles standing on the floor);
+    /// `first` stops at the first non-traversable pixel.
+    pub segment: SegmentMode,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SegmentMode {
+    Full,
+    First,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -49,6 +60,7 @@ impl Default for SubgoalConfig {
             fraction: 2.0 / 3.0,
             ray: RayMode::Image,
             max_alpha_deg: 60.0,
+            segment: SegmentMode::Full,
         }
     }
 }
@@ -154,27 +166,44 @@ pub fn select_pixel(
             && (y as usize) < h
             && mask[y as usize * w + x as usize] != 0
     };
-    // March in half-pixel steps: the first traversable run along the ray, up to its upper end.
+    // March in half-pixel steps from the first traversable pixel to the upper border: the last
+    // traversable pixel of the ray (`full`) or of its first traversable run (`first`).
     let step = 0.5;
+    let pt = |t: f64| (origin.0 + direction.0 * t, origin.1 + direction.1 * t);
+    let mut on = Vec::new();
     let mut start = None;
     let mut end = None;
     let mut t = 0.0;
     loop {
-        let p = (origin.0 + direction.0 * t, origin.1 + direction.1 * t);
+        let p = pt(t);
         if p.0 < 0.0 || p.1 < 0.0 || p.0 >= w as f64 || p.1 >= h as f64 {
             break;
         }
-        if at(p) {
+        let inside = at(p);
+        on.push(inside);
+        if inside {
             start.get_or_insert(t);
             end = Some(t);
-        } else if start.is_some() {
+        } else if start.is_some() && cfg.segment == SegmentMode::First {
             break;
         }
         t += step;
     }
     if let (Some(s), Some(e)) = (start, end) {
-        let f = s + cfg.fraction * (e - s);
-        let pt = |t: f64| (origin.0 + direction.0 * t, origin.1 + direction.1 * t);
+        let mut f = s + cfg.fraction * (e - s);
+        // The subgoal pixel belongs to the mask: off it (inside an obstacle), take the nearest
+        // traversable sample of the ray.
+        let idx = |t: f64| (t / step).round() as usize;
+        if !on.get(idx(f)).copied().unwrap_or(false) {
+            let i0 = idx(f) as i64;
+            if let Some(k) = (1..on.len() as i64).find_map(|d| {
+                [i0 - d, i0 + d]
+                    .into_iter()
+                    .find(|i| *i >= 0 && (*i as usize) < on.len() && on[*i as usize])
+            }) {
+                f = k as f64 * step;
+            }
+        }
         let (u, v) = pt(f);
         return Some(PixelChoice {
             u,
@@ -239,6 +268,46 @@ mod tests {
         );
         assert!((c.u - 20.0).abs() < 1e-9);
         assert!((c.v - (y0 + (y1 - y0) * 2.0 / 3.0)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_full_segment_reaches_past_an_obstacle_on_the_floor() {
+        // Floor from row 10 down, with a box (not traversable) on rows 18..22 across the ray.
+        let (w, h) = (40, 30);
+        let mut m = vec![0u8; w * h];
+        for y in 10..h {
+            for x in 0..w {
+                m[y * w + x] = !(18..22).contains(&y) as u8;
+            }
+        }
+        let full = select_pixel(&m, w, h, &k(), 0.0, &SubgoalConfig::default()).unwrap();
+        let ((_, y0), (_, y1)) = full.segment.unwrap();
+        assert!(
+            (y1 - 10.0).abs() < 0.6,
+            "the segment ends at the mask's upper border: {y1}"
+        );
+        assert!(y0 > 29.0);
+        assert_eq!(
+            m[(full.v as usize) * w + full.u as usize],
+            1,
+            "the pixel is on the mask"
+        );
+        let first = select_pixel(
+            &m,
+            w,
+            h,
+            &k(),
+            0.0,
+            &SubgoalConfig {
+                segment: SegmentMode::First,
+                ..SubgoalConfig::default()
+            },
+        )
+        .unwrap();
+        assert!(
+            first.segment.unwrap().1.1 >= 21.5,
+            "first run stops at the box"
+        );
     }
 
     #[test]
