@@ -142,6 +142,11 @@ fn service(name: &str, args: &[String], extra: &str) -> String {
     )
 }
 
+/// Every run of this process uses one pipeline name; runs are sequential.
+fn pipeline_name() -> String {
+    format!("eval-{}", std::process::id())
+}
+
 /// The pipeline file of one run.
 fn pipeline(
     spec: &RunSpec,
@@ -151,7 +156,7 @@ fn pipeline(
     robot: &Path,
     method: &Path,
 ) -> String {
-    let p = format!("eval-{}", std::process::id());
+    let p = pipeline_name();
     let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
     let d = |f: &str| spec.dir.join(f).display().to_string();
     let (g, r, m, w) = (
@@ -346,7 +351,8 @@ pub fn prepare_space(
     Ok((teach, graph))
 }
 
-/// Runs one episode as a supervised pipeline; returns its scored result.
+/// Runs one episode as a supervised pipeline; returns its scored result. `progress` hears the
+/// fraction of the route done (from the simulator's ground truth) while it runs.
 pub fn run_one(
     spec: &RunSpec,
     world: &Path,
@@ -354,6 +360,7 @@ pub fn run_one(
     graph: &Path,
     robot: &Path,
     method: &Path,
+    progress: &mut dyn FnMut(f64, &str),
 ) -> Result<EpisodeResult> {
     std::fs::create_dir_all(&spec.dir)?;
     let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
@@ -393,9 +400,29 @@ pub fn run_one(
         .context("start the supervisor")?;
     // Generous: the simulator ends the episode by its own time limit first.
     let deadline = Instant::now() + Duration::from_secs(1800);
+    let w = World::load(world)?;
+    let bus = pixelnav_bus::Bus::open(
+        &pixelnav_types::PipelineName::new(&pipeline_name())?,
+        "eval",
+    )?;
+    let truth = bus.subscriber(&pixelnav_types::topics::SIM_TRUTH)?;
     let status = loop {
         if let Some(s) = child.try_wait()? {
             break s;
+        }
+        if let Some((t, _)) = truth.latest()? {
+            let t = t.payload();
+            let along = w
+                .route
+                .project(pixelnav_sim::geometry::Vec2::new(t.x as f64, t.y as f64))
+                .s;
+            progress(
+                along / w.route.length(),
+                &format!(
+                    "{:.0} s simulated, {} contact(s)",
+                    t.sim_time_s, t.collisions
+                ),
+            );
         }
         if pixelnav_bus::shutdown_requested() || Instant::now() > deadline {
             // SAFETY: a signal to our own child.
@@ -601,7 +628,20 @@ pub fn run(a: EvalArgs) -> Result<()> {
                             .join(format!("trial{trial}"))
                             .join(method),
                     };
-                    let r = run_one(&spec, &world, &teach, &graph, &a.robot, &a.method)?;
+                    let mut bar = crate::progress::Progress::new(
+                        &format!("{space} {scenario} {trial} {method}"),
+                        !a.quiet,
+                    );
+                    let r = run_one(
+                        &spec,
+                        &world,
+                        &teach,
+                        &graph,
+                        &a.robot,
+                        &a.method,
+                        &mut |f, d| bar.update(f, d),
+                    )?;
+                    bar.finish("");
                     done += 1;
                     let per = started.elapsed().as_secs_f64() / done as f64;
                     eprintln!(
@@ -664,5 +704,47 @@ pub fn run(a: EvalArgs) -> Result<()> {
         a.out.join("results.md").display(),
         a.out.join("results.json").display()
     );
+    Ok(())
+}
+
+/// `pixelnav demo`: one run of the full pipeline, as processes, on Space 1 with a target obstacle.
+pub fn demo(out: &Path, quiet: bool) -> Result<()> {
+    let robot = PathBuf::from("config/robot.toml");
+    let method = PathBuf::from("config/method.toml");
+    let world = PathBuf::from("config/worlds/space1.toml");
+    pixelnav_inference::runtime::ensure(None)?;
+    let (teach, graph) = prepare_space(&world, &out.join("space1"), &robot, &method, quiet)?;
+    let spec = RunSpec {
+        space: "space1".into(),
+        scenario: "perturbation-1".into(),
+        trial: 1,
+        method: "pixelnav".into(),
+        dir: out.join("run"),
+    };
+    eprintln!(
+        "demo: the PixelNav pipeline (sim, traversability, features, localizer, subgoal, controller, monitor) on Space 1 with a crate on the route"
+    );
+    let mut bar = crate::progress::Progress::new("demo", true);
+    let r = run_one(
+        &spec,
+        &world,
+        &teach,
+        &graph,
+        &robot,
+        &method,
+        &mut |f, d| bar.update(f, d),
+    )?;
+    bar.finish("");
+    let m = metrics(&[&r]);
+    println!(
+        "metrics: outcome {:?} after {:.0} s; ADC {:.0}, AIC {:.0}, TDCR {:.0}, AF {:.0}, GRR {:.0}; path {:.1} m, {} intervention(s)",
+        r.outcome, r.time_s, m.adc, m.aic, m.tdcr, m.af, m.grr, r.path_length_m, r.interventions
+    );
+    let lat = spec.dir.join("latency.json");
+    if let Ok(text) = std::fs::read_to_string(&lat) {
+        let rep: pixelnav_monitor::Report = serde_json::from_str(&text)?;
+        print!("{}", pixelnav_monitor::table(&rep));
+    }
+    println!("trajectory: {}", spec.dir.join("run.png").display());
     Ok(())
 }

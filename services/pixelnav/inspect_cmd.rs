@@ -21,6 +21,24 @@ pub enum InspectCommand {
     /// seen from above), i.e. a robot at A turns left by that much to face like B. Rotation and
     /// translation follow OpenCV: x_B = R x_A + t, camera axes x right, y down, z forward.
     Match(MatchArgs),
+    /// The mask, the ray at the relative yaw alpha, the traced segment and the chosen subgoal
+    /// pixel (the paper's Fig. 3).
+    Subgoal(SubgoalArgs),
+}
+
+#[derive(clap::Args)]
+pub struct SubgoalArgs {
+    /// The current view.
+    image: PathBuf,
+    /// The subgoal node's image.
+    subgoal_image: PathBuf,
+    /// A traversability mask of IMAGE (white = traversable) instead of running the model.
+    #[arg(long)]
+    mask: Option<PathBuf>,
+    #[command(flatten)]
+    intrinsics: Intrinsics,
+    #[command(flatten)]
+    common: Common,
 }
 
 #[derive(clap::Args)]
@@ -104,6 +122,7 @@ pub fn run(cmd: InspectCommand) -> Result<()> {
     match cmd {
         InspectCommand::Controller(a) => controller(a),
         InspectCommand::Match(a) => match_cmd(a),
+        InspectCommand::Subgoal(a) => subgoal_cmd(a),
     }
 }
 
@@ -390,6 +409,117 @@ fn match_cmd(a: MatchArgs) -> Result<()> {
         "translation": pose.as_ref().map(|p| [p.translation.x, p.translation.y, p.translation.z]),
         "points_a": matches.iter().map(|m| [fa.keypoints[m.a].x, fa.keypoints[m.a].y]).collect::<Vec<_>>(),
         "points_b": matches.iter().map(|m| [fb.keypoints[m.b].x, fb.keypoints[m.b].y]).collect::<Vec<_>>(),
+    });
+    emit(&a.common, Some(pic), report)
+}
+
+fn subgoal_cmd(a: SubgoalArgs) -> Result<()> {
+    let robot = RobotConfig::load(&a.common.robot)?;
+    let img = Canvas::load(&a.image)?;
+    let sub = Canvas::load(&a.subgoal_image)?;
+    if (img.width, img.height) != (sub.width, sub.height) {
+        bail!(
+            "{} and {} differ in size: both must come from the same camera",
+            a.image.display(),
+            a.subgoal_image.display()
+        );
+    }
+    let k = a.intrinsics.resolve(&robot, img.width, img.height)?;
+    let mask = mask_for(&img, a.mask.as_deref(), &a.common.method)?;
+    let mut ex = extractor(&a.common.method)?;
+    let fa = ex.extract(&img.rgb, img.width as usize, img.height as usize)?;
+    let fb = ex.extract(&sub.rgb, sub.width as usize, sub.height as usize)?;
+    let cfg = pixelnav_subgoal::service::load_config(&a.common.method)?;
+    let pa: Vec<(f64, f64)> = fa
+        .keypoints
+        .iter()
+        .map(|k| (k.x as f64, k.y as f64))
+        .collect();
+    let pb: Vec<(f64, f64)> = fb
+        .keypoints
+        .iter()
+        .map(|k| (k.x as f64, k.y as f64))
+        .collect();
+    let yaw = pixelnav_subgoal::relative_yaw(
+        &k,
+        &pixelnav_subgoal::Features {
+            points: &pa,
+            descriptors: &fa.descriptors,
+            dim: fa.dim,
+        },
+        &pixelnav_subgoal::Features {
+            points: &pb,
+            descriptors: &fb.descriptors,
+            dim: fb.dim,
+        },
+        &cfg,
+    );
+    let ok = yaw.status == pixelnav_subgoal::YawStatus::Ok;
+    let chosen = if ok {
+        pixelnav_subgoal::choose_pixel(
+            &mask,
+            img.width as usize,
+            img.height as usize,
+            &k,
+            robot.camera.height_m,
+            yaw.alpha,
+            &cfg,
+        )
+    } else {
+        None
+    };
+    let ray_alpha = chosen.as_ref().map(|c| c.1);
+    let choice = chosen.map(|c| c.0);
+    let mut pic = img.clone();
+    pic.overlay_mask(&mask, pixelnav_draw::GREEN, 0.35);
+    if let Some(c) = &choice {
+        let far = 2.0 * (img.width + img.height) as f64;
+        pic.line(
+            c.origin.0,
+            c.origin.1,
+            c.origin.0 + c.direction.0 * far,
+            c.origin.1 + c.direction.1 * far,
+            pixelnav_draw::WHITE,
+            1,
+        );
+        if let Some((s, e)) = c.segment {
+            pic.line(s.0, s.1, e.0, e.1, pixelnav_draw::YELLOW, 3);
+        }
+        pic.disk(c.u, c.v, 5.0, pixelnav_draw::RED);
+    }
+    let thumb = sub.resized(img.width / 3, img.height / 3);
+    pic.blit(&thumb, (img.width - thumb.width) as i64, 0);
+    pic.rect(
+        (img.width - thumb.width) as i64,
+        0,
+        thumb.width as i64 - 1,
+        thumb.height as i64 - 1,
+        pixelnav_draw::WHITE,
+    );
+    pic.label(
+        4,
+        4,
+        &format!(
+            "alpha {:+.1} deg, {} inliers / {} matches",
+            yaw.alpha.to_degrees(),
+            yaw.inliers,
+            yaw.matches
+        ),
+        pixelnav_draw::BLACK,
+        [240, 240, 240],
+        1,
+    );
+    let report = json!({
+        "image": a.image.display().to_string(),
+        "subgoal_image": a.subgoal_image.display().to_string(),
+        "status": format!("{:?}", yaw.status),
+        "alpha_deg": yaw.alpha.to_degrees(),
+        "matches": yaw.matches,
+        "inliers": yaw.inliers,
+        "pixel": choice.as_ref().map(|c| [c.u, c.v]),
+        "ray_alpha_deg": ray_alpha.map(f64::to_degrees),
+        "segment": choice.as_ref().and_then(|c| c.segment).map(|(s, e)| [[s.0, s.1], [e.0, e.1]]),
+        "traversable_fraction": mask.iter().filter(|m| **m != 0).count() as f64 / mask.len() as f64,
     });
     emit(&a.common, Some(pic), report)
 }

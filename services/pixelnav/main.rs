@@ -34,6 +34,14 @@ enum Command {
     /// Inspect and exercise the shared-memory bus of a pipeline.
     #[command(subcommand)]
     Bus(bus_tools::BusCommand),
+    /// The main job: the full pipeline as processes on the simulator (Space 1, a target obstacle),
+    /// then the metrics, the latency table and the trajectory picture. Sets itself up.
+    Demo {
+        #[arg(long, default_value = ".cache/demo")]
+        out: std::path::PathBuf,
+        #[arg(long)]
+        quiet: bool,
+    },
     /// The paper's evaluation protocol in simulation: tables of ADC, AIC, TDCR, AF, GRR.
     Eval(eval_cmd::EvalArgs),
     /// Run one stage on image files and look at what it does.
@@ -84,6 +92,7 @@ fn main() {
         Command::Up(a) => pipeline_cmd::up(a),
         Command::Inspect(c) => inspect_cmd::run(c),
         Command::Eval(a) => eval_cmd::run(a),
+        Command::Demo { out, quiet } => eval_cmd::demo(&out, quiet),
         Command::Latency(a) => pixelnav_monitor::service::run(a),
         Command::Status(a) => pipeline_cmd::status(a),
         Command::Down(a) => pipeline_cmd::down(a),

@@ -101,8 +101,9 @@ impl Monitor {
                 .map(Stage::name)
                 .unwrap_or("unknown")
                 .to_string();
-            // Each stamp is seen on every downstream topic: count a stage on its own topic only.
-            let own = trace.last().is_some_and(|l| l == s);
+            // Each stamp is seen on every downstream topic: count a stage on its own topic only
+            // (and the features stage once, on `features`, not again on `global_descriptor`).
+            let own = trace.last().is_some_and(|l| l == s) && topic != "global_descriptor";
             if own && s.stage != Stage::Camera as u32 {
                 self.stages
                     .entry((name.clone(), "process"))

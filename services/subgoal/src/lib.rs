@@ -35,6 +35,12 @@ pub struct SubgoalConfig {
     /// the upper border of the mask along the whole ray (past obstacles standing on the floor);
     /// `first` stops at the first non-traversable pixel.
     pub segment: SegmentMode,
+    /// Not in the paper (0 = off): when the traced segment ends nearer than
+    /// `detour_min_depth_m` (an obstacle blocks the direction), rays up to this many degrees to
+    /// either side are tried, nearest first, and the first that reaches that far is used.
+    pub detour_deg: f64,
+    pub detour_step_deg: f64,
+    pub detour_min_depth_m: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -61,6 +67,9 @@ impl Default for SubgoalConfig {
             ray: RayMode::Image,
             max_alpha_deg: 60.0,
             segment: SegmentMode::Full,
+            detour_deg: 0.0,
+            detour_step_deg: 5.0,
+            detour_min_depth_m: 2.0,
         }
     }
 }
@@ -242,6 +251,55 @@ pub fn select_pixel(
     })
 }
 
+/// Ground depth of the image row `v` for a camera `h` metres above the floor (infinite at and
+/// above the horizon).
+fn row_depth(k: &Intrinsics, h: f64, v: f64) -> f64 {
+    if v <= k.cy {
+        f64::INFINITY
+    } else {
+        k.fy * h / (v - k.cy)
+    }
+}
+
+/// [`select_pixel`], plus the detour search when the way along alpha is blocked. Returns the
+/// choice and the angle it was made for.
+pub fn choose_pixel(
+    mask: &[u8],
+    w: usize,
+    h: usize,
+    k: &Intrinsics,
+    camera_height_m: f64,
+    alpha: f64,
+    cfg: &SubgoalConfig,
+) -> Option<(PixelChoice, f64)> {
+    let first = select_pixel(mask, w, h, k, alpha, cfg)?;
+    let reach = |c: &PixelChoice| {
+        c.segment
+            .map(|(_, e)| row_depth(k, camera_height_m, e.1))
+            .unwrap_or(0.0)
+    };
+    if cfg.detour_deg <= 0.0 || reach(&first) >= cfg.detour_min_depth_m {
+        return Some((first, alpha));
+    }
+    let step = cfg.detour_step_deg.max(0.5).to_radians();
+    let mut best = (first, alpha);
+    let mut i = 1;
+    while i as f64 * step <= cfg.detour_deg.to_radians() + 1e-9 {
+        for a in [alpha + i as f64 * step, alpha - i as f64 * step] {
+            if let Some(c) = select_pixel(mask, w, h, k, a, cfg) {
+                if reach(&c) >= cfg.detour_min_depth_m {
+                    return Some((c, a));
+                }
+                if reach(&c) > reach(&best.0) {
+                    best = (c, a);
+                }
+            }
+        }
+        i += 1;
+    }
+    Some(best)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -308,6 +366,33 @@ mod tests {
             first.segment.unwrap().1.1 >= 21.5,
             "first run stops at the box"
         );
+    }
+
+    #[test]
+    fn a_blocked_direction_detours_to_the_nearest_open_ray() {
+        // Floor everywhere below the horizon row 15, except a box in the centre columns 14..26
+        // from row 15 to row 25: straight ahead is blocked close by.
+        let (w, h) = (40, 30);
+        let mut m = vec![0u8; w * h];
+        for y in 15..h {
+            for x in 0..w {
+                m[y * w + x] = !((14..26).contains(&x) && y < 25) as u8;
+            }
+        }
+        let cfg = SubgoalConfig {
+            detour_deg: 40.0,
+            detour_min_depth_m: 1.5,
+            ..SubgoalConfig::default()
+        };
+        let (c, a) = choose_pixel(&m, w, h, &k(), 0.5, 0.0, &cfg).unwrap();
+        assert!(a.abs() > 0.1, "took a side ray: {a}");
+        assert!(
+            c.u < 14.0 || c.u > 26.0,
+            "the pixel is beside the box: {c:?}"
+        );
+        let (_, straight) =
+            choose_pixel(&m, w, h, &k(), 0.5, 0.0, &SubgoalConfig::default()).unwrap();
+        assert_eq!(straight, 0.0, "without detour the paper's ray is kept");
     }
 
     #[test]

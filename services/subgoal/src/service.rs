@@ -13,7 +13,7 @@ use pixelnav_types::{
     topics,
 };
 
-use crate::{Features, SubgoalConfig, YawStatus, relative_yaw, select_pixel};
+use crate::{Features, SubgoalConfig, YawStatus, choose_pixel, relative_yaw};
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct SubgoalArgs {
@@ -138,8 +138,16 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
                     };
                     if yaw.status == YawStatus::Ok {
                         let km = robot.camera.intrinsics.scaled(*mw, *mh);
-                        match select_pixel(mask, *mw as usize, *mh as usize, &km, yaw.alpha, &cfg) {
-                            Some(c) => {
+                        match choose_pixel(
+                            mask,
+                            *mw as usize,
+                            *mh as usize,
+                            &km,
+                            robot.camera.height_m,
+                            yaw.alpha,
+                            &cfg,
+                        ) {
+                            Some((c, _)) => {
                                 // Report the pixel in the camera's resolution.
                                 let sx = robot.camera.intrinsics.width as f64 / *mw as f64;
                                 let sy = robot.camera.intrinsics.height as f64 / *mh as f64;

@@ -1,0 +1,43 @@
+//! The seeded short evaluation suite, end to end: teach, graph, then PixelNav and the blind
+//! baseline as supervised multi-process pipelines on Space 1 with its first target obstacle.
+
+mod common;
+
+use std::time::Duration;
+
+use common::{Proc, pixelnav};
+
+#[test]
+fn short_suite_runs_and_pixelnav_hits_the_target_no_more_than_the_blind_baseline() {
+    let out = std::env::temp_dir().join(format!("pixelnav-eval-short-{}", std::process::id()));
+    let mut c = pixelnav();
+    c.args(["eval", "--suite", "short", "--quiet", "--out"])
+        .arg(&out);
+    let mut p = Proc::spawn(c);
+    let (_, status) = p.finish(Duration::from_secs(1200));
+    assert!(status.success(), "eval failed: {:?}", p.seen);
+    let results: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let rows = results["space1"].as_array().unwrap();
+    let get = |label: &str| {
+        rows.iter()
+            .find(|r| r["method"].as_str().unwrap().starts_with(label))
+            .unwrap()["metrics"]
+            .clone()
+    };
+    let pixelnav = get("PixelNav");
+    let blind = get("Blind");
+    assert_eq!(pixelnav["runs"], 1);
+    assert_eq!(blind["runs"], 1);
+    assert!(
+        pixelnav["tdcr"].as_f64().unwrap() <= blind["tdcr"].as_f64().unwrap(),
+        "pixelnav {pixelnav} blind {blind}"
+    );
+    for run in results["runs"].as_array().unwrap() {
+        assert!(
+            std::path::Path::new(run["picture"].as_str().unwrap()).is_file(),
+            "{run}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
