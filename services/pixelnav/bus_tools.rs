@@ -50,6 +50,18 @@ pub enum BusCommand {
         #[arg(long = "type")]
         type_: String,
     },
+    /// Print one line per message of a topic: `TOPIC FRAME_ID RECEIVED_NS PID ...` (mask,
+    /// command, sim_truth), for watching a pipeline from outside.
+    Watch {
+        #[arg(long, default_value = "default")]
+        pipeline: String,
+        /// mask | command | sim_truth
+        #[arg(long)]
+        topic: String,
+        /// Stop after this many seconds.
+        #[arg(long, default_value_t = 60.0)]
+        duration_s: f64,
+    },
     /// List the iceoryx2 services that exist for a pipeline.
     Services {
         #[arg(long, default_value = "default")]
@@ -97,6 +109,11 @@ pub fn run(cmd: BusCommand) -> Result<()> {
             topic,
             type_,
         } => probe(&pipeline, &topic, &type_),
+        BusCommand::Watch {
+            pipeline,
+            topic,
+            duration_s,
+        } => watch(&pipeline, &topic, duration_s),
         BusCommand::Services { pipeline } => {
             for s in pixelnav_bus::pipeline_services(&PipelineName::new(&pipeline)?)? {
                 println!("{s}");
@@ -232,5 +249,76 @@ fn probe(pipeline: &str, topic: &str, type_: &str) -> Result<()> {
         other => bail!("unknown --type {other:?}: use frame, mask, command or subgoal"),
     }
     println!("opened '{}' as {type_}", bus.pipeline().service_name(topic));
+    Ok(())
+}
+
+fn watch(pipeline: &str, topic: &str, duration_s: f64) -> Result<()> {
+    let bus = Bus::open(&PipelineName::new(pipeline)?, "bus-watch")?;
+    let start = Instant::now();
+    let limit = Duration::from_secs_f64(duration_s);
+    let mut out = std::io::stdout().lock();
+    macro_rules! watch_loop {
+        ($sub:expr, $line:expr) => {{
+            let sub = $sub;
+            println!("ready");
+            std::io::stdout().flush()?;
+            let sources: [&dyn Source; 1] = [&sub];
+            EventLoop::new().tick(Duration::from_millis(100)).run(
+                &sources,
+                |_| -> Result<Flow> {
+                    while let Some(s) = sub.receive()? {
+                        let line = $line(&s);
+                        writeln!(out, "{topic} {line}")?;
+                        out.flush()?;
+                    }
+                    Ok(if start.elapsed() > limit {
+                        Flow::Stop
+                    } else {
+                        Flow::Continue
+                    })
+                },
+            )?;
+        }};
+    }
+    match topic {
+        "mask" => watch_loop!(
+            bus.slice_subscriber(&topics::MASK)?,
+            |s: &pixelnav_bus::Received<pixelnav_types::MaskHeader, [u8]>| {
+                let h = s.user_header();
+                let pid = h.trace.last().map(|l| l.pid).unwrap_or(0);
+                format!("{} {} {pid}", h.trace.frame_id, monotonic_ns())
+            }
+        ),
+        "command" => watch_loop!(
+            bus.subscriber(&topics::COMMAND)?,
+            |s: &pixelnav_bus::Received<(), pixelnav_types::Command>| {
+                let c = s.payload();
+                let pid = c.trace.last().map(|l| l.pid).unwrap_or(0);
+                format!(
+                    "{} {} {pid} v={} w={} idle={}",
+                    c.trace.frame_id,
+                    monotonic_ns(),
+                    c.v,
+                    c.w,
+                    c.idle
+                )
+            }
+        ),
+        "sim_truth" => watch_loop!(
+            bus.subscriber(&topics::SIM_TRUTH)?,
+            |s: &pixelnav_bus::Received<(), pixelnav_types::SimTruth>| {
+                let t = s.payload();
+                format!(
+                    "{} {} 0 v={} w={} watchdog={}",
+                    t.trace.frame_id,
+                    monotonic_ns(),
+                    t.v,
+                    t.w,
+                    t.watchdog_stopped
+                )
+            }
+        ),
+        other => bail!("--topic {other:?}: use mask, command or sim_truth"),
+    }
     Ok(())
 }

@@ -227,8 +227,11 @@ pub fn run(args: SimArgs) -> Result<()> {
             _reserved: 0,
         })?;
 
-        // The command for this step.
-        latest = None;
+        // The command for this step. Lockstep wants this frame's command; in real time the last
+        // command holds until its deadline (the base's watchdog).
+        if settings.lockstep {
+            latest = None;
+        }
         let drain = |latest: &mut Option<Command>| -> Result<()> {
             while let Some(c) = commands.receive()? {
                 *latest = Some(*c.payload());
@@ -299,10 +302,8 @@ pub fn run(args: SimArgs) -> Result<()> {
             }
             drain(&mut latest)?;
             let now = monotonic_ns();
-            latest = latest.filter(|c| {
-                now <= c.deadline_ns.max(c.issued_ns)
-                    && now - c.issued_ns <= timeout.as_nanos() as u64
-            });
+            latest = latest
+                .filter(|c| now <= c.deadline_ns.min(c.issued_ns + timeout.as_nanos() as u64));
         }
         if latest.is_some() {
             got_first_command = true;
