@@ -32,7 +32,7 @@ pub struct TwoViewConfig {
 impl Default for TwoViewConfig {
     fn default() -> Self {
         TwoViewConfig {
-            threshold_px: 1.5,
+            threshold_px: 1.0,
             confidence: 0.999,
             max_iterations: 2000,
             min_iterations: 300,

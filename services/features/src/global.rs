@@ -5,9 +5,15 @@
 
 use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GlobalConfig {
+    /// A separate model for the global descriptor (AnyLoc's DINOv2 + GeM): input `image`
+    /// (1, 3, H, W) normalised with `mean`/`std`, output `descriptors` (1, D, h, w). Unset: GeM of
+    /// the local model's descriptor map (the free default).
+    pub model: Option<std::path::PathBuf>,
+    pub mean: [f32; 3],
+    pub std: [f32; 3],
     /// GeM exponent p (3 is the usual choice; 1 is average pooling).
     pub p: f32,
     /// Regions across and down; [1, 1] is plain GeM over the whole image.
@@ -19,6 +25,9 @@ pub struct GlobalConfig {
 impl Default for GlobalConfig {
     fn default() -> Self {
         GlobalConfig {
+            model: None,
+            mean: [0.485, 0.456, 0.406],
+            std: [0.229, 0.224, 0.225],
             p: 3.0,
             grid: [2, 2],
             stride: 2,
@@ -77,6 +86,7 @@ mod tests {
             grid: [1, 1],
             stride: 1,
             p: 3.0,
+            ..GlobalConfig::default()
         };
         let g = gem(&map, dim, w, h, &cfg);
         let n = (1.0f32 + 4.0 + 9.0).sqrt();

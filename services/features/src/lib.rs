@@ -72,6 +72,8 @@ impl FrameFeatures {
 pub struct Extractor {
     cfg: FeaturesConfig,
     model: Model,
+    /// The separate global-descriptor model and its input size, if configured.
+    global_model: Option<(Model, usize, usize)>,
     /// Model input size.
     pub width: usize,
     pub height: usize,
@@ -110,9 +112,39 @@ impl Extractor {
                 ));
             }
         };
+        let global_model = match &cfg.global.model {
+            None => None,
+            Some(path) => {
+                let m = Model::load(
+                    path,
+                    &cfg.inference,
+                    &[TensorSpec {
+                        name: Some("image"),
+                        rank: 4,
+                    }],
+                    &[TensorSpec {
+                        name: Some("descriptors"),
+                        rank: 4,
+                    }],
+                )?;
+                let (gh, gw) = match m.input_shapes[0].as_slice() {
+                    [_, 3, h, w] if *h > 0 && *w > 0 => (*h as usize, *w as usize),
+                    other => {
+                        return Err(InferenceError::new(
+                            path,
+                            format!(
+                                "input `image` must be (1, 3, H, W) with fixed H and W, found {other:?}"
+                            ),
+                        ));
+                    }
+                };
+                Some((m, gw, gh))
+            }
+        };
         Ok(Extractor {
             cfg,
             model,
+            global_model,
             width,
             height,
             input: Vec::new(),
@@ -132,6 +164,23 @@ impl Extractor {
     ) -> Result<FrameFeatures, InferenceError> {
         assert_eq!(rgb.len(), width * height * 3, "RGB8 buffer size");
         let (mw, mh) = (self.width, self.height);
+        let separate_global = match self.global_model.as_mut() {
+            None => None,
+            Some((m, gw, gh)) => {
+                let g = &self.cfg.global;
+                resize_to_chw(rgb, width, height, *gw, *gh, &mut self.input);
+                for c in 0..3 {
+                    let plane = &mut self.input[c * *gw * *gh..(c + 1) * *gw * *gh];
+                    plane
+                        .iter_mut()
+                        .for_each(|v| *v = (*v - g.mean[c]) / g.std[c]);
+                }
+                Some(m.run(&[1, 3, *gh as i64, *gw as i64], &self.input, |out| {
+                    let (s, d) = out[0];
+                    global::gem(d, s[1] as usize, s[3] as usize, s[2] as usize, g)
+                })?)
+            }
+        };
         resize_to_chw(rgb, width, height, mw, mh, &mut self.input);
         let cfg = &self.cfg;
         let (sx, sy) = (width as f32 / mw as f32, height as f32 / mh as f32);
@@ -143,7 +192,8 @@ impl Extractor {
                 let (h, w) = (scores_shape[2] as usize, scores_shape[3] as usize);
                 let mut kps = detect::detect(scores, w, h, cfg);
                 let descriptors = detect::sample_descriptors(desc, dim, w, h, &kps);
-                let global = global::gem(desc, dim, w, h, &cfg.global);
+                let global =
+                    separate_global.unwrap_or_else(|| global::gem(desc, dim, w, h, &cfg.global));
                 for k in &mut kps {
                     // Pixel centres map onto pixel centres.
                     k.x = (k.x + 0.5) * sx - 0.5;

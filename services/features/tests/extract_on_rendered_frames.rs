@@ -75,3 +75,55 @@ fn a_model_with_the_wrong_outputs_is_a_clear_error() {
         "{e}"
     );
 }
+
+#[test]
+fn the_shipped_disk_model_works_through_the_same_interface() {
+    pixelnav_inference::runtime::ensure(None).expect("ONNX Runtime set-up");
+    let robot = RobotConfig::load(repo("config/robot.toml")).unwrap();
+    let world = World::load(repo("config/worlds/space1.toml")).unwrap();
+    let a = Renderer::new(robot.camera)
+        .unwrap()
+        .render(&world, Pose::new(1.0, 0.0, 0.0));
+    let mut ex = Extractor::new(FeaturesConfig {
+        model: repo("models/disk-240x320.onnx"),
+        ..FeaturesConfig::default()
+    })
+    .unwrap();
+    let f = ex.extract(&a.rgb, 320, 240).unwrap();
+    assert_eq!(f.dim, 128);
+    assert!(
+        f.keypoints.len() >= 64,
+        "{} DISK keypoints",
+        f.keypoints.len()
+    );
+}
+
+#[test]
+fn a_separate_global_descriptor_model_is_pooled_with_gem() {
+    // The DINOv2 path (AnyLoc) with a model that has the same interface: here the ALIKED file,
+    // whose `descriptors` output stands in for DINOv2's patch features.
+    pixelnav_inference::runtime::ensure(None).expect("ONNX Runtime set-up");
+    let robot = RobotConfig::load(repo("config/robot.toml")).unwrap();
+    let world = World::load(repo("config/worlds/space1.toml")).unwrap();
+    let a = Renderer::new(robot.camera)
+        .unwrap()
+        .render(&world, Pose::new(1.0, 0.0, 0.0));
+    let mut cfg = FeaturesConfig {
+        model: repo("models/aliked-n16-240x320.onnx"),
+        ..FeaturesConfig::default()
+    };
+    let plain = Extractor::new(cfg.clone())
+        .unwrap()
+        .extract(&a.rgb, 320, 240)
+        .unwrap();
+    cfg.global.model = Some(repo("models/aliked-n16-240x320.onnx"));
+    let with = Extractor::new(cfg)
+        .unwrap()
+        .extract(&a.rgb, 320, 240)
+        .unwrap();
+    assert_eq!(with.global.len(), plain.global.len());
+    let n: f32 = with.global.iter().map(|v| v * v).sum();
+    assert!((n - 1.0).abs() < 1e-3);
+    // Normalised input differs from the local model's 0..1 input, so the descriptor differs.
+    assert_ne!(with.global, plain.global);
+}

@@ -1,0 +1,10 @@
+#!/usr/bin/env bash
+# A small Python environment with OpenCV and scikit-image for the side-by-side checks in
+# scripts/compare/ (OpenCV below 5: 5.1's findEssentialMat fails an assertion in solvePoly).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+if [ ! -x .venv-compare/bin/python ]; then
+  python3 -m venv .venv-compare
+fi
+.venv-compare/bin/pip install -q 'opencv-python-headless==4.14.0.94' 'scikit-image==0.26.0' 'numpy<3'
+echo "ready: .venv-compare"
