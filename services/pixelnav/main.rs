@@ -1,8 +1,10 @@
 //! `pixelnav`: the umbrella command. Every service of the pipeline runs as `pixelnav service <name>`
 //! in a process of its own; the other subcommands are tools around them.
 
+mod bench_graph;
 mod bench_ipc;
 mod bench_mppi;
+mod bench_perception;
 mod bus_tools;
 mod eval_cmd;
 mod frame_pattern;
@@ -74,6 +76,10 @@ enum BenchCommand {
     Ipc(bench_ipc::IpcArgs),
     /// Time per control step of the MPPI controller against pytorch-mppi on the same problem.
     Mppi(bench_mppi::MppiArgs),
+    /// Per-frame cost of each perception stage on CPU, against Python onnxruntime on the same models.
+    Perception(bench_perception::PerceptionArgs),
+    /// Building a 100k-node graph and localizing against it.
+    Graph(bench_graph::GraphBenchArgs),
     /// A peer process of `bench ipc` (started by it).
     #[command(hide = true)]
     IpcPeer(bench_ipc::PeerArgs),
@@ -85,6 +91,8 @@ fn main() {
         Command::Bench(BenchCommand::Ipc(a)) => bench_ipc::run(a),
         Command::Bench(BenchCommand::IpcPeer(a)) => bench_ipc::peer(a),
         Command::Bench(BenchCommand::Mppi(a)) => bench_mppi::run(a),
+        Command::Bench(BenchCommand::Graph(a)) => bench_graph::run(a),
+        Command::Bench(BenchCommand::Perception(a)) => bench_perception::run(a),
         Command::Bus(c) => bus_tools::run(c),
         Command::Sim(c) => sim_cmd::run(c),
         Command::Service(c) => service_cmd::run(c),

@@ -80,13 +80,15 @@ fn centred(v: &[f32], mean: &[f32]) -> Vec<f32> {
 }
 
 /// Dot product of i8 vectors, 32 lanes at a time so the compiler vectorises it.
+#[inline(always)]
 fn dot_i8(a: &[i8], b: &[i8]) -> i32 {
     let mut acc = [0i32; 32];
     let chunks = a.len() / 32;
     for c in 0..chunks {
         let (x, y) = (&a[c * 32..c * 32 + 32], &b[c * 32..c * 32 + 32]);
         for i in 0..32 {
-            acc[i] += x[i] as i32 * y[i] as i32;
+            // i16 products summed in i32: the pattern the vectoriser turns into pmaddwd.
+            acc[i] += (x[i] as i16 * y[i] as i16) as i32;
         }
     }
     let mut s: i32 = acc.iter().sum();
@@ -94,6 +96,20 @@ fn dot_i8(a: &[i8], b: &[i8]) -> i32 {
         s += a[i] as i32 * b[i] as i32;
     }
     s
+}
+
+#[inline(always)]
+fn score_all(codes: &[i8], q: &[i8], dim: usize, out: &mut [f32]) {
+    let scale = 1.0 / (127.0 * 127.0);
+    for (o, c) in out.iter_mut().zip(codes.chunks_exact(dim)) {
+        *o = dot_i8(c, q) as f32 * scale;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn score_all_avx2(codes: &[i8], q: &[i8], dim: usize, out: &mut [f32]) {
+    score_all(codes, q, dim, out);
 }
 
 pub fn quantize(v: &[f32]) -> Vec<i8> {
@@ -131,11 +147,17 @@ impl NodeIndex {
     /// Cosine similarity of `query` (unit length) to every node.
     pub fn scores(&self, query: &[f32]) -> Vec<f32> {
         let q = quantize(&centred(query, &self.mean));
-        let scale = 1.0 / (127.0 * 127.0);
-        self.codes
-            .chunks_exact(self.dim)
-            .map(|c| dot_i8(c, &q) as f32 * scale)
-            .collect()
+        let mut out = vec![0f32; self.len()];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2, checked just above.
+                unsafe { score_all_avx2(&self.codes, &q, self.dim, &mut out) };
+                return out;
+            }
+        }
+        score_all(&self.codes, &q, self.dim, &mut out);
+        out
     }
 }
 

@@ -1,0 +1,250 @@
+//! `pixelnav bench perception`: per-frame cost of every perception stage at the robot's
+//! resolution on CPU (one thread each), with ONNX Runtime's Python binding running the same models
+//! on the same inputs in the same invocation as the reference for the two networks.
+
+use std::path::PathBuf;
+use std::process::Command;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use pixelnav_config::RobotConfig;
+use pixelnav_features::Extractor;
+use pixelnav_graph::file::RunInput;
+use pixelnav_graph::{Graph, NodeFeatures};
+use pixelnav_latency::{LatencyRecorder, LatencySummary};
+use pixelnav_localizer::Localizer;
+use pixelnav_sim::render::{Pose, Renderer};
+use pixelnav_sim::world::World;
+use pixelnav_traversability::Segmenter;
+use serde_json::json;
+
+#[derive(clap::Args)]
+pub struct PerceptionArgs {
+    #[arg(long)]
+    json: bool,
+    #[arg(long, default_value_t = 60)]
+    frames: usize,
+    #[arg(long, default_value = "config/robot.toml")]
+    robot: PathBuf,
+    #[arg(long, default_value = "config/method.toml")]
+    method: PathBuf,
+    #[arg(long, default_value = "config/worlds/space1.toml")]
+    world: PathBuf,
+    /// Python with onnxruntime for the reference; default $PIXELNAV_TORCH_PYTHON or .venv-torch/bin/python.
+    #[arg(long)]
+    python: Option<PathBuf>,
+    #[arg(long)]
+    no_reference: bool,
+}
+
+fn time<T>(rec: &mut LatencyRecorder, f: impl FnOnce() -> Result<T>) -> Result<T> {
+    let t = Instant::now();
+    let v = f()?;
+    rec.record_ns(t.elapsed().as_nanos() as u64);
+    Ok(v)
+}
+
+pub fn run(a: PerceptionArgs) -> Result<()> {
+    let robot = RobotConfig::load(&a.robot)?;
+    let world = World::load(&a.world)?;
+    pixelnav_inference::runtime::ensure(None)?;
+    let r = Renderer::new(robot.camera).map_err(anyhow::Error::msg)?;
+    let k = robot.camera.intrinsics;
+    let (w, h) = (k.width as usize, k.height as usize);
+    let frames: Vec<Vec<u8>> = (0..a.frames)
+        .map(|i| {
+            let (p, hd) = world
+                .route
+                .at(world.route.length() * i as f64 / a.frames as f64);
+            r.render(&world, Pose::new(p.x, p.y, hd)).rgb
+        })
+        .collect();
+
+    let tcfg = pixelnav_traversability::service::load_config(&a.method)?;
+    let mut seg = Segmenter::new(tcfg.clone())?;
+    let fcfg = pixelnav_features::service::load_config(&a.method)?;
+    let mut ex = Extractor::new(fcfg.clone())?;
+    let scfg = pixelnav_subgoal::service::load_config(&a.method)?;
+    let lcfg = pixelnav_localizer::service::load_config(&a.method)?;
+
+    let (mut t_trav, mut t_feat, mut t_sub, mut t_loc) = Default::default();
+    let mut masks = Vec::new();
+    let mut feats = Vec::new();
+    for f in &frames {
+        masks.push(time(&mut t_trav, || Ok(seg.mask(f, w, h)?))?);
+        feats.push(time(&mut t_feat, || Ok(ex.extract(f, w, h)?))?);
+    }
+    // Subgoal: each frame against the frame a few views ahead (a subgoal image), then the ray.
+    for i in 0..frames.len() {
+        let j = (i + 3).min(frames.len() - 1);
+        let (fa, fb) = (&feats[i], &feats[j]);
+        let pa: Vec<(f64, f64)> = fa
+            .keypoints
+            .iter()
+            .map(|k| (k.x as f64, k.y as f64))
+            .collect();
+        let pb: Vec<(f64, f64)> = fb
+            .keypoints
+            .iter()
+            .map(|k| (k.x as f64, k.y as f64))
+            .collect();
+        time(&mut t_sub, || {
+            let y = pixelnav_subgoal::relative_yaw(
+                &k,
+                &pixelnav_subgoal::Features {
+                    points: &pa,
+                    descriptors: &fa.descriptors,
+                    dim: fa.dim,
+                },
+                &pixelnav_subgoal::Features {
+                    points: &pb,
+                    descriptors: &fb.descriptors,
+                    dim: fb.dim,
+                },
+                &scfg,
+            );
+            Ok(pixelnav_subgoal::choose_pixel(
+                &masks[i],
+                w,
+                h,
+                &k,
+                robot.camera.height_m,
+                y.alpha,
+                &scfg,
+            ))
+        })?;
+    }
+    // Localizer: one update per frame against a graph of these frames.
+    let run = RunInput {
+        name: "bench".into(),
+        frames: (0..frames.len() as u32).collect(),
+        images: vec![String::new(); frames.len()],
+        poses: (0..frames.len()).map(|i| [i as f64, 0.0]).collect(),
+        features: feats
+            .iter()
+            .map(|_| NodeFeatures::from_f32(vec![], &[]))
+            .collect(),
+        globals: feats.iter().map(|f| f.global.clone()).collect(),
+    };
+    let graph = Graph::build(vec![run], pixelnav_graph::BuildParams::default(), None, "")
+        .map_err(anyhow::Error::msg)?;
+    let mut loc = Localizer::new(&graph, lcfg, graph.len() - 1).map_err(anyhow::Error::msg)?;
+    for f in &feats {
+        time(&mut t_loc, || Ok(loc.update(&f.global)))?;
+    }
+
+    let reference = |model: &std::path::Path,
+                     input: &str,
+                     tensors: Vec<f32>,
+                     c: usize,
+                     hh: usize,
+                     ww: usize|
+     -> Result<serde_json::Value> {
+        if a.no_reference {
+            return Ok(serde_json::Value::Null);
+        }
+        let py = a
+            .python
+            .clone()
+            .or_else(|| std::env::var_os("PIXELNAV_TORCH_PYTHON").map(PathBuf::from))
+            .unwrap_or_else(|| PathBuf::from(".venv-torch/bin/python"));
+        if !py.exists() {
+            bail!(
+                "{}: no Python with onnxruntime (run scripts/setup-torch-env.sh, or pass --no-reference)",
+                py.display()
+            );
+        }
+        let tmp =
+            std::env::temp_dir().join(format!("pixelnav-bench-{}-{input}.f32", std::process::id()));
+        std::fs::write(
+            &tmp,
+            tensors
+                .iter()
+                .flat_map(|v| v.to_le_bytes())
+                .collect::<Vec<u8>>(),
+        )?;
+        let n = tensors.len() / (c * hh * ww);
+        let out = Command::new(&py)
+            .arg("scripts/bench/onnxruntime_reference.py")
+            .arg(model)
+            .arg(input)
+            .arg(&tmp)
+            .args([n, c, hh, ww, 3, a.frames].map(|v| v.to_string()))
+            .output()
+            .context("run the onnxruntime reference")?;
+        let _ = std::fs::remove_file(&tmp);
+        if !out.status.success() {
+            bail!(
+                "onnxruntime reference failed: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        Ok(serde_json::from_str(
+            String::from_utf8_lossy(&out.stdout).trim(),
+        )?)
+    };
+    // The networks' own inputs, prepared as the Rust side prepares them.
+    let mut trav_in = Vec::new();
+    let mut feat_in = Vec::new();
+    for f in frames.iter().take(8) {
+        let mut buf = Vec::new();
+        pixelnav_features::resize_to_chw(f, w, h, w, h, &mut buf);
+        feat_in.extend_from_slice(&buf);
+        for (c, plane) in buf.chunks_mut(w * h).enumerate() {
+            plane
+                .iter_mut()
+                .for_each(|v| *v = (*v - tcfg.mean[c]) / tcfg.std[c]);
+        }
+        trav_in.extend_from_slice(&buf);
+    }
+    let ref_trav = reference(&tcfg.model, "pixel_values", trav_in, 3, h, w)?;
+    let ref_feat = reference(&fcfg.model, "image", feat_in, 3, ex.height, ex.width)?;
+
+    let rows = [
+        ("traversability (frame -> mask)", t_trav.summary(), ref_trav),
+        (
+            "features (frame -> keypoints, global)",
+            t_feat.summary(),
+            ref_feat,
+        ),
+        (
+            "subgoal (match, essential, ray)",
+            t_sub.summary(),
+            serde_json::Value::Null,
+        ),
+        (
+            "localizer (one update)",
+            t_loc.summary(),
+            serde_json::Value::Null,
+        ),
+    ];
+    let report = json!({
+        "width": w, "height": h, "frames": a.frames, "threads": 1,
+        "stages": rows.iter().map(|(n, s, r)| json!({
+            "stage": n, "latency": s, "python_onnxruntime_model_only": r,
+            "ratio_p50_vs_python_model_only": r.get("p50_us").and_then(|v| v.as_f64()).map(|p| s.p50_us / p),
+        })).collect::<Vec<_>>(),
+    });
+    if a.json {
+        println!("{report}");
+        return Ok(());
+    }
+    println!(
+        "perception per frame at {w}x{h}, one CPU thread, {} frames of {}",
+        a.frames, world.name
+    );
+    println!(
+        "{:<40} {}  {:>24}",
+        "stage",
+        LatencySummary::header(),
+        "python ORT model p50 (ratio)"
+    );
+    for (n, s, r) in &rows {
+        let refcol = match r.get("p50_us").and_then(|v| v.as_f64()) {
+            Some(p) => format!("{} ({:.2}x)", pixelnav_latency::fmt_us(p), s.p50_us / p),
+            None => "-".into(),
+        };
+        println!("{n:<40} {}  {refcol:>24}", s.row());
+    }
+    Ok(())
+}
