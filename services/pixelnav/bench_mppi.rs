@@ -89,7 +89,7 @@ pub fn run(args: MppiArgs) -> Result<()> {
             c.mppi = base;
             Planner::new(c, robot.camera, robot.limits)
                 .map_err(anyhow::Error::msg)?
-                .obstacle_grid(&points.ground)
+                .obstacle_grid(&points)
         };
         let mut per_thread = Vec::new();
         for th in [1, threads] {
@@ -145,7 +145,7 @@ pub fn run(args: MppiArgs) -> Result<()> {
         if i >= 10 {
             full.record_ns(t0.elapsed().as_nanos() as u64);
         }
-        planner.advance(0.1);
+        planner.advance(0.1, 0.0, 0.0);
     }
 
     let report = json!({

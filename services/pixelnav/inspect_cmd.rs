@@ -202,7 +202,7 @@ fn controller(a: ControllerArgs) -> Result<()> {
     let mut plan = None;
     for i in 0..a.solves.max(1) {
         if i > 0 {
-            planner.advance(0.0);
+            planner.advance(0.0, 0.0, 0.0);
         }
         plan = Some(planner.plan(&PlanInput {
             mask: &mask,

@@ -47,6 +47,9 @@ impl Default for ObstacleSampling {
 pub struct ObstaclePoints {
     pub pixels: Vec<(f32, f32)>,
     pub ground: Vec<(f32, f32)>,
+    /// Every contour pixel on the ground (not sampled): for the near-field collision term, which
+    /// must not miss the corner of a box.
+    pub dense_ground: Vec<(f32, f32)>,
     /// All contour pixels (before sampling), for pictures.
     pub contour_pixels: usize,
 }
@@ -85,6 +88,14 @@ pub fn sample_obstacle_points(
         out.contour_pixels += pts.len();
         if pts.is_empty() {
             continue;
+        }
+        for &(x, y) in &pts {
+            let (u, v) = ((x as f64 + 0.5) * sx, (y as f64 + 0.5) * sy);
+            if let Some((gx, gy)) = camera.back_project(u, v)
+                && gx.hypot(gy) <= cfg.max_range_m
+            {
+                out.dense_ground.push((gx as f32, gy as f32));
+            }
         }
         let n = ((pts.len() as f64 * cfg.sample_fraction).round() as usize)
             .clamp(cfg.min_per_contour, cfg.max_per_contour)

@@ -88,7 +88,7 @@ pub fn run(args: ControllerArgs) -> Result<()> {
                     _reserved: [0; 6],
                 })?;
                 (v0, w0) = (v, w);
-                planner.advance(robot.control_period_s);
+                planner.advance(robot.control_period_s, v, w);
             }
             heartbeat.beat_if_due(commands.sent())?;
             Ok(Flow::Continue)

@@ -39,8 +39,19 @@ pub struct SubgoalConfig {
     /// `detour_min_depth_m` (an obstacle blocks the direction), rays up to this many degrees to
     /// either side are tried, nearest first, and the first that reaches that far is used.
     pub detour_deg: f64,
+    /// Not in the paper (0 = off): a ray sample counts as traversable only if no obstacle edge of
+    /// the mask lies within this distance (metres, on the ground) of it: rays then keep the
+    /// robot's width clear of obstacles.
+    pub ray_clearance_m: f64,
     pub detour_step_deg: f64,
     pub detour_min_depth_m: f64,
+    /// Not in the paper (0 = off): when the subgoal image cannot be matched, try this many nodes
+    /// on the path back toward the robot (they overlap more with the current view).
+    pub fallback_nodes: usize,
+    /// Not in the paper (0 = off): when no yaw can be estimated, the last one, if at most this
+    /// old (seconds of capture time), still places the pixel on the current mask. The status
+    /// reports the failure all the same.
+    pub hold_alpha_s: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -68,8 +79,11 @@ impl Default for SubgoalConfig {
             max_alpha_deg: 60.0,
             segment: SegmentMode::Full,
             detour_deg: 0.0,
+            ray_clearance_m: 0.0,
             detour_step_deg: 5.0,
             detour_min_depth_m: 2.0,
+            fallback_nodes: 0,
+            hold_alpha_s: 0.0,
         }
     }
 }
@@ -149,12 +163,14 @@ pub struct PixelChoice {
 }
 
 /// The subgoal pixel for heading change `alpha` in a `w x h` mask (1 = traversable), with the
-/// camera `k` at the mask's resolution. `None` if the mask has no traversable pixel.
+/// camera `k` at the mask's resolution, `camera_height_m` above the floor. `None` if the mask has
+/// no traversable pixel.
 pub fn select_pixel(
     mask: &[u8],
     w: usize,
     h: usize,
     k: &Intrinsics,
+    camera_height_m: f64,
     alpha: f64,
     cfg: &SubgoalConfig,
 ) -> Option<PixelChoice> {
@@ -167,13 +183,36 @@ pub fn select_pixel(
         RayMode::Image => ((k.cx, h as f64 - 0.5), (-a.sin(), -a.cos())),
         RayMode::Ground => ((k.cx - k.fx * a.tan(), h as f64 - 0.5), (0.0, -1.0)),
     };
-    let at = |p: (f64, f64)| -> bool {
-        let (x, y) = (p.0.floor(), p.1.floor());
-        x >= 0.0
-            && y >= 0.0
+    let px = |x: i64, y: i64| {
+        x >= 0
+            && y >= 0
             && (x as usize) < w
             && (y as usize) < h
             && mask[y as usize * w + x as usize] != 0
+    };
+    // With a clearance, a ray sample counts only if no obstacle edge of the mask is nearer than
+    // ray_clearance_m to its ground point: the robot's width stays clear (0: the pixel itself, as
+    // in the paper).
+    let obstacles = if cfg.ray_clearance_m > 0.0 {
+        obstacle_edges(mask, w, h, k, camera_height_m)
+    } else {
+        Vec::new()
+    };
+    let clear2 = cfg.ray_clearance_m * cfg.ray_clearance_m;
+    let at = |p: (f64, f64)| -> bool {
+        let (x, y) = (p.0.floor() as i64, p.1.floor() as i64);
+        if !px(x, y) {
+            return false;
+        }
+        if obstacles.is_empty() {
+            return true;
+        }
+        match ground(k, camera_height_m, p) {
+            Some(g) => obstacles
+                .iter()
+                .all(|o| (o.0 - g.0).powi(2) + (o.1 - g.1).powi(2) >= clear2),
+            None => true,
+        }
     };
     // March in half-pixel steps from the first traversable pixel to the upper border: the last
     // traversable pixel of the ray (`full`) or of its first traversable run (`first`).
@@ -251,6 +290,41 @@ pub fn select_pixel(
     })
 }
 
+/// The ground point (forward, left) of an ideal-camera pixel below the horizon.
+fn ground(k: &Intrinsics, h: f64, p: (f64, f64)) -> Option<(f64, f64)> {
+    let dv = p.1 - k.cy;
+    if dv <= 1e-9 {
+        return None;
+    }
+    let x = k.fy * h / dv;
+    Some((x, -(p.0 - k.cx) * x / k.fx))
+}
+
+/// Ground points of the obstacle edges of a mask: non-traversable pixels next to traversable
+/// ones, away from the image border (where the image ends, not the floor).
+fn obstacle_edges(
+    mask: &[u8],
+    w: usize,
+    h: usize,
+    k: &Intrinsics,
+    camera_height_m: f64,
+) -> Vec<(f64, f64)> {
+    let mut out = Vec::new();
+    for y in 1..h.saturating_sub(1) {
+        for x in 1..w.saturating_sub(1) {
+            if mask[y * w + x] != 0 {
+                continue;
+            }
+            let near =
+                mask[y * w + x - 1] != 0 || mask[y * w + x + 1] != 0 || mask[(y + 1) * w + x] != 0;
+            if near && let Some(g) = ground(k, camera_height_m, (x as f64 + 0.5, y as f64 + 1.0)) {
+                out.push(g);
+            }
+        }
+    }
+    out
+}
+
 /// Ground depth of the image row `v` for a camera `h` metres above the floor (infinite at and
 /// above the horizon).
 fn row_depth(k: &Intrinsics, h: f64, v: f64) -> f64 {
@@ -272,7 +346,7 @@ pub fn choose_pixel(
     alpha: f64,
     cfg: &SubgoalConfig,
 ) -> Option<(PixelChoice, f64)> {
-    let first = select_pixel(mask, w, h, k, alpha, cfg)?;
+    let first = select_pixel(mask, w, h, k, camera_height_m, alpha, cfg)?;
     let reach = |c: &PixelChoice| {
         c.segment
             .map(|(_, e)| row_depth(k, camera_height_m, e.1))
@@ -286,7 +360,7 @@ pub fn choose_pixel(
     let mut i = 1;
     while i as f64 * step <= cfg.detour_deg.to_radians() + 1e-9 {
         for a in [alpha + i as f64 * step, alpha - i as f64 * step] {
-            if let Some(c) = select_pixel(mask, w, h, k, a, cfg) {
+            if let Some(c) = select_pixel(mask, w, h, k, camera_height_m, a, cfg) {
                 if reach(&c) >= cfg.detour_min_depth_m {
                     return Some((c, a));
                 }
@@ -318,7 +392,7 @@ mod tests {
                 m[y * w + x] = 1;
             }
         }
-        let c = select_pixel(&m, w, h, &k(), 0.0, &SubgoalConfig::default()).unwrap();
+        let c = select_pixel(&m, w, h, &k(), 0.5, 0.0, &SubgoalConfig::default()).unwrap();
         let ((_, y0), (_, y1)) = c.segment.unwrap();
         assert!(
             (y0 - 29.5).abs() < 0.6 && (y1 - 10.0).abs() < 0.6,
@@ -338,7 +412,7 @@ mod tests {
                 m[y * w + x] = !(18..22).contains(&y) as u8;
             }
         }
-        let full = select_pixel(&m, w, h, &k(), 0.0, &SubgoalConfig::default()).unwrap();
+        let full = select_pixel(&m, w, h, &k(), 0.5, 0.0, &SubgoalConfig::default()).unwrap();
         let ((_, y0), (_, y1)) = full.segment.unwrap();
         assert!(
             (y1 - 10.0).abs() < 0.6,
@@ -355,6 +429,7 @@ mod tests {
             w,
             h,
             &k(),
+            0.5,
             0.0,
             &SubgoalConfig {
                 segment: SegmentMode::First,
@@ -404,7 +479,7 @@ mod tests {
                 m[y * w + x] = 1;
             }
         }
-        let c = select_pixel(&m, w, h, &k(), 0.4, &SubgoalConfig::default()).unwrap();
+        let c = select_pixel(&m, w, h, &k(), 0.5, 0.4, &SubgoalConfig::default()).unwrap();
         assert!(c.u < 20.0, "left turn, pixel left of centre: {}", c.u);
         // Only a patch on the right is traversable; the ray (straight up) misses it.
         let mut m = vec![0u8; w * h];
@@ -413,7 +488,7 @@ mod tests {
                 m[y * w + x] = 1;
             }
         }
-        let c = select_pixel(&m, w, h, &k(), 0.0, &SubgoalConfig::default()).unwrap();
+        let c = select_pixel(&m, w, h, &k(), 0.5, 0.0, &SubgoalConfig::default()).unwrap();
         assert!(c.segment.is_none());
         assert_eq!(c.u, 30.5, "the patch column nearest the vertical ray");
         assert!((20.0..25.0).contains(&c.v));
@@ -423,6 +498,7 @@ mod tests {
                 w,
                 h,
                 &k(),
+                0.5,
                 0.0,
                 &SubgoalConfig::default()
             )

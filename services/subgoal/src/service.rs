@@ -7,7 +7,7 @@ use std::time::Duration;
 use anyhow::Result;
 use pixelnav_bus::{Bus, EventLoop, Flow, HeartbeatPublisher, Source};
 use pixelnav_config::RobotConfig;
-use pixelnav_graph::Graph;
+use pixelnav_graph::{Graph, shortest_path};
 use pixelnav_types::{
     PipelineName, Stage, Subgoal, SubgoalPixel, monotonic_ns, service_state, subgoal_pixel_status,
     topics,
@@ -42,10 +42,9 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
         );
     }
     let dim = graph.meta.descriptor_dim;
-    // Node descriptors are decoded once, when a node first becomes the subgoal: (node, points,
-    // descriptors).
-    type NodeCache = (u32, Vec<(f64, f64)>, Vec<f32>);
-    let mut cache: Option<NodeCache> = None;
+    // Node descriptors are decoded once per node: node -> (points, descriptors).
+    type NodeCache = std::collections::HashMap<u32, (Vec<(f64, f64)>, Vec<f32>)>;
+    let mut cache: NodeCache = NodeCache::new();
     let bus = Bus::open(&PipelineName::new(&args.pipeline)?, "subgoal")?;
     let features = bus.slice_subscriber(&topics::FEATURES)?;
     let masks = bus.slice_subscriber(&topics::MASK)?;
@@ -54,6 +53,8 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
     let mut heartbeat = HeartbeatPublisher::new(&bus, "subgoal", Duration::from_millis(250))?;
     heartbeat.beat(service_state::READY, 0)?;
     let mut last_subgoal: Option<Subgoal> = None;
+    let mut held_alpha: Option<(f64, u64)> = None;
+    let hold_ns = (cfg.hold_alpha_s * 1e9) as u64;
     let mut last_mask: Option<(u32, u32, Vec<u8>)> = None;
     let sources: [&dyn Source; 3] = [&features, &masks, &subgoals];
     EventLoop::new()
@@ -87,17 +88,6 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
                 }
                 (Some(_), None) => out.status = subgoal_pixel_status::EMPTY_MASK,
                 (Some(s), Some((mw, mh, mask))) => {
-                    let node = s.subgoal_node;
-                    if cache.as_ref().is_none_or(|c| c.0 != node) {
-                        let nf = &graph.features[node as usize];
-                        let pts = nf
-                            .keypoints
-                            .iter()
-                            .map(|k| (k[0] as f64, k[1] as f64))
-                            .collect();
-                        cache = Some((node, pts, nf.descriptors_f32(dim)));
-                    }
-                    let (_, sub_pts, sub_desc) = cache.as_ref().expect("filled above");
                     let pts: Vec<(f64, f64)> = f
                         .payload()
                         .iter()
@@ -113,20 +103,58 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
                         .camera
                         .intrinsics
                         .scaled(fh.image_width, fh.image_height);
-                    let yaw = relative_yaw(
-                        &k,
-                        &Features {
-                            points: &pts,
-                            descriptors: &desc,
-                            dim: fd,
-                        },
-                        &Features {
-                            points: sub_pts,
-                            descriptors: sub_desc,
-                            dim,
-                        },
-                        &cfg,
-                    );
+                    // The subgoal node first; if its image cannot be matched, nodes on the path
+                    // back toward the robot (more overlap), up to `fallback_nodes` of them.
+                    let mut candidates = vec![s.subgoal_node];
+                    if cfg.fallback_nodes > 0
+                        && let Some(path) = shortest_path(
+                            &graph,
+                            s.localized_node as usize,
+                            s.subgoal_node as usize,
+                        )
+                    {
+                        candidates
+                            .extend(path.iter().rev().skip(1).take(cfg.fallback_nodes).copied());
+                    }
+                    let mut node = s.subgoal_node;
+                    let mut yaw = None;
+                    for c in candidates {
+                        let (sub_pts, sub_desc) = cache.entry(c).or_insert_with(|| {
+                            let nf = &graph.features[c as usize];
+                            (
+                                nf.keypoints
+                                    .iter()
+                                    .map(|k| (k[0] as f64, k[1] as f64))
+                                    .collect(),
+                                nf.descriptors_f32(dim),
+                            )
+                        });
+                        let y = relative_yaw(
+                            &k,
+                            &Features {
+                                points: &pts,
+                                descriptors: &desc,
+                                dim: fd,
+                            },
+                            &Features {
+                                points: sub_pts,
+                                descriptors: sub_desc,
+                                dim,
+                            },
+                            &cfg,
+                        );
+                        let ok = y.status == YawStatus::Ok;
+                        if yaw.is_none() || ok {
+                            (node, yaw) = (c, Some(y));
+                        }
+                        if ok {
+                            break;
+                        }
+                    }
+                    let yaw = yaw.expect("at least the subgoal node was tried");
+                    if cache.len() > 64 {
+                        cache.clear();
+                    }
                     out.subgoal_node = node;
                     out.matches = yaw.matches as u32;
                     out.inliers = yaw.inliers as u32;
@@ -136,7 +164,17 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
                         YawStatus::TooFewMatches => subgoal_pixel_status::TOO_FEW_MATCHES,
                         YawStatus::TooFewInliers => subgoal_pixel_status::TOO_FEW_INLIERS,
                     };
-                    if yaw.status == YawStatus::Ok {
+                    // Without a yaw now, the last one (if recent) still points the ray on the
+                    // current mask; the status keeps reporting the failure.
+                    let alpha = if yaw.status == YawStatus::Ok {
+                        held_alpha = Some((yaw.alpha, fh.trace.capture_ns));
+                        Some(yaw.alpha)
+                    } else {
+                        held_alpha
+                            .filter(|(_, t)| fh.trace.capture_ns.saturating_sub(*t) <= hold_ns)
+                            .map(|(a, _)| a)
+                    };
+                    if let Some(alpha) = alpha {
                         let km = robot.camera.intrinsics.scaled(*mw, *mh);
                         match choose_pixel(
                             mask,
@@ -144,7 +182,7 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
                             *mh as usize,
                             &km,
                             robot.camera.height_m,
-                            yaw.alpha,
+                            alpha,
                             &cfg,
                         ) {
                             Some((c, _)) => {
