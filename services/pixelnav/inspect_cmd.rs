@@ -11,6 +11,11 @@ use serde_json::json;
 
 #[derive(Subcommand)]
 pub enum InspectCommand {
+    /// The traversability mask over the image (the paper's Fig. 2), the traversable fraction, and
+    /// the IoU against a ground-truth mask if given.
+    Traversability(TraversabilityArgs),
+    /// The graph nodes that look most like the image: scores and thumbnails.
+    Localize(LocalizeArgs),
     /// Contour points, their IPM back-projection (top view), sampled MPPI rollouts and the chosen
     /// trajectory, in the image and in the top view.
     Controller(ControllerArgs),
@@ -37,6 +42,28 @@ pub struct SubgoalArgs {
     mask: Option<PathBuf>,
     #[command(flatten)]
     intrinsics: Intrinsics,
+    #[command(flatten)]
+    common: Common,
+}
+
+#[derive(clap::Args)]
+pub struct TraversabilityArgs {
+    image: PathBuf,
+    /// Ground-truth mask (white = traversable), same size as the image.
+    #[arg(long)]
+    gt: Option<PathBuf>,
+    #[command(flatten)]
+    common: Common,
+}
+
+#[derive(clap::Args)]
+pub struct LocalizeArgs {
+    image: PathBuf,
+    #[arg(long)]
+    graph: PathBuf,
+    /// How many nodes to show.
+    #[arg(long, default_value_t = 5)]
+    top: usize,
     #[command(flatten)]
     common: Common,
 }
@@ -121,6 +148,8 @@ pub struct ControllerArgs {
 pub fn run(cmd: InspectCommand) -> Result<()> {
     match cmd {
         InspectCommand::Controller(a) => controller(a),
+        InspectCommand::Traversability(a) => traversability_cmd(a),
+        InspectCommand::Localize(a) => localize_cmd(a),
         InspectCommand::Match(a) => match_cmd(a),
         InspectCommand::Subgoal(a) => subgoal_cmd(a),
     }
@@ -520,6 +549,119 @@ fn subgoal_cmd(a: SubgoalArgs) -> Result<()> {
         "ray_alpha_deg": ray_alpha.map(f64::to_degrees),
         "segment": choice.as_ref().and_then(|c| c.segment).map(|(s, e)| [[s.0, s.1], [e.0, e.1]]),
         "traversable_fraction": mask.iter().filter(|m| **m != 0).count() as f64 / mask.len() as f64,
+    });
+    emit(&a.common, Some(pic), report)
+}
+
+fn traversability_cmd(a: TraversabilityArgs) -> Result<()> {
+    let img = Canvas::load(&a.image)?;
+    let mask = mask_for(&img, None, &a.common.method)?;
+    let frac = mask.iter().filter(|m| **m != 0).count() as f64 / mask.len() as f64;
+    let mut over = img.clone();
+    over.overlay_mask(&mask, pixelnav_draw::GREEN, 0.45);
+    let (iou, pic) = match &a.gt {
+        Some(g) => {
+            let gt = mask_for(&img, Some(g), &a.common.method)?;
+            let iou = pixelnav_traversability::iou(&mask, &gt);
+            // Errors: red = called traversable but is not, blue = missed floor.
+            let mut err = img.clone();
+            let fp: Vec<u8> = mask
+                .iter()
+                .zip(&gt)
+                .map(|(m, t)| (*m != 0 && *t == 0) as u8)
+                .collect();
+            let fnn: Vec<u8> = mask
+                .iter()
+                .zip(&gt)
+                .map(|(m, t)| (*m == 0 && *t != 0) as u8)
+                .collect();
+            err.overlay_mask(&fp, pixelnav_draw::RED, 0.6);
+            err.overlay_mask(&fnn, pixelnav_draw::BLUE, 0.6);
+            err.label(
+                4,
+                4,
+                "red: false traversable, blue: missed",
+                pixelnav_draw::BLACK,
+                [240, 240, 240],
+                1,
+            );
+            (Some(iou), Canvas::hstack(&[&over, &err], 6))
+        }
+        None => (None, over),
+    };
+    let mut pic = pic;
+    pic.label(
+        4,
+        img.height as i64 - 14,
+        &match iou {
+            Some(i) => format!("traversable {:.0}%  IoU {:.3}", frac * 100.0, i),
+            None => format!("traversable {:.0}%", frac * 100.0),
+        },
+        pixelnav_draw::BLACK,
+        [240, 240, 240],
+        1,
+    );
+    let cfg = pixelnav_traversability::service::load_config(&a.common.method)?;
+    let report = json!({
+        "image": a.image.display().to_string(),
+        "model": cfg.model.display().to_string(),
+        "threshold": cfg.threshold,
+        "traversable_fraction": frac,
+        "iou": iou,
+    });
+    emit(&a.common, Some(pic), report)
+}
+
+fn localize_cmd(a: LocalizeArgs) -> Result<()> {
+    let graph = pixelnav_graph::Graph::load(&a.graph)?;
+    if !graph.has_features() {
+        bail!(
+            "{}: the graph has no global descriptors (built with --no-features)",
+            a.graph.display()
+        );
+    }
+    let img = Canvas::load(&a.image)?;
+    let mut ex = extractor(&a.common.method)?;
+    let f = ex.extract(&img.rgb, img.width as usize, img.height as usize)?;
+    if f.global.len() != graph.meta.global_dim {
+        bail!(
+            "the image's global descriptor has {} dimensions, the graph's {}: use the [features] settings the graph was built with",
+            f.global.len(),
+            graph.meta.global_dim
+        );
+    }
+    let index = pixelnav_localizer::NodeIndex::new(&graph.globals, graph.meta.global_dim);
+    let scores = index.scores(&f.global);
+    let mut order: Vec<usize> = (0..scores.len()).collect();
+    order.sort_by(|x, y| scores[*y].total_cmp(&scores[*x]));
+    order.truncate(a.top.max(1));
+    let tw = img.width / 2;
+    let th = img.height / 2;
+    let mut thumbs = Vec::new();
+    for &n in &order {
+        let mut t = match Canvas::load(graph.image_path(&a.graph, n)) {
+            Ok(c) => c.resized(tw, th),
+            Err(_) => Canvas::new(tw, th, pixelnav_draw::GREY),
+        };
+        t.label(
+            2,
+            2,
+            &format!("node {n}  {:.3}", scores[n]),
+            pixelnav_draw::BLACK,
+            [240, 240, 240],
+            1,
+        );
+        thumbs.push(t);
+    }
+    let refs: Vec<&Canvas> = thumbs.iter().collect();
+    let row = Canvas::hstack(&refs, 4);
+    let mut q = img.clone();
+    q.label(2, 2, "query", pixelnav_draw::BLACK, [240, 240, 240], 1);
+    let pic = Canvas::vstack(&[&q, &row], 4);
+    let report = json!({
+        "image": a.image.display().to_string(),
+        "graph": a.graph.display().to_string(),
+        "top": order.iter().map(|n| json!({"node": n, "score": scores[*n], "image": graph.nodes[*n].image})).collect::<Vec<_>>(),
     });
     emit(&a.common, Some(pic), report)
 }

@@ -110,50 +110,73 @@ pub fn estimate_relative_pose(
                 filled += 1;
             }
         }
-        let a: Vec<Vector3<f64>> = sample.iter().map(|i| x1[*i]).collect();
-        let b: Vec<Vector3<f64>> = sample.iter().map(|i| x2[*i]).collect();
-        let Some(e) = eight_point(&a, &b) else {
-            continue;
+        // Odd iterations hypothesise planar motion (yaw and a ground-plane translation, what a
+        // wheeled robot does) from two matches; even ones the general 8-point model. Planar
+        // hypotheses survive near-planar scenes, where the 8-point system degenerates.
+        let hypotheses: Vec<Matrix3<f64>> = if it % 2 == 1 {
+            planar_two_point(
+                &x1[sample[0]],
+                &x2[sample[0]],
+                &x1[sample[1]],
+                &x2[sample[1]],
+            )
+        } else {
+            let a: Vec<Vector3<f64>> = sample.iter().map(|i| x1[*i]).collect();
+            let b: Vec<Vector3<f64>> = sample.iter().map(|i| x2[*i]).collect();
+            eight_point(&a, &b).into_iter().collect()
         };
-        let mut count = 0;
-        let mut score = 0.0;
-        for i in 0..n {
-            let d = sampson2(&e, &x1[i], &x2[i]);
-            if d < thr2 {
-                count += 1;
-                score += d;
-            } else {
-                score += thr2;
+        for e in hypotheses {
+            let mut count = 0;
+            let mut score = 0.0;
+            for i in 0..n {
+                let d = sampson2(&e, &x1[i], &x2[i]);
+                if d < thr2 {
+                    count += 1;
+                    score += d;
+                } else {
+                    score += thr2;
+                }
             }
-        }
-        if best.as_ref().is_none_or(|(_, s)| score < *s) {
-            best = Some((e, score));
-            // Adaptive number of iterations for the observed inlier ratio.
-            let w = count as f64 / n as f64;
-            let denom = (1.0 - w.powi(8)).max(1e-12).ln();
-            if denom < 0.0 {
-                let need = ((1.0 - cfg.confidence).ln() / denom).ceil();
-                iterations = iterations.min((need as usize).max(it).max(cfg.min_iterations));
+            if best.as_ref().is_none_or(|(_, s)| score < *s) {
+                best = Some((e, score));
+                // Adaptive number of iterations for the observed inlier ratio.
+                let w = count as f64 / n as f64;
+                let denom = (1.0 - w.powi(8)).max(1e-12).ln();
+                if denom < 0.0 {
+                    let need = ((1.0 - cfg.confidence).ln() / denom).ceil();
+                    iterations = iterations.min((need as usize).max(it).max(cfg.min_iterations));
+                }
             }
         }
     }
     let (mut e, _) = best?;
-    // Refine on the inliers (twice: the inlier set can grow with the better model).
-    let mut inliers: Vec<bool> = vec![false; n];
+    // Least squares on the inliers, kept only where it scores better: with near-planar scenes
+    // the 8-point system is close to degenerate and its least-squares answer can be far worse
+    // than the sample that found the inliers.
+    let score = |e: &Matrix3<f64>| {
+        (0..n)
+            .map(|i| sampson2(e, &x1[i], &x2[i]).min(thr2))
+            .sum::<f64>()
+    };
+    let mut best_score = score(&e);
     for _ in 0..2 {
-        inliers = (0..n)
+        let inl: Vec<bool> = (0..n)
             .map(|i| sampson2(&e, &x1[i], &x2[i]) < thr2)
             .collect();
-        let a: Vec<Vector3<f64>> = (0..n).filter(|i| inliers[*i]).map(|i| x1[i]).collect();
-        let b: Vec<Vector3<f64>> = (0..n).filter(|i| inliers[*i]).map(|i| x2[i]).collect();
+        let a: Vec<Vector3<f64>> = (0..n).filter(|i| inl[*i]).map(|i| x1[i]).collect();
+        let b: Vec<Vector3<f64>> = (0..n).filter(|i| inl[*i]).map(|i| x2[i]).collect();
         if a.len() < 8 {
             break;
         }
-        if let Some(refined) = eight_point(&a, &b) {
-            e = refined;
+        match eight_point(&a, &b) {
+            Some(refined) if score(&refined) < best_score => {
+                best_score = score(&refined);
+                e = refined;
+            }
+            _ => break,
         }
     }
-    inliers = (0..n)
+    let mut inliers: Vec<bool> = (0..n)
         .map(|i| sampson2(&e, &x1[i], &x2[i]) < thr2)
         .collect();
     let (r, t, _) = recover_pose(&e, &x1, &x2, &inliers)?;
@@ -285,6 +308,65 @@ fn refine(
         }
     }
     (r, t)
+}
+
+/// Essential matrices of planar motion (rotation about the camera's vertical axis, translation in
+/// the horizontal plane) through two correspondences: for each yaw, each match constrains the
+/// translation direction to a line; the yaws where the two lines agree are the solutions.
+fn planar_two_point(
+    a1: &Vector3<f64>,
+    b1: &Vector3<f64>,
+    a2: &Vector3<f64>,
+    b2: &Vector3<f64>,
+) -> Vec<Matrix3<f64>> {
+    let rot_y = |th: f64| {
+        Matrix3::new(
+            th.cos(),
+            0.0,
+            th.sin(),
+            0.0,
+            1.0,
+            0.0,
+            -th.sin(),
+            0.0,
+            th.cos(),
+        )
+    };
+    // t . (R a x b) = 0 for t = (tx, 0, tz): t is perpendicular to n = (R a x b) in the xz plane.
+    let normal = |th: f64, a: &Vector3<f64>, b: &Vector3<f64>| (rot_y(th) * a).cross(b);
+    let g = |th: f64| {
+        let (n1, n2) = (normal(th, a1, b1), normal(th, a2, b2));
+        n1.x * n2.z - n1.z * n2.x
+    };
+    const LIMIT: f64 = 1.2;
+    const STEPS: usize = 240;
+    let mut out = Vec::new();
+    let mut prev = (-LIMIT, g(-LIMIT));
+    for i in 1..=STEPS {
+        let th = -LIMIT + 2.0 * LIMIT * i as f64 / STEPS as f64;
+        let v = g(th);
+        if prev.1 == 0.0 || prev.1.signum() != v.signum() {
+            let (mut lo, mut hi, mut glo) = (prev.0, th, prev.1);
+            for _ in 0..40 {
+                let mid = 0.5 * (lo + hi);
+                let gm = g(mid);
+                if gm.signum() == glo.signum() {
+                    lo = mid;
+                    glo = gm;
+                } else {
+                    hi = mid;
+                }
+            }
+            let th = 0.5 * (lo + hi);
+            let n1 = normal(th, a1, b1);
+            let t = Vector3::new(-n1.z, 0.0, n1.x);
+            if t.norm() > 1e-12 {
+                out.push(skew(&t.normalize()) * rot_y(th));
+            }
+        }
+        prev = (th, v);
+    }
+    out
 }
 
 /// Squared Sampson distance of a correspondence to the epipolar constraint.

@@ -1,0 +1,289 @@
+//! `pixelnav inspect ...` on simulator images, checked against ground truth where it exists.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use common::{json, pixelnav};
+
+fn repo(p: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join(p)
+        .display()
+        .to_string()
+}
+
+struct Dir(PathBuf);
+
+impl Dir {
+    fn new(tag: &str) -> Dir {
+        let d = std::env::temp_dir().join(format!("pixelnav-inspect-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        Dir(d)
+    }
+    fn p(&self, f: &str) -> String {
+        self.0.join(f).display().to_string()
+    }
+}
+
+impl Drop for Dir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Renders a view of a world: the frame and its ground-truth mask.
+fn render(dir: &Dir, name: &str, world: &str, pose: &str, extra: &[&str]) -> (String, String) {
+    let (f, m) = (
+        dir.p(&format!("{name}.png")),
+        dir.p(&format!("{name}-mask.png")),
+    );
+    let out = pixelnav()
+        .args([
+            "sim",
+            "render",
+            "--world",
+            &repo(&format!("config/worlds/{world}.toml")),
+            "--pose",
+            pose,
+        ])
+        .args([
+            "--robot",
+            &repo("config/robot.toml"),
+            "--out",
+            &dir.p(&format!("{name}-both.png")),
+        ])
+        .args(["--frame-out", &f, "--mask-out", &m])
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (f, m)
+}
+
+fn inspect(args: &[&str]) -> serde_json::Value {
+    let out = pixelnav()
+        .arg("inspect")
+        .args(args)
+        .args([
+            "--json",
+            "--robot",
+            &repo("config/robot.toml"),
+            "--method",
+            &repo("config/method.toml"),
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    json(String::from_utf8_lossy(&out.stdout).trim())
+}
+
+#[test]
+fn traversability_reports_iou_against_the_ground_truth() {
+    let d = Dir::new("trav");
+    let (f, m) = render(
+        &d,
+        "a",
+        "space2",
+        "2.0,-0.5,-5",
+        &["--perturbation", "perturbation-1"],
+    );
+    let r = inspect(&["traversability", &f, "--gt", &m, "--out", &d.p("t.png")]);
+    assert!(r["iou"].as_f64().unwrap() >= 0.8, "{r}");
+    let frac = r["traversable_fraction"].as_f64().unwrap();
+    assert!(frac > 0.1 && frac < 0.6, "{r}");
+    assert!(Path::new(&d.p("t.png")).is_file());
+}
+
+#[test]
+fn match_gives_the_known_yaw_for_any_size_and_grey_input() {
+    let d = Dir::new("match");
+    let (a, _) = render(&d, "a", "space1", "9.9,3.0,88", &[]);
+    let (b, _) = render(&d, "b", "space1", "9.93,3.6,94", &["--brightness", "0.85"]);
+    let r = inspect(&[
+        "match",
+        &a,
+        &b,
+        "--fx",
+        "160",
+        "--fy",
+        "160",
+        "--cx",
+        "160",
+        "--cy",
+        "120",
+        "--out",
+        &d.p("m.png"),
+    ]);
+    let yaw = r["yaw_deg"].as_f64().unwrap();
+    assert!(
+        (yaw - 6.0).abs() < 1.5,
+        "B is turned 6 degrees left of A: {r}"
+    );
+    assert!(r["inliers"].as_u64().unwrap() >= 15);
+    // The same pair, grey and twice the size: the intrinsics scale with the image.
+    let (ga, gb) = (d.p("ga.png"), d.p("gb.png"));
+    for (src, dst) in [(&a, &ga), (&b, &gb)] {
+        let img = image::open(src).unwrap().grayscale().resize_exact(
+            640,
+            480,
+            image::imageops::FilterType::Triangle,
+        );
+        img.save(dst).unwrap();
+    }
+    let r2 = inspect(&["match", &ga, &gb]);
+    let yaw2 = r2["yaw_deg"].as_f64().unwrap();
+    assert!((yaw2 - 6.0).abs() < 2.0, "grey, 640x480: {r2}");
+    // Images of different sizes are refused with a reason.
+    let out = pixelnav()
+        .args(["inspect", "match", &a, &ga])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("same size"));
+}
+
+#[test]
+fn subgoal_puts_the_pixel_on_the_mask_toward_the_turn() {
+    let d = Dir::new("subgoal");
+    let (c, m) = render(&d, "c", "space1", "9.0,1.2,20", &[]);
+    let (s, _) = render(&d, "s", "space1", "9.6,1.8,55", &[]);
+    let r = inspect(&["subgoal", &c, &s, "--mask", &m, "--out", &d.p("s.png")]);
+    assert_eq!(r["status"], "Ok", "{r}");
+    assert!(
+        r["alpha_deg"].as_f64().unwrap() > 10.0,
+        "the subgoal view is turned left: {r}"
+    );
+    let px = r["pixel"].as_array().unwrap();
+    let (u, v) = (
+        px[0].as_f64().unwrap() as u32,
+        px[1].as_f64().unwrap() as u32,
+    );
+    let mask = image::open(&m).unwrap().to_luma8();
+    assert!(
+        mask.get_pixel(u, v)[0] > 127,
+        "the pixel ({u},{v}) is traversable"
+    );
+    assert!(u < 160, "left of centre for a left turn: {r}");
+}
+
+#[test]
+fn controller_plans_toward_the_subgoal_and_shows_rollouts() {
+    let d = Dir::new("ctrl");
+    let (f, m) = render(&d, "f", "space1", "1.0,0.0,0", &[]);
+    let r = inspect(&[
+        "controller",
+        &f,
+        "--mask",
+        &m,
+        "--subgoal",
+        "200,150",
+        "--out",
+        &d.p("c.png"),
+    ]);
+    assert!(r["v"].as_f64().unwrap() > 0.0, "{r}");
+    assert!(r["obstacle_points"].as_u64().unwrap() > 0);
+    let end = r["trajectory"]
+        .as_array()
+        .unwrap()
+        .last()
+        .unwrap()
+        .as_array()
+        .unwrap()
+        .clone();
+    assert!(
+        end[0].as_f64().unwrap() > 0.3 && end[1].as_f64().unwrap() < 0.0,
+        "forward and to the right: {end:?}"
+    );
+}
+
+#[test]
+fn localize_finds_the_node_of_a_view_from_the_taught_route() {
+    let d = Dir::new("loc");
+    let teach = d.p("teach");
+    let out = pixelnav()
+        .args([
+            "sim",
+            "teach",
+            "--world",
+            &repo("config/worlds/space1.toml"),
+            "--out",
+            &teach,
+            "--quiet",
+            "--robot",
+            &repo("config/robot.toml"),
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let graph = d.p("g.pnvg");
+    let out = pixelnav()
+        .args([
+            "graph",
+            "build",
+            "--teach",
+            &teach,
+            "--out",
+            &graph,
+            "--quiet",
+            "--downsample",
+            "10",
+        ])
+        .args([
+            "--method",
+            &repo("config/method.toml"),
+            "--robot",
+            &repo("config/robot.toml"),
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // The teach run passes (4, 0) heading east at frame ~250/... : a view there, in other light.
+    let (q, _) = render(&d, "q", "space1", "4.0,0.1,2", &["--brightness", "0.9"]);
+    let r = inspect(&["localize", &q, "--graph", &graph, "--out", &d.p("l.png")]);
+    let best = &r["top"][0];
+    let img = best["image"].as_str().unwrap();
+    let frame: usize = img
+        .trim_end_matches(".png")
+        .rsplit('/')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    // Teach frames are 4 cm apart from x = 0: frame 100 is near x = 4.
+    assert!(
+        (frame as f64 - 100.0).abs() <= 25.0,
+        "best node image {img}: {r}"
+    );
+}
+
+#[test]
+fn unreadable_images_are_clear_errors() {
+    let d = Dir::new("bad");
+    std::fs::write(d.p("bad.png"), b"not a png").unwrap();
+    let out = pixelnav()
+        .args(["inspect", "traversability", &d.p("bad.png")])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad.png") && err.contains("not a readable image"),
+        "{err}"
+    );
+}
