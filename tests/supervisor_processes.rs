@@ -120,16 +120,27 @@ impl Pipeline {
             .then(|| json(String::from_utf8_lossy(&out.stdout).trim()))
     }
 
-    fn pid(&self, service: &str) -> i32 {
-        let s = self.status().expect("status");
+    /// The service's pid, `None` while it is between runs (backoff).
+    fn pid(&self, service: &str) -> Option<i32> {
+        let s = self.status()?;
         s["services"]
-            .as_array()
-            .unwrap()
+            .as_array()?
             .iter()
-            .find(|x| x["name"] == service)
-            .unwrap()["pid"]
+            .find(|x| x["name"] == service)?["pid"]
             .as_i64()
-            .unwrap() as i32
+            .map(|pid| pid as i32)
+    }
+
+    /// Waits until the service is running and returns its pid.
+    fn running_pid(&self, service: &str) -> i32 {
+        let deadline = Instant::now() + Duration::from_secs(15);
+        loop {
+            if let Some(pid) = self.pid(service) {
+                return pid;
+            }
+            assert!(Instant::now() < deadline, "{service} is not running");
+            std::thread::sleep(Duration::from_millis(100));
+        }
     }
 
     fn watch(&self, topic: &str, seconds: f64) -> Proc {
@@ -215,7 +226,7 @@ fn sigkill_of_any_service_restarts_it_and_consumers_resume() {
         ("sim", "mask"),
     ] {
         let mut w = p.watch(topic, 20.0);
-        let old = p.pid(service);
+        let old = p.running_pid(service);
         w.wait_for(Duration::from_secs(10), |l| l.starts_with(topic));
         let killed = now_ns();
         signal(old, libc::SIGKILL);
@@ -227,7 +238,7 @@ fn sigkill_of_any_service_restarts_it_and_consumers_resume() {
         let gap = (t - killed) as f64 / 1e9;
         println!("{service}: SIGKILL -> {topic} published again after {gap:.3} s");
         assert!(gap < 1.0, "{service} took {gap:.3} s to publish again");
-        assert_ne!(p.pid(service), old, "a new process");
+        assert_ne!(p.running_pid(service), old, "a new process");
         stop(w);
     }
     let s = p.status().unwrap();
@@ -296,7 +307,7 @@ fn a_stalled_controller_is_stopped_by_the_base_watchdog_then_restarted_as_hung()
                 .is_some_and(|v| v > 0.1)
         })
     });
-    let controller = p.pid("controller");
+    let controller = p.running_pid("controller");
     let stopped = now_ns();
     signal(controller, libc::SIGSTOP);
     let line = truth.wait_for(Duration::from_secs(5), |l| l.contains("watchdog=true"));
@@ -306,7 +317,7 @@ fn a_stalled_controller_is_stopped_by_the_base_watchdog_then_restarted_as_hung()
     assert!(delay < 1.0, "watchdog after {delay:.3} s");
     // The supervisor sees no heartbeat and replaces the hung controller.
     let deadline = Instant::now() + Duration::from_secs(15);
-    while p.pid("controller") == controller {
+    while p.pid("controller").is_none_or(|pid| pid == controller) {
         assert!(
             Instant::now() < deadline,
             "the hung controller was not restarted"
@@ -325,7 +336,7 @@ fn swapping_traversability_while_frames_stream_misses_at_most_one_mask() {
     let p = start("swap", "", 5.0);
     let mut masks = p.watch("mask", 30.0);
     masks.wait_for(Duration::from_secs(10), |l| l.starts_with("mask"));
-    let old = p.pid("traversability");
+    let old = p.running_pid("traversability");
     let exe = env!("CARGO_BIN_EXE_pixelnav");
     let out = pixelnav()
         .args([
@@ -353,7 +364,7 @@ fn swapping_traversability_while_frames_stream_misses_at_most_one_mask() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let new = p.pid("traversability");
+    let new = p.running_pid("traversability");
     assert_ne!(new, old);
     // Two more seconds of masks from the new publisher, then count the frames nobody covered.
     let until = now_ns() + 2_000_000_000;

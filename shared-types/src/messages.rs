@@ -192,6 +192,18 @@ pub struct Command {
     pub _reserved: [u8; 6],
 }
 
+impl Command {
+    /// Whether a base may still execute this command at `now_ns` (CLOCK_MONOTONIC): before its
+    /// own deadline and within the base's watchdog timeout of being issued. The one rule every
+    /// base (simulated or real) applies.
+    pub fn executable_at(&self, now_ns: u64, watchdog_timeout_ns: u64) -> bool {
+        now_ns
+            <= self
+                .deadline_ns
+                .min(self.issued_ns.saturating_add(watchdog_timeout_ns))
+    }
+}
+
 /// Service lifecycle states reported in heartbeats.
 pub mod service_state {
     pub const STARTING: u32 = 1;
@@ -279,4 +291,29 @@ pub struct SimTruth {
     /// The base stopped because no fresh command arrived in time.
     pub watchdog_stopped: bool,
     pub _reserved: [u8; 6],
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Command;
+
+    #[test]
+    fn a_command_is_executable_until_the_earlier_of_its_deadline_and_the_watchdog() {
+        let c = Command {
+            issued_ns: 1_000,
+            deadline_ns: 1_500,
+            ..Default::default()
+        };
+        assert!(c.executable_at(1_000, 1_000));
+        assert!(c.executable_at(1_500, 1_000));
+        assert!(!c.executable_at(1_501, 1_000), "own deadline first");
+        assert!(c.executable_at(1_200, 200));
+        assert!(!c.executable_at(1_201, 200), "watchdog first");
+        let unbounded = Command {
+            issued_ns: u64::MAX - 1,
+            deadline_ns: u64::MAX,
+            ..Default::default()
+        };
+        assert!(unbounded.executable_at(u64::MAX, u64::MAX), "no overflow");
+    }
 }

@@ -106,20 +106,12 @@ impl Canvas {
             path: path.into(),
             reason,
         };
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(|e| err(format!("cannot create folder: {e}")))?;
-        }
-        let tmp = path.with_extension("png.tmp");
-        image::save_buffer_with_format(
-            &tmp,
-            &self.rgb,
-            self.width,
-            self.height,
-            image::ExtendedColorType::Rgb8,
-            image::ImageFormat::Png,
-        )
-        .map_err(|e| err(format!("cannot write: {e}")))?;
-        std::fs::rename(&tmp, path).map_err(|e| err(format!("cannot rename into place: {e}")))
+        let png = encode_png(&self.rgb, self.width, self.height)
+            .map_err(|e| err(format!("cannot encode: {e}")))?;
+        pixelnav_files::write_atomically(path, &png).map_err(|e| ImageError {
+            path: e.path,
+            reason: e.reason,
+        })
     }
 
     /// Nearest-neighbour resize.
@@ -378,4 +370,17 @@ mod tests {
         assert!(e.contains("bad.png"), "{e}");
         std::fs::remove_dir_all(dir).unwrap();
     }
+}
+
+/// An RGB8 image as PNG bytes.
+pub fn encode_png(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>, image::ImageError> {
+    let mut out = Vec::new();
+    image::ImageEncoder::write_image(
+        image::codecs::png::PngEncoder::new(&mut out),
+        rgb,
+        width,
+        height,
+        image::ExtendedColorType::Rgb8,
+    )?;
+    Ok(out)
 }

@@ -409,15 +409,8 @@ impl Graph {
         bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
         bytes.extend_from_slice(&Sha256::digest(&payload));
         bytes.extend_from_slice(&payload);
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir)
-                .map_err(|e| GraphError::new(dir, format!("cannot create: {e}")))?;
-        }
-        let tmp = path.with_extension("tmp");
-        std::fs::write(&tmp, &bytes)
-            .map_err(|e| GraphError::new(&tmp, format!("cannot write: {e}")))?;
-        std::fs::rename(&tmp, path)
-            .map_err(|e| GraphError::new(path, format!("cannot rename into place: {e}")))
+        pixelnav_files::write_atomically(path, &bytes)
+            .map_err(|e| GraphError::new(&e.path, e.reason))
     }
 
     pub fn load(path: &Path) -> Result<Graph, GraphError> {

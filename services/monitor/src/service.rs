@@ -54,9 +54,7 @@ pub fn run(a: MonitorArgs) -> Result<()> {
     let mut last_write = Instant::now();
     let write = |m: &mut Monitor| -> Result<()> {
         if let Some(p) = &a.out {
-            let tmp = p.with_extension("json.tmp");
-            std::fs::write(&tmp, serde_json::to_vec_pretty(&m.report())?)?;
-            std::fs::rename(&tmp, p)?;
+            pixelnav_files::write_atomically(p, &serde_json::to_vec_pretty(&m.report())?)?;
         }
         Ok(())
     };

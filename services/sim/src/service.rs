@@ -302,8 +302,7 @@ pub fn run(args: SimArgs) -> Result<()> {
             }
             drain(&mut latest)?;
             let now = monotonic_ns();
-            latest = latest
-                .filter(|c| now <= c.deadline_ns.min(c.issued_ns + timeout.as_nanos() as u64));
+            latest = latest.filter(|c| c.executable_at(now, timeout.as_nanos() as u64));
         }
         if latest.is_some() {
             got_first_command = true;

@@ -1,7 +1,6 @@
 //! The teach run: drive the expert route, record what the camera saw and where the robot was, as
 //! a visual odometry would report it.
 
-use std::io::Write;
 use std::path::Path;
 
 use crate::appearance::SplitMix64;
@@ -62,7 +61,12 @@ pub fn odometry_poses(truth: &[Pose], model: &OdometryModel) -> Vec<Pose> {
 /// Writes poses in the TUM format (`t tx ty tz qx qy qz qw`) in the camera convention a visual
 /// odometry such as DPVO uses: x right, y down, z forward, first frame at the origin. Ground-plane
 /// motion (x forward, y left in the robot frame) becomes (tx, tz) = (-y, x) times `scale`.
-pub fn write_tum(path: &Path, times: &[f64], poses: &[Pose], scale: f64) -> std::io::Result<()> {
+pub fn write_tum(
+    path: &Path,
+    times: &[f64],
+    poses: &[Pose],
+    scale: f64,
+) -> Result<(), pixelnav_files::FileError> {
     let mut text = String::new();
     for (t, p) in times.iter().zip(poses) {
         // Yaw about the robot's z (up) is a rotation about the camera's -y (y points down).
@@ -81,19 +85,7 @@ pub fn write_tum(path: &Path, times: &[f64], poses: &[Pose], scale: f64) -> std:
     write_atomically(path, text.as_bytes())
 }
 
-/// Writes through a temporary file and a rename, so a crash never leaves half a file.
-pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let tmp = path.with_extension(format!(
-        "{}.tmp",
-        path.extension().and_then(|e| e.to_str()).unwrap_or("")
-    ));
-    {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-    }
-    std::fs::rename(&tmp, path)
-}
+pub use pixelnav_files::write_atomically;
 
 #[cfg(test)]
 mod tests {
@@ -242,17 +234,16 @@ pub fn teach(
 
     let vo = odometry_poses(&truth, &opts.vo);
     let wheel = odometry_poses(&truth, &OdometryModel::default());
-    let io = |p: &Path, e: std::io::Error| format!("{}: cannot write: {e}", p.display());
     let traj = out.join("trajectory.tum");
-    write_tum(&traj, &times, &vo, opts.vo.scale).map_err(|e| io(&traj, e))?;
+    write_tum(&traj, &times, &vo, opts.vo.scale).map_err(|e| e.to_string())?;
     let odo = out.join("odometry.tum");
-    write_tum(&odo, &times, &wheel, 1.0).map_err(|e| io(&odo, e))?;
+    write_tum(&odo, &times, &wheel, 1.0).map_err(|e| e.to_string())?;
     let truth_path = out.join("truth.csv");
     let mut csv = String::from("t,x,y,heading\n");
     for (t, p) in times.iter().zip(&truth) {
         csv.push_str(&format!("{t:.3},{:.5},{:.5},{:.6}\n", p.x, p.y, p.theta));
     }
-    write_atomically(&truth_path, csv.as_bytes()).map_err(|e| io(&truth_path, e))?;
+    write_atomically(&truth_path, csv.as_bytes()).map_err(|e| e.to_string())?;
     let record = TeachRecord {
         world: world.name.clone(),
         frames: written,
@@ -271,6 +262,6 @@ pub fn teach(
     };
     let meta = out.join("teach.json");
     let json = serde_json::to_vec_pretty(&record).map_err(|e| e.to_string())?;
-    write_atomically(&meta, &json).map_err(|e| io(&meta, e))?;
+    write_atomically(&meta, &json).map_err(|e| e.to_string())?;
     Ok(record)
 }

@@ -1,0 +1,180 @@
+//! Files that survive crashes. A reader sees either the old or the new content of a file written
+//! with [`write_atomically`], never half of it; an [`AppendLog`] loses at most the line being
+//! written when the process dies.
+
+use std::fs::{File, OpenOptions};
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+/// An I/O error with the file it happened on.
+#[derive(Debug)]
+pub struct FileError {
+    pub path: PathBuf,
+    pub reason: String,
+}
+
+impl std::fmt::Display for FileError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.path.display(), self.reason)
+    }
+}
+
+impl std::error::Error for FileError {}
+
+fn error(path: &Path, what: &str, e: io::Error) -> FileError {
+    FileError {
+        path: path.to_path_buf(),
+        reason: format!("{what}: {e}"),
+    }
+}
+
+/// Creates the folder that will hold `path`.
+pub fn create_parent(path: &Path) -> Result<(), FileError> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| error(dir, "cannot create folder", e))?;
+    }
+    Ok(())
+}
+
+/// The temporary name `path` is written under before the rename: same folder (a rename across
+/// file systems is not atomic), a name no reader looks for.
+fn temporary_name(path: &Path) -> PathBuf {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(format!(".tmp.{}", std::process::id()));
+    path.with_file_name(name)
+}
+
+/// Writes `bytes` to `path` through a temporary file, fsync and rename.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), FileError> {
+    create_parent(path)?;
+    let tmp = temporary_name(path);
+    let written = (|| -> io::Result<()> {
+        let mut f = File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()
+    })();
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(error(&tmp, "cannot write", e));
+    }
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        error(path, "cannot rename into place", e)
+    })
+}
+
+/// A line-oriented log (CSV, JSON lines) that is flushed after every line, so a crash loses at
+/// most the line being written. A header is written only when the file is new.
+pub struct AppendLog {
+    path: PathBuf,
+    out: BufWriter<File>,
+    lines: u64,
+}
+
+impl AppendLog {
+    pub fn open(path: &Path, header: Option<&str>) -> Result<AppendLog, FileError> {
+        create_parent(path)?;
+        let is_new = !path.exists()
+            || std::fs::metadata(path)
+                .map(|m| m.len() == 0)
+                .unwrap_or(true);
+        let file = OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .map_err(|e| error(path, "cannot open for appending", e))?;
+        let mut log = AppendLog {
+            path: path.to_path_buf(),
+            out: BufWriter::new(file),
+            lines: 0,
+        };
+        if let (true, Some(h)) = (is_new, header) {
+            log.line(h)?;
+            log.lines = 0;
+        }
+        Ok(log)
+    }
+
+    /// Appends one line (the newline is added) and flushes it to the kernel.
+    pub fn line(&mut self, text: &str) -> Result<(), FileError> {
+        let r = self
+            .out
+            .write_all(text.as_bytes())
+            .and_then(|_| self.out.write_all(b"\n"))
+            .and_then(|_| self.out.flush());
+        r.map_err(|e| error(&self.path, "cannot append", e))?;
+        self.lines += 1;
+        Ok(())
+    }
+
+    /// Lines appended through this handle (the header not counted).
+    pub fn lines(&self) -> u64 {
+        self.lines
+    }
+
+    /// Flushes to the device (at the end of a session, or before reporting it saved).
+    pub fn sync(&mut self) -> Result<(), FileError> {
+        self.out
+            .flush()
+            .and_then(|_| self.out.get_ref().sync_all())
+            .map_err(|e| error(&self.path, "cannot sync", e))
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scratch(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("pixelnav-files-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    #[test]
+    fn atomic_write_replaces_and_leaves_no_temporary() {
+        let d = scratch("atomic");
+        let p = d.join("sub/out.txt");
+        write_atomically(&p, b"one").unwrap();
+        write_atomically(&p, b"two").unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"two");
+        let names: Vec<_> = std::fs::read_dir(p.parent().unwrap())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, vec![std::ffi::OsString::from("out.txt")]);
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn atomic_write_into_a_file_path_names_it() {
+        let d = scratch("blocked");
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(d.join("file"), b"x").unwrap();
+        let e = write_atomically(&d.join("file/inner.txt"), b"y").unwrap_err();
+        assert!(e.path.ends_with("file"), "{e}");
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn append_log_writes_the_header_once_and_keeps_earlier_lines() {
+        let d = scratch("append");
+        let p = d.join("log.csv");
+        {
+            let mut log = AppendLog::open(&p, Some("a,b")).unwrap();
+            log.line("1,2").unwrap();
+            assert_eq!(log.lines(), 1);
+        }
+        {
+            let mut log = AppendLog::open(&p, Some("a,b")).unwrap();
+            log.line("3,4").unwrap();
+            log.sync().unwrap();
+        }
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "a,b\n1,2\n3,4\n");
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+}
