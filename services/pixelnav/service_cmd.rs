@@ -20,6 +20,8 @@ pub enum ServiceCommand {
     Controller(pixelnav_controller::service::ControllerArgs),
     /// The blind baseline: odometry -> command along the taught trajectory.
     TeachRepeat(pixelnav_teach_repeat::TeachRepeatArgs),
+    /// Command -> motors: UDP/serial velocity sink or AgileX over SocketCAN, with the watchdog.
+    Base(pixelnav_base::service::BaseArgs),
     /// Latency, rates, drops and restarts from the traces of every topic.
     Monitor(pixelnav_monitor::service::MonitorArgs),
 }
@@ -33,6 +35,7 @@ pub fn run(cmd: ServiceCommand) -> Result<()> {
         ServiceCommand::Subgoal(a) => pixelnav_subgoal::service::run(a),
         ServiceCommand::Controller(a) => pixelnav_controller::service::run(a),
         ServiceCommand::TeachRepeat(a) => pixelnav_teach_repeat::run(a),
+        ServiceCommand::Base(a) => pixelnav_base::service::run(a),
         ServiceCommand::Monitor(a) => pixelnav_monitor::service::run(a),
     }
 }

@@ -1,0 +1,128 @@
+//! The generic velocity set-point that the UDP and serial sinks send, so a microcontroller or a
+//! vendor bridge can drive motors from PixelNav with a few lines of code. Two encodings:
+//!
+//! - text, one line: `cmd_vel <seq> <v m/s> <w rad/s> <valid_ms>\n` (stop: v = w = 0);
+//! - binary, 20 bytes little-endian: `b"PNV1"`, seq u32, v f32, w f32, valid_ms u16, flags u16
+//!   (bit 0: stop).
+//!
+//! `valid_ms` is how long the receiver may execute the set-point without a newer one, so the
+//! receiver can run its own watchdog and stop even if the link dies.
+
+use crate::Velocity;
+
+pub const MAGIC: &[u8; 4] = b"PNV1";
+pub const BINARY_LEN: usize = 20;
+pub const FLAG_STOP: u16 = 1;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Encoding {
+    Text,
+    Binary,
+}
+
+/// One set-point as it travels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SetPoint {
+    pub seq: u32,
+    pub velocity: Velocity,
+    pub valid_ms: u16,
+    pub stop: bool,
+}
+
+impl SetPoint {
+    pub fn encode(&self, encoding: Encoding) -> Vec<u8> {
+        match encoding {
+            Encoding::Text => format!(
+                "cmd_vel {} {:.4} {:.4} {}\n",
+                self.seq, self.velocity.v, self.velocity.w, self.valid_ms
+            )
+            .into_bytes(),
+            Encoding::Binary => {
+                let mut b = Vec::with_capacity(BINARY_LEN);
+                b.extend_from_slice(MAGIC);
+                b.extend_from_slice(&self.seq.to_le_bytes());
+                b.extend_from_slice(&(self.velocity.v as f32).to_le_bytes());
+                b.extend_from_slice(&(self.velocity.w as f32).to_le_bytes());
+                b.extend_from_slice(&self.valid_ms.to_le_bytes());
+                let flags = if self.stop { FLAG_STOP } else { 0 };
+                b.extend_from_slice(&flags.to_le_bytes());
+                b
+            }
+        }
+    }
+
+    /// The inverse of [`SetPoint::encode`], for receivers written in Rust and for tests.
+    pub fn decode(bytes: &[u8]) -> Result<SetPoint, String> {
+        if bytes.starts_with(MAGIC) {
+            if bytes.len() != BINARY_LEN {
+                return Err(format!(
+                    "binary set-point has {} bytes, expected {BINARY_LEN}",
+                    bytes.len()
+                ));
+            }
+            let u32_at = |i: usize| u32::from_le_bytes(bytes[i..i + 4].try_into().unwrap());
+            let u16_at = |i: usize| u16::from_le_bytes(bytes[i..i + 2].try_into().unwrap());
+            return Ok(SetPoint {
+                seq: u32_at(4),
+                velocity: Velocity {
+                    v: f32::from_bits(u32_at(8)) as f64,
+                    w: f32::from_bits(u32_at(12)) as f64,
+                },
+                valid_ms: u16_at(16),
+                stop: u16_at(18) & FLAG_STOP != 0,
+            });
+        }
+        let text = std::str::from_utf8(bytes).map_err(|_| "set-point is not UTF-8".to_string())?;
+        let f: Vec<&str> = text.split_whitespace().collect();
+        if f.len() != 5 || f[0] != "cmd_vel" {
+            return Err(format!(
+                "expected `cmd_vel <seq> <v> <w> <valid_ms>`, got {text:?}"
+            ));
+        }
+        let bad = |what: &str| format!("set-point field {what} is not a number in {text:?}");
+        let velocity = Velocity {
+            v: f[2].parse().map_err(|_| bad("v"))?,
+            w: f[3].parse().map_err(|_| bad("w"))?,
+        };
+        Ok(SetPoint {
+            seq: f[1].parse().map_err(|_| bad("seq"))?,
+            velocity,
+            valid_ms: f[4].parse().map_err(|_| bad("valid_ms"))?,
+            stop: velocity == Velocity::default(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn both_encodings_round_trip_and_have_the_documented_layout() {
+        let p = SetPoint {
+            seq: 7,
+            velocity: Velocity { v: 0.25, w: -0.5 },
+            valid_ms: 300,
+            stop: false,
+        };
+        let text = p.encode(Encoding::Text);
+        assert_eq!(text, b"cmd_vel 7 0.2500 -0.5000 300\n");
+        assert_eq!(SetPoint::decode(&text).unwrap(), p);
+        let bin = p.encode(Encoding::Binary);
+        assert_eq!(bin.len(), BINARY_LEN);
+        assert_eq!(&bin[..8], b"PNV1\x07\x00\x00\x00");
+        assert_eq!(&bin[8..12], &0.25f32.to_le_bytes());
+        assert_eq!(&bin[16..], &[0x2c, 0x01, 0, 0]);
+        assert_eq!(SetPoint::decode(&bin).unwrap(), p);
+        let stop = SetPoint {
+            velocity: Velocity::default(),
+            stop: true,
+            ..p
+        };
+        assert!(SetPoint::decode(&stop.encode(Encoding::Text)).unwrap().stop);
+        assert_eq!(stop.encode(Encoding::Binary)[18], 1);
+        assert!(SetPoint::decode(b"cmd_vel 1 x 0 3").is_err());
+        assert!(SetPoint::decode(b"PNV1short").is_err());
+    }
+}
