@@ -6,5 +6,5 @@ cd "$(dirname "$0")/.."
 if [ ! -x .venv-compare/bin/python ]; then
   python3 -m venv .venv-compare
 fi
-.venv-compare/bin/pip install -q 'opencv-python-headless==4.14.0.94' 'scikit-image==0.26.0' 'numpy<3'
+.venv-compare/bin/pip install -q 'opencv-python-headless==4.14.0.94' 'scikit-image==0.26.0' 'numpy<3' 'pillow==13.0.0'
 echo "ready: .venv-compare"

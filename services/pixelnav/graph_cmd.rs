@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use clap::Subcommand;
 use pixelnav_config::RobotConfig;
 use pixelnav_draw::{Canvas, TopView};
@@ -80,24 +80,7 @@ pub fn run(cmd: GraphCommand) -> Result<()> {
 }
 
 fn list_images(dir: &Path) -> Result<Vec<PathBuf>> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
-        .with_context(|| format!("{}: cannot list images", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            matches!(
-                p.extension()
-                    .and_then(|e| e.to_str())
-                    .map(|e| e.to_ascii_lowercase())
-                    .as_deref(),
-                Some("png" | "jpg" | "jpeg")
-            )
-        })
-        .collect();
-    v.sort();
-    if v.is_empty() {
-        bail!("{}: no .png or .jpg images", dir.display());
-    }
-    Ok(v)
+    Ok(pixelnav_files::list_images(dir)?)
 }
 
 /// A path as written into the graph: relative to the graph file's folder when below it.

@@ -15,6 +15,8 @@
 
 use serde::{Deserialize, Serialize};
 
+pub mod camera_info;
+
 /// Pinhole intrinsics plus OpenCV's plumb-bob distortion (k1, k2, p1, p2, k3).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -134,9 +134,21 @@ impl Default for RobotConfig {
 }
 
 impl RobotConfig {
+    /// Reads a robot file. Instead of `[camera.intrinsics]`, `[camera]` may name a calibration
+    /// file (`calibration = "camera.yaml"`, ROS camera_info or OpenCV YAML, relative to the robot
+    /// file) and the resolution the pipeline processes (`processing_size = [320, 240]`; the
+    /// calibration is scaled to it, and the camera service resizes frames to it).
     pub fn load(path: impl AsRef<Path>) -> Result<RobotConfig, ConfigError> {
         let path = path.as_ref();
-        let cfg: RobotConfig = load(path)?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError::new(path, format!("cannot read: {e}")))?;
+        let mut table: toml::Table = parse(path, &text)?;
+        if let Some(toml::Value::Table(camera)) = table.get_mut("camera") {
+            resolve_calibration(path, camera)?;
+        }
+        let cfg: RobotConfig = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError::new(path, e.to_string().trim_end()))?;
         cfg.validate().map_err(|r| ConfigError::new(path, r))?;
         Ok(cfg)
     }
@@ -201,6 +213,50 @@ impl RobotConfig {
     }
 }
 
+/// Replaces `camera.calibration` (+ `camera.processing_size`) by the `camera.intrinsics` they
+/// describe.
+fn resolve_calibration(robot_file: &Path, camera: &mut toml::Table) -> Result<(), ConfigError> {
+    let err = |reason: String| ConfigError::new(robot_file, reason);
+    let size = camera.remove("processing_size");
+    let Some(calibration) = camera.remove("calibration") else {
+        return match size {
+            Some(_) => Err(err(
+                "camera.processing_size: only meaningful with camera.calibration".into(),
+            )),
+            None => Ok(()),
+        };
+    };
+    let rel = calibration
+        .as_str()
+        .ok_or_else(|| err("camera.calibration: must be a file path".into()))?;
+    if camera.contains_key("intrinsics") {
+        return Err(err(
+            "camera: set either intrinsics or calibration, not both".into(),
+        ));
+    }
+    let file = robot_file.parent().unwrap_or(Path::new(".")).join(rel);
+    let text = std::fs::read_to_string(&file).map_err(|e| {
+        err(format!(
+            "camera.calibration: cannot read {}: {e}",
+            file.display()
+        ))
+    })?;
+    let mut k =
+        pixelnav_camera::camera_info::parse(&text).map_err(|r| ConfigError::new(&file, r))?;
+    if let Some(size) = size {
+        let wh: [u32; 2] = size
+            .try_into()
+            .map_err(|_| err("camera.processing_size: must be [width, height] in pixels".into()))?;
+        if wh[0] == 0 || wh[1] == 0 {
+            return Err(err("camera.processing_size: must be positive".into()));
+        }
+        k = k.scaled(wh[0], wh[1]);
+    }
+    let value = toml::Value::try_from(k).map_err(|e| err(format!("camera.calibration: {e}")))?;
+    camera.insert("intrinsics".into(), value);
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -219,5 +275,56 @@ mod tests {
         r.camera.height_m = -1.0;
         assert!(r.validate().unwrap_err().contains("camera.height_m"));
         assert!(RobotConfig::default().validate().is_ok());
+    }
+
+    #[test]
+    fn a_calibration_file_replaces_intrinsics_scaled_to_the_processing_size() {
+        let dir = std::env::temp_dir().join(format!("pixelnav-calib-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(
+            dir.join("cam.yaml"),
+            "image_width: 640\nimage_height: 480\ncamera_matrix:\n  rows: 3\n  cols: 3\n  \
+             data: [500, 0, 320, 0, 500, 240, 0, 0, 1]\ndistortion_model: plumb_bob\n\
+             distortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [-0.1, 0.01, 0, 0, 0]\n",
+        )
+        .unwrap();
+        let robot = |camera: &str| {
+            let p = dir.join("robot.toml");
+            std::fs::write(
+                &p,
+                format!(
+                    "radius_m = 0.3\ncontrol_period_s = 0.1\n[camera]\nheight_m = 0.5\n{camera}"
+                ),
+            )
+            .unwrap();
+            RobotConfig::load(&p)
+        };
+        let r = robot("calibration = \"cam.yaml\"\nprocessing_size = [320, 240]\n").unwrap();
+        let k = r.camera.intrinsics;
+        assert_eq!(
+            (k.width, k.height, k.fx, k.cx, k.cy),
+            (320, 240, 250.0, 160.0, 120.0)
+        );
+        assert_eq!(k.distortion[0], -0.1);
+        assert_eq!(
+            robot("calibration = \"cam.yaml\"\n")
+                .unwrap()
+                .camera
+                .intrinsics
+                .width,
+            640
+        );
+        let e = robot("calibration = \"missing.yaml\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("camera.calibration") && e.contains("missing.yaml"),
+            "{e}"
+        );
+        let e = robot("calibration = \"cam.yaml\"\nprocessing_size = [320]\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("processing_size"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -125,6 +125,32 @@ impl AppendLog {
     }
 }
 
+/// The images of a folder (.png, .jpg, .jpeg, any case), sorted by name: the frame order of a
+/// recorded or taught run.
+pub fn list_images(dir: &Path) -> Result<Vec<PathBuf>, FileError> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| error(dir, "cannot list images", e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            matches!(
+                p.extension()
+                    .and_then(|e| e.to_str())
+                    .map(|e| e.to_ascii_lowercase())
+                    .as_deref(),
+                Some("png" | "jpg" | "jpeg")
+            )
+        })
+        .collect();
+    v.sort();
+    if v.is_empty() {
+        return Err(FileError {
+            path: dir.to_path_buf(),
+            reason: "no .png or .jpg images".into(),
+        });
+    }
+    Ok(v)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -82,6 +82,33 @@ pub fn parse(path: &Path, text: &str) -> Result<Vec<TumPose>, GraphError> {
     Ok(out)
 }
 
+/// A ground-plane pose: x forward, y left (metres), heading theta (radians, counter-clockwise).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PlanarPose {
+    pub t: f64,
+    pub x: f64,
+    pub y: f64,
+    pub theta: f64,
+}
+
+/// One TUM line in the camera convention a visual odometry such as DPVO uses (x right, y down,
+/// z forward): ground motion (x, y) becomes (tx, tz) = (-y, x) times `scale`, and yaw about the
+/// robot's z (up) is a rotation about the camera's -y.
+pub fn camera_convention_line(p: &PlanarPose, scale: f64) -> String {
+    let half = -p.theta / 2.0;
+    format!(
+        "{:.6} {:.6} {:.6} {:.6} {:.9} {:.9} {:.9} {:.9}\n",
+        p.t,
+        -p.y * scale,
+        0.0,
+        p.x * scale,
+        0.0,
+        half.sin(),
+        0.0,
+        half.cos()
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

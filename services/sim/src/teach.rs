@@ -3,6 +3,8 @@
 
 use std::path::Path;
 
+use pixelnav_graph::tum;
+
 use crate::appearance::SplitMix64;
 use crate::geometry::{Vec2, wrap_angle};
 use crate::render::Pose;
@@ -58,30 +60,29 @@ pub fn odometry_poses(truth: &[Pose], model: &OdometryModel) -> Vec<Pose> {
     out
 }
 
-/// Writes poses in the TUM format (`t tx ty tz qx qy qz qw`) in the camera convention a visual
-/// odometry such as DPVO uses: x right, y down, z forward, first frame at the origin. Ground-plane
-/// motion (x forward, y left in the robot frame) becomes (tx, tz) = (-y, x) times `scale`.
+/// Writes poses in the TUM format (`t tx ty tz qx qy qz qw`), camera convention, first frame at
+/// the origin (see [`pixelnav_graph::tum::camera_convention_line`]).
 pub fn write_tum(
     path: &Path,
     times: &[f64],
     poses: &[Pose],
     scale: f64,
 ) -> Result<(), pixelnav_files::FileError> {
-    let mut text = String::new();
-    for (t, p) in times.iter().zip(poses) {
-        // Yaw about the robot's z (up) is a rotation about the camera's -y (y points down).
-        let half = -p.theta / 2.0;
-        text.push_str(&format!(
-            "{t:.6} {:.6} {:.6} {:.6} {:.9} {:.9} {:.9} {:.9}\n",
-            -p.y * scale,
-            0.0,
-            p.x * scale,
-            0.0,
-            half.sin(),
-            0.0,
-            half.cos()
-        ));
-    }
+    let text: String = times
+        .iter()
+        .zip(poses)
+        .map(|(t, p)| {
+            tum::camera_convention_line(
+                &tum::PlanarPose {
+                    t: *t,
+                    x: p.x,
+                    y: p.y,
+                    theta: p.theta,
+                },
+                scale,
+            )
+        })
+        .collect();
     write_atomically(path, text.as_bytes())
 }
 
