@@ -8,6 +8,8 @@ use clap::Subcommand;
 pub enum ServiceCommand {
     /// Camera and base of a simulated robot.
     Sim(pixelnav_sim::service::SimArgs),
+    /// A real camera (V4L2) or a replay of recorded frames -> frame.
+    Camera(pixelnav_camera_driver::service::CameraArgs),
     /// Frame -> traversability mask.
     Traversability(pixelnav_traversability::service::TraversabilityArgs),
     /// Frame -> keypoints, descriptors, global descriptor.
@@ -22,6 +24,8 @@ pub enum ServiceCommand {
     TeachRepeat(pixelnav_teach_repeat::TeachRepeatArgs),
     /// Command -> motors: UDP/serial velocity sink or AgileX over SocketCAN, with the watchdog.
     Base(pixelnav_base::service::BaseArgs),
+    /// Frames, commands, subgoals, odometry and traces to a session folder.
+    Recorder(pixelnav_recorder::RecorderArgs),
     /// Latency, rates, drops and restarts from the traces of every topic.
     Monitor(pixelnav_monitor::service::MonitorArgs),
 }
@@ -29,6 +33,7 @@ pub enum ServiceCommand {
 pub fn run(cmd: ServiceCommand) -> Result<()> {
     match cmd {
         ServiceCommand::Sim(a) => pixelnav_sim::service::run(a),
+        ServiceCommand::Camera(a) => pixelnav_camera_driver::service::run(a),
         ServiceCommand::Traversability(a) => pixelnav_traversability::service::run(a),
         ServiceCommand::Features(a) => pixelnav_features::service::run(a),
         ServiceCommand::Localizer(a) => pixelnav_localizer::service::run(a),
@@ -36,6 +41,7 @@ pub fn run(cmd: ServiceCommand) -> Result<()> {
         ServiceCommand::Controller(a) => pixelnav_controller::service::run(a),
         ServiceCommand::TeachRepeat(a) => pixelnav_teach_repeat::run(a),
         ServiceCommand::Base(a) => pixelnav_base::service::run(a),
+        ServiceCommand::Recorder(a) => pixelnav_recorder::run(a),
         ServiceCommand::Monitor(a) => pixelnav_monitor::service::run(a),
     }
 }

@@ -3,4 +3,6 @@
 //! publishes them exactly as the simulator does, so the rest of the pipeline cannot tell.
 
 pub mod decode;
+pub mod replay;
+pub mod service;
 pub mod v4l2;
