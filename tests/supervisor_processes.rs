@@ -392,3 +392,59 @@ fn swapping_traversability_while_frames_stream_misses_at_most_one_mask() {
     stop(masks);
     p.down();
 }
+
+/// Under systemd (Type=notify, WatchdogSec=): READY=1 once every service runs, WATCHDOG=1 pings
+/// at half the watchdog period, STOPPING=1 on the way down. systemd is played by a datagram socket.
+#[test]
+fn the_supervisor_speaks_the_systemd_notify_protocol() {
+    use std::os::unix::net::UnixDatagram;
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let name = unique_pipeline("notify");
+    let dir = std::env::temp_dir().join(format!("pixelnav-sup-{name}"));
+    std::fs::create_dir_all(&dir).unwrap();
+    let sock = dir.join("notify.sock");
+    let systemd = UnixDatagram::bind(&sock).unwrap();
+    systemd
+        .set_read_timeout(Some(Duration::from_secs(30)))
+        .unwrap();
+    let exe = env!("CARGO_BIN_EXE_pixelnav");
+    let cfg = dir.join("pipeline.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "pipeline = \"{name}\"\n[[service]]\nname = \"monitor\"\ncommand = \"{exe}\"\n\
+             args = [\"service\", \"monitor\", \"--pipeline\", \"{name}\"]\n"
+        ),
+    )
+    .unwrap();
+    let mut c = pixelnav();
+    c.args(["up", "--config"])
+        .arg(&cfg)
+        .env("NOTIFY_SOCKET", &sock)
+        .env("WATCHDOG_USEC", "200000");
+    let mut supervisor = Proc::spawn(c);
+    let recv = || {
+        let mut buf = [0u8; 512];
+        let n = systemd.recv(&mut buf).expect("a notification");
+        String::from_utf8_lossy(&buf[..n]).into_owned()
+    };
+    let mut seen = Vec::new();
+    while !seen.iter().any(|m: &String| m.starts_with("READY=1")) {
+        seen.push(recv());
+    }
+    assert!(
+        seen.last().unwrap().contains("STATUS=1 services running"),
+        "{seen:?}"
+    );
+    let pings = (0..3).map(|_| recv()).filter(|m| m == "WATCHDOG=1").count();
+    assert_eq!(pings, 3, "watchdog pings keep coming");
+    let out = pixelnav()
+        .args(["down", "--pipeline", &name])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    while !recv().starts_with("STOPPING=1") {}
+    let (_, status) = supervisor.finish(Duration::from_secs(30));
+    assert!(status.success());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -44,6 +44,10 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Fetch and verify what runs need and a robot may lack: the pinned ONNX Runtime library
+    /// (from PyPI, checksummed) and the shipped models. Run it where there is a network, then
+    /// copy the cache folder to the robot.
+    Setup,
     /// The paper's evaluation protocol in simulation: tables of ADC, AIC, TDCR, AF, GRR.
     Eval(eval_cmd::EvalArgs),
     /// Run one stage on image files and look at what it does.
@@ -85,6 +89,25 @@ enum BenchCommand {
     IpcPeer(bench_ipc::PeerArgs),
 }
 
+fn setup() -> anyhow::Result<()> {
+    let lib = pixelnav_inference::runtime::ensure(None)?;
+    println!("ONNX Runtime: {}", lib.display());
+    let root = pixelnav_inference::runtime::repo_root().unwrap_or_else(|| ".".into());
+    let models = root.join("models");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&models)
+        .map_err(|e| anyhow::anyhow!("{}: cannot list models: {e}", models.display()))?
+    {
+        let p = entry?.path();
+        if p.extension().is_some_and(|e| e == "onnx") {
+            n += 1;
+            println!("model: {}", p.display());
+        }
+    }
+    anyhow::ensure!(n > 0, "{}: no .onnx models", models.display());
+    Ok(())
+}
+
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -100,6 +123,7 @@ fn main() {
         Command::Up(a) => pipeline_cmd::up(a),
         Command::Inspect(c) => inspect_cmd::run(c),
         Command::Eval(a) => eval_cmd::run(a),
+        Command::Setup => setup(),
         Command::Demo { out, quiet } => eval_cmd::demo(&out, quiet),
         Command::Latency(a) => pixelnav_monitor::service::run(a),
         Command::Status(a) => pipeline_cmd::status(a),
@@ -109,5 +133,32 @@ fn main() {
     if let Err(e) = result {
         eprintln!("error: {e:#}");
         std::process::exit(1);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every service line of the shipped pipeline files is a command this binary accepts: a typo
+    /// in a flag would otherwise show only on the robot.
+    #[test]
+    fn the_shipped_pipeline_files_start_valid_commands() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+        for file in ["config/pipeline.toml", "config/robot-pipeline.toml"] {
+            let cfg = pixelnav_supervisor::config::PipelineConfig::load(
+                &root.join(file),
+                &Default::default(),
+            )
+            .unwrap_or_else(|e| panic!("{e}"));
+            assert!(!cfg.services.is_empty());
+            for s in &cfg.services {
+                assert_eq!(s.command, "pixelnav", "{file}: {}", s.name);
+                let argv = std::iter::once("pixelnav".to_string()).chain(s.args.iter().cloned());
+                if let Err(e) = Cli::try_parse_from(argv) {
+                    panic!("{file}: service {}: {e}", s.name);
+                }
+            }
+        }
     }
 }

@@ -10,11 +10,33 @@ use sha2::{Digest, Sha256};
 use crate::InferenceError;
 
 pub const ORT_VERSION: &str = "1.31.1";
-/// The wheel pip fetches (pinned interpreter tag and platform, so every machine gets the same).
-pub const WHEEL: &str = "onnxruntime-1.31.1-cp311-cp311-manylinux_2_28_x86_64.whl";
-const WHEEL_SHA256: &str = "5752bd508126ae7c49894d3b9d2e83f0c3d487319246d04c444b393308d7ad7f";
+/// The wheel pip fetches for this build's architecture (pinned interpreter tag and platform, so
+/// every machine gets the same bytes): platform tag, sha256 of the wheel, sha256 of the library.
+#[cfg(target_arch = "x86_64")]
+const WHEEL_PLATFORM: (&str, &str, &str) = (
+    "manylinux_2_28_x86_64",
+    "5752bd508126ae7c49894d3b9d2e83f0c3d487319246d04c444b393308d7ad7f",
+    "fc44112fbe06d7d689c57e11d3862031f64711007e4ee020f8eed5185fd2c1d3",
+);
+/// Jetson-class robots (aarch64, glibc >= 2.28: JetPack 5 and later).
+#[cfg(target_arch = "aarch64")]
+const WHEEL_PLATFORM: (&str, &str, &str) = (
+    "manylinux_2_28_aarch64",
+    "da05378364c44d4407e463982d2bf8d5e4cfea873283757e48beeb41df97b7f3",
+    "8aa3b76b28c778a2b1dd660d34161adb1d508c9ccd04ff9dc80e26eca5df8467",
+);
+#[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64")))]
+const WHEEL_PLATFORM: (&str, &str, &str) = ("", "", "");
+
+pub fn wheel_name() -> String {
+    format!(
+        "onnxruntime-{ORT_VERSION}-cp311-cp311-{}.whl",
+        WHEEL_PLATFORM.0
+    )
+}
+const WHEEL_SHA256: &str = WHEEL_PLATFORM.1;
 const LIB_IN_WHEEL: &str = "onnxruntime/capi/libonnxruntime.so.1.31.1";
-const LIB_SHA256: &str = "fc44112fbe06d7d689c57e11d3862031f64711007e4ee020f8eed5185fd2c1d3";
+const LIB_SHA256: &str = WHEEL_PLATFORM.2;
 pub const LIB_NAME: &str = "libonnxruntime.so.1.31.1";
 
 /// The project's cache folder: `$PIXELNAV_CACHE`, else `.cache` in the repository (found from the
@@ -100,7 +122,14 @@ fn install(target: &Path) -> Result<(), InferenceError> {
     let wheels = dir.join("wheel");
     std::fs::create_dir_all(&wheels)
         .map_err(|e| InferenceError::new(&wheels, format!("cannot create: {e}")))?;
-    let wheel = wheels.join(WHEEL);
+    if WHEEL_PLATFORM.0.is_empty() {
+        return Err(InferenceError::new(
+            target,
+            "no pinned ONNX Runtime wheel for this architecture: set ORT_DYLIB_PATH to a \
+             libonnxruntime.so.1.31.1",
+        ));
+    }
+    let wheel = wheels.join(wheel_name());
     if !wheel.is_file() {
         eprintln!(
             "setting up ONNX Runtime {ORT_VERSION}: pip download onnxruntime=={ORT_VERSION} ..."
@@ -116,7 +145,7 @@ fn install(target: &Path) -> Result<(), InferenceError> {
                     "--abi",
                     "cp311",
                 ])
-                .args(["--platform", "manylinux_2_28_x86_64"])
+                .args(["--platform", WHEEL_PLATFORM.0])
                 .arg(format!("onnxruntime=={ORT_VERSION}"))
                 .arg("-d")
                 .arg(&wheels)

@@ -25,8 +25,11 @@ pub struct RecorderArgs {
     #[arg(long, default_value = "default")]
     pub pipeline: String,
     /// The session folder; must not hold a session already.
+    #[arg(long, required_unless_present = "under", conflicts_with = "under")]
+    pub out: Option<PathBuf>,
+    /// Record into the first free `DIR/NNNN` (one session per start, for services that restart).
     #[arg(long)]
-    pub out: PathBuf,
+    pub under: Option<PathBuf>,
     /// Record every n-th frame (commands and traces are always recorded in full).
     #[arg(long, default_value_t = 1)]
     pub every: u64,
@@ -86,8 +89,20 @@ fn write_manifest(dir: &Path, args: &RecorderArgs, c: &Counts, done: bool) -> Re
     Ok(())
 }
 
+/// The first `NNNN` folder under `root` that does not exist yet.
+fn next_session(root: &Path) -> PathBuf {
+    (0u32..)
+        .map(|i| root.join(format!("{i:04}")))
+        .find(|p| !p.exists())
+        .expect("a free session number")
+}
+
 pub fn run(args: RecorderArgs) -> Result<()> {
-    let dir = &args.out;
+    let dir = &match (&args.out, &args.under) {
+        (Some(d), _) => d.clone(),
+        (None, Some(root)) => next_session(root),
+        (None, None) => bail!("give --out DIR or --under DIR"),
+    };
     if dir.join("session.json").exists() {
         bail!(
             "{}: already holds a session; record into a new folder",

@@ -7,6 +7,7 @@
 pub mod child;
 pub mod config;
 pub mod control;
+pub mod notify;
 pub mod state;
 
 use std::collections::BTreeMap;
@@ -135,6 +136,7 @@ pub fn run(args: SupervisorArgs) -> Result<i32> {
         sock.display()
     );
 
+    let mut systemd = notify::Notifier::from_env();
     let sources: [&dyn Source; 1] = [&heartbeats];
     let exit = EventLoop::new()
         .tick(Duration::from_millis(50))
@@ -266,9 +268,14 @@ pub fn run(args: SupervisorArgs) -> Result<i32> {
                     Err(e) => answer(conn, &serde_json::json!({"ok": false, "error": format!("bad request: {e}")})),
                 }
             }
+            systemd.alive();
+            if services.iter().all(|m| matches!(m.state.phase, state::Phase::Running { .. })) {
+                systemd.ready(&format!("{} services running", services.len()));
+            }
             Ok(if ending.is_some() { Flow::Stop } else { Flow::Continue })
         })?;
     let _ = exit;
+    systemd.stopping(&format!("stopping pipeline '{}'", cfg.pipeline));
 
     // Stop everything, newest first, then clean what crashed processes left behind.
     if let Some(p) = pending.take() {
