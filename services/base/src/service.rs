@@ -28,6 +28,10 @@ pub enum DriverKind {
     Serial,
     /// AgileX Tracer/Scout over SocketCAN `--target can0`.
     Agilex,
+    /// ROS 2 `geometry_msgs/Twist` through zenoh: `--target` is the key (`cmd_vel`), optionally
+    /// `key@tcp/HOST:7447` for the bridge's endpoint (build with `--features ros2-zenoh`).
+    #[cfg(feature = "ros2-zenoh")]
+    Ros2,
 }
 
 #[derive(clap::Args, Debug, Clone)]
@@ -71,6 +75,17 @@ pub fn open_driver(args: &BaseArgs) -> Result<Box<dyn BaseDriver>> {
             )
             .context("cannot enable CAN control on the base")?,
         ),
+        #[cfg(feature = "ros2-zenoh")]
+        DriverKind::Ros2 => {
+            let (key, endpoint) = match args.target.split_once('@') {
+                Some((k, e)) => (k, Some(e)),
+                None => (args.target.as_str(), None),
+            };
+            Box::new(
+                crate::drivers::ros2::ZenohTwist::open(key, endpoint)
+                    .with_context(|| format!("--target {}", args.target))?,
+            )
+        }
     })
 }
 

@@ -2,6 +2,7 @@
 //! service's watchdog and limits apply to every one of them.
 
 pub mod agilex;
+pub mod ros2;
 pub mod serial;
 pub mod socketcan;
 pub mod udp;
