@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# The pictures in README.md (docs/images/), each made by a pixelnav command. Idempotent.
+#   bash scripts/make_readme_images.sh
+# docs/images/demo-space1.png is a copy of .cache/demo/run/run.png from `pixelnav demo`.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+cargo build --release -q
+px=target/release/pixelnav
+out=docs/images
+work=.cache/readme
+mkdir -p "$out" "$work"
+
+# Each world: a frame beside its ground-truth traversability mask, with the world's first
+# perturbation (an obstacle that was not there when the route was taught).
+for w in space1 space2; do
+  $px sim render --world config/worlds/$w.toml --perturbation perturbation-1 --at 3.0 \
+    --out $out/world-$w.png --frame-out $work/$w-frame.png --mask-out $work/$w-mask.png
+done
+
+# A taught route and its graph, for the stages that compare against the graph.
+if [ ! -f $work/graph.pnvg ]; then
+  $px sim teach --world config/worlds/space1.toml --out $work/teach --quiet
+  $px graph build --teach $work/teach --out $work/graph.pnvg --quiet
+fi
+
+$px inspect traversability $work/space1-frame.png --gt $work/space1-mask.png \
+  --out $out/inspect-traversability.png
+$px inspect localize $work/space1-frame.png --graph $work/graph.pnvg --out $out/inspect-localize.png
+$px inspect match $work/teach/frames/000180.png $work/teach/frames/000195.png \
+  --out $out/inspect-match.png
+$px inspect subgoal $work/teach/frames/000180.png $work/teach/frames/000195.png \
+  --out $out/inspect-subgoal.png
+$px inspect controller $work/space1-frame.png --subgoal 200,150 --out $out/inspect-controller.png
+echo "pictures in $out"
