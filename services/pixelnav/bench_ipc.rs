@@ -209,7 +209,7 @@ struct Peer {
 
 impl Peer {
     fn spawn(args: &[String]) -> Result<Peer> {
-        let exe = std::env::current_exe().context("cannot find the pixelnav executable")?;
+        let exe = pixelnav_supervisor::child::own_executable();
         let mut child = Command::new(exe)
             .args(["bench", "ipc-peer"])
             .args(args)

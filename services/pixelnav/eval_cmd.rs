@@ -389,7 +389,7 @@ pub fn run_one(
     let episode = spec.dir.join("episode.json");
     let _ = std::fs::remove_file(&episode);
     let log = std::fs::File::create(spec.dir.join("supervisor.log"))?;
-    let exe = std::env::current_exe()?;
+    let exe = pixelnav_supervisor::child::own_executable();
     let mut child = std::process::Command::new(exe)
         .args(["up", "--config"])
         .arg(&pipe)

@@ -17,12 +17,32 @@ pub struct ChildProcess {
     pub stderr_tail: Arc<Mutex<VecDeque<String>>>,
 }
 
-/// `command` next to the supervisor's executable if such a file exists, else as given (PATH).
+/// This process's own executable, as a path that stays valid when the file is replaced (a
+/// rebuild during a run): children started from it run the very build their parent runs, so
+/// every process of a pipeline agrees on the message contract.
+pub fn own_executable() -> PathBuf {
+    let proc_self = PathBuf::from("/proc/self/exe");
+    if proc_self.exists() {
+        return proc_self;
+    }
+    std::env::current_exe().unwrap_or_else(|_| PathBuf::from("pixelnav"))
+}
+
+/// `command` is the supervisor's own executable (by file name): that build, via
+/// [`own_executable`]; else the file of that name next to the supervisor's executable if it
+/// exists; else as given (PATH).
 pub fn resolve_command(command: &str) -> PathBuf {
+    let exe = std::env::current_exe().ok();
+    let own_name = exe.as_ref().and_then(|e| e.file_name()).map(|n| {
+        n.to_string_lossy()
+            .trim_end_matches(" (deleted)")
+            .to_string()
+    });
+    if own_name.as_deref() == Some(command) {
+        return own_executable();
+    }
     if !command.contains('/')
-        && let Some(dir) = std::env::current_exe()
-            .ok()
-            .and_then(|e| e.parent().map(|p| p.to_path_buf()))
+        && let Some(dir) = exe.and_then(|e| e.parent().map(|p| p.to_path_buf()))
     {
         let candidate = dir.join(command);
         if candidate.is_file() {
@@ -98,5 +118,24 @@ impl ChildProcess {
             .iter()
             .cloned()
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_own_executable_is_started_as_this_very_build() {
+        let me = std::env::current_exe().unwrap();
+        let name = me.file_name().unwrap().to_str().unwrap();
+        assert_eq!(resolve_command(name), PathBuf::from("/proc/self/exe"));
+        // /proc/self/exe of a child is the child's own image: the same file as ours.
+        let out = Command::new(own_executable())
+            .arg("--list")
+            .output()
+            .unwrap();
+        assert!(out.status.success());
+        assert_eq!(resolve_command("sh"), PathBuf::from("sh"), "others: PATH");
     }
 }
