@@ -231,13 +231,16 @@ impl Episode {
         Action::Continue
     }
 
-    /// The operator's correction: the first clear spot on the route at least 0.3 m ahead.
+    /// The operator's correction: the first clear spot on the route at least 0.3 m ahead, or the
+    /// route's end when less than that is left (a robot stuck just short of the goal is carried
+    /// there, and the intervention counts, rather than waiting out the clock).
     fn intervene(&mut self, world: &World, radius: f64, t: f64, pose: Pose, s: f64) -> Action {
         if !self.cfg.interventions {
             return Action::Continue;
         }
-        let mut along = s + 0.3;
-        while along < world.route.length() {
+        let end = world.route.length();
+        let mut along = (s + 0.3).min(end);
+        while along <= end {
             let (q, heading) = world.route.at(along);
             if world.clearance(q) > radius + INTERVENTION_MARGIN_M {
                 let to = Pose::new(q.x, q.y, heading);
@@ -330,6 +333,26 @@ obstacles = [{ name = "t", shape = "box", center = [5, 0], size = [0.6, 0.6], he
         assert_eq!(e.result().freezes, 1);
         assert_eq!(
             e.step(&w, 0.3, 5.0, Pose::new(9.5, 0.0, 0.0), false, None),
+            Action::End(Outcome::GoalReached)
+        );
+        // Frozen beside the goal, just outside its radius, with less than 0.3 m of route left:
+        // the operator carries the robot to the route's end.
+        let mut e = Episode::new(EpisodeConfig::default(), &w, None, 0.5);
+        let beside = Pose::new(9.8, 0.76, 0.0);
+        let mut action = Action::Continue;
+        for i in 0..40 {
+            action = e.step(&w, 0.3, i as f64 * 0.1, beside, true, None);
+            if action != Action::Continue {
+                break;
+            }
+        }
+        let Action::Intervene(to) = action else {
+            panic!("no intervention: {action:?}");
+        };
+        assert!((to.x - 10.0).abs() < 1e-9 && to.y.abs() < 1e-9, "{to:?}");
+        assert_eq!((e.result().freezes, e.result().interventions), (1, 1));
+        assert_eq!(
+            e.step(&w, 0.3, 4.1, to, false, None),
             Action::End(Outcome::GoalReached)
         );
         let mut e = Episode::new(EpisodeConfig::default(), &w, None, 0.5);
