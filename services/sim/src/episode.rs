@@ -231,17 +231,18 @@ impl Episode {
         Action::Continue
     }
 
-    /// The operator's correction: the first clear spot on the route at least 0.3 m ahead, or the
-    /// route's end when less than that is left (a robot stuck just short of the goal is carried
-    /// there, and the intervention counts, rather than waiting out the clock).
+    /// The operator's correction: the first clear spot on the route at least 0.3 m ahead, every
+    /// 0.1 m, the route's end always the last spot tried (a robot stuck just short of the goal is
+    /// carried there, and the intervention counts, rather than waiting out the clock).
     fn intervene(&mut self, world: &World, radius: f64, t: f64, pose: Pose, s: f64) -> Action {
         if !self.cfg.interventions {
             return Action::Continue;
         }
         let end = world.route.length();
-        let mut along = (s + 0.3).min(end);
-        while along <= end {
-            let (q, heading) = world.route.at(along);
+        let mut along = s + 0.3;
+        loop {
+            let at = along.min(end);
+            let (q, heading) = world.route.at(at);
             if world.clearance(q) > radius + INTERVENTION_MARGIN_M {
                 let to = Pose::new(q.x, q.y, heading);
                 self.result.interventions += 1;
@@ -253,9 +254,11 @@ impl Episode {
                 self.last_pos = Some(q);
                 return Action::Intervene(to);
             }
+            if at >= end {
+                return Action::Continue;
+            }
             along += 0.1;
         }
-        Action::Continue
     }
 }
 
