@@ -19,6 +19,31 @@ pub fn ln(x: f32) -> f32 {
     series + e * std::f32::consts::LN_2
 }
 
+/// exp(-x) for x >= 0 (an MPPI weight), relative error below 1e-6 * (1 + x) (the rounding of
+/// x itself in f32); 0 from x = 64 ln 2 (about 44, exp(-x) = 5e-20) on, and for NaN. Weights that
+/// small change no f32 sum next to the best sample's 1, and as denormals, multiplied by the noise,
+/// they made the update ten times slower.
+#[inline(always)]
+pub fn exp_neg(x: f32) -> f32 {
+    // exp(-x) = 2^-m = 2^-n * exp(-f ln 2), n = floor(m), f in [0, 1).
+    // fmin first: it maps NaN to the cut-off.
+    let m = fmax(fmin(x * std::f32::consts::LOG2_E, 64.0), 0.0);
+    let n = to_index(m, 64.0);
+    let g = (m - n as f32) * std::f32::consts::LN_2;
+    let p = 1.0
+        - g * (1.0
+            - g * (0.5
+                - g * (0.166_666_67
+                    - g * (0.041_666_668
+                        - g * (0.008_333_334
+                            - g * (0.001_388_889 - g * (0.000_198_412_7 - g * 2.480_158_7e-5)))))));
+    if m < 64.0 {
+        p * f32::from_bits((127 - n) << 23)
+    } else {
+        0.0
+    }
+}
+
 /// sin and cos for x in [-pi, pi], absolute error below 3e-6.
 #[inline(always)]
 pub fn sin_cos(x: f32) -> (f32, f32) {
@@ -53,6 +78,38 @@ pub fn sin_cos_small(x: f32) -> (f32, f32) {
     (s, c)
 }
 
+/// Defines `fn name(args)` that runs `implementation(args)` compiled for AVX-512F or AVX2 when
+/// the CPU has them (checked at run time, so one binary serves every x86-64), plain otherwise.
+/// `implementation` should be `#[inline(always)]` so each copy is vectorised for its unit.
+#[macro_export]
+macro_rules! multiversion {
+    ($(#[$meta:meta])* fn $name:ident($($arg:ident: $ty:ty),* $(,)?) => $implementation:ident) => {
+        $(#[$meta])*
+        fn $name($($arg: $ty),*) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f")]
+                unsafe fn avx512($($arg: $ty),*) {
+                    $implementation($($arg),*)
+                }
+                #[target_feature(enable = "avx2")]
+                unsafe fn avx2($($arg: $ty),*) {
+                    $implementation($($arg),*)
+                }
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    // SAFETY: the CPU supports AVX-512F, checked just above.
+                    return unsafe { avx512($($arg),*) };
+                }
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the CPU supports AVX2, checked just above.
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            $implementation($($arg),*)
+        }
+    };
+}
+
 /// max without NaN handling (one instruction); f32::max's NaN rule costs a compare and blend.
 #[inline(always)]
 pub fn fmax(a: f32, b: f32) -> f32 {
@@ -69,6 +126,18 @@ pub fn fmin(a: f32, b: f32) -> f32 {
 #[inline(always)]
 pub fn fclamp(x: f32, lo: f32, hi: f32) -> f32 {
     fmin(fmax(x, lo), hi)
+}
+
+/// `x` clamped to [0, max] and truncated to an index (max < 2^31). Rust's saturating `as` casts
+/// check for NaN and range per lane and kept the grid lookup scalar; after this clamp neither
+/// can happen (fclamp maps NaN to 0), so the plain conversion instruction is enough.
+#[inline(always)]
+pub fn to_index(x: f32, max: f32) -> u32 {
+    debug_assert!(max < 2_147_483_648.0);
+    let c = fclamp(x, 0.0, max);
+    // SAFETY: c is finite and in [0, max] with max < 2^31: fclamp returns lo or hi for NaN
+    // (both comparisons are false), so the value fits an i32 exactly as to_int_unchecked needs.
+    (unsafe { c.to_int_unchecked::<i32>() }) as u32
 }
 
 /// One step of a 32-bit xorshift generator per lane.
@@ -124,6 +193,16 @@ mod tests {
             );
         }
         assert!((ln(1e-30) - 1e-30f32.ln()).abs() < 1e-4);
+        for i in 0..44_000 {
+            let x = i as f32 / 1000.0;
+            let want = (-x as f64).exp();
+            assert!(
+                ((exp_neg(x) as f64 - want) / want).abs() < 1e-6 * (1.0 + x as f64),
+                "exp_neg {x}: {} vs {want}",
+                exp_neg(x)
+            );
+        }
+        assert!(exp_neg(44.4) == 0.0 && exp_neg(1e6) == 0.0 && exp_neg(f32::NAN) == 0.0);
     }
 
     #[test]

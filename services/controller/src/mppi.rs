@@ -12,14 +12,19 @@
 //! (weights exp(-(S - min S) / lambda)). The sequence is shifted for the next solve (warm start).
 //!
 //! The rollouts are laid out sample-minor in blocks of 64, branch-free and free of libm calls, so
-//! the compiler vectorises them; with AVX2 available the same code is compiled for it at run
-//! time. Per-sample random streams make the result independent of the thread count.
+//! the compiler vectorises them; with AVX-512 or AVX2 available the same code is compiled for it
+//! at run time (`multiversion!`). Each block is reduced to its share of the update as soon as it
+//! is rolled out (see `Block`). Per-sample random streams and a fixed block order make the result
+//! independent of the thread count.
 
 use pixelnav_camera::GroundCamera;
 use pixelnav_config::Limits;
 use serde::{Deserialize, Serialize};
 
-use crate::fastmath::{fclamp, fmax, gaussian_pair, sin_cos_small, xorshift32};
+use crate::fastmath::{
+    exp_neg, fclamp, fmax, fmin, gaussian_pair, sin_cos_small, to_index, xorshift32,
+};
+use crate::multiversion;
 use crate::obstacles::ObstacleGrid;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -133,17 +138,31 @@ const BLOCK: usize = 64;
 pub struct Mppi {
     cfg: MppiConfig,
     nominal: Vec<[f32; 2]>,
+    blocks: Vec<Block>,
+    smoother: Option<Vec<Vec<f32>>>,
+}
+
+/// 64 samples rolled out together, and their share of the update. Each block is reduced right
+/// after its rollouts, while its noise is still in L1 (storing all K x T noise and reading it
+/// back in a second pass was memory-bound: a third of a 2000 x 56 solve). The weights are taken
+/// relative to the block's own lowest cost, then the blocks are combined in block order, so the
+/// result does not depend on the thread count.
+struct Block {
     /// Per-sample random streams.
-    lanes: Vec<u32>,
-    /// Applied noise, [k * K + i].
+    lanes: [u32; BLOCK],
+    /// Samples of this block that are real (the last block is padded to 64).
+    valid: usize,
+    costs: [f32; BLOCK],
+    /// Applied noise, [step * BLOCK + lane].
     eps_v: Vec<f32>,
     eps_w: Vec<f32>,
-    costs: Vec<f32>,
-    weights: Vec<f32>,
-    /// Per-step, per-lane partial sums of the update.
-    dv: Vec<[f32; BLOCK]>,
-    dw: Vec<[f32; BLOCK]>,
-    smoother: Option<Vec<Vec<f32>>>,
+    /// Lowest cost of the valid samples, and the sums of exp(-(S - min) / lambda) and its square.
+    min: f32,
+    weight: f32,
+    weight_sq: f32,
+    /// Per step: sum of the weights times the noise.
+    dv: Vec<f32>,
+    dw: Vec<f32>,
 }
 
 #[derive(Clone, Copy)]
@@ -174,6 +193,7 @@ struct Kernel {
     q_w: f32,
     gamma_v: f32,
     gamma_w: f32,
+    inv_lambda: f32,
 }
 
 impl Mppi {
@@ -208,26 +228,31 @@ impl Mppi {
         } else {
             None
         };
-        let k = c.samples.div_ceil(BLOCK) * BLOCK;
-        let lanes = (0..k)
-            .map(|i| {
-                let mut z = c.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
-                    ^ (i as u64).wrapping_mul(0xD1B5_4A32_D192_ED03);
-                z ^= z >> 31;
-                z = z.wrapping_mul(0x94D0_49BB_1331_11EB);
-                ((z >> 32) as u32) | 1
+        let lane_seed = |i: usize| {
+            let mut z = c.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                ^ (i as u64).wrapping_mul(0xD1B5_4A32_D192_ED03);
+            z ^= z >> 31;
+            z = z.wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z >> 32) as u32) | 1
+        };
+        let blocks = (0..c.samples.div_ceil(BLOCK))
+            .map(|b| Block {
+                lanes: std::array::from_fn(|i| lane_seed(b * BLOCK + i)),
+                valid: (c.samples - b * BLOCK).min(BLOCK),
+                costs: [0.0; BLOCK],
+                eps_v: vec![0.0; BLOCK * c.horizon],
+                eps_w: vec![0.0; BLOCK * c.horizon],
+                min: 0.0,
+                weight: 0.0,
+                weight_sq: 0.0,
+                dv: vec![0.0; c.horizon],
+                dw: vec![0.0; c.horizon],
             })
             .collect();
         Ok(Mppi {
             cfg,
             nominal: vec![[0.0, 0.0]; c.horizon],
-            lanes,
-            eps_v: vec![0.0; k * c.horizon],
-            eps_w: vec![0.0; k * c.horizon],
-            costs: vec![0.0; k],
-            weights: vec![0.0; k],
-            dv: vec![[0.0; BLOCK]; c.horizon],
-            dw: vec![[0.0; BLOCK]; c.horizon],
+            blocks,
             smoother,
         })
     }
@@ -299,6 +324,7 @@ impl Mppi {
             q_w: p.weights.q_ctrl[1] as f32,
             gamma_v: gamma / (sv * sv),
             gamma_w: gamma / (sw * sw),
+            inv_lambda: 1.0 / self.cfg.temperature as f32,
         }
     }
 
@@ -331,97 +357,54 @@ impl Mppi {
 
     fn iterate(&mut self, p: &Problem) -> (f32, f32) {
         let kern = self.kernel(p);
-        let t = self.cfg.horizon;
-        let k_all = self.lanes.len();
         let nominal = &self.nominal;
-        let blocks = k_all / BLOCK;
-        let threads = self.cfg.threads.max(1).min(blocks);
-
-        // Rollouts, one block of 64 samples at a time; blocks are independent.
-        {
-            let lanes = &mut self.lanes;
-            let costs = &mut self.costs;
-            let eps_v = &mut self.eps_v;
-            let eps_w = &mut self.eps_w;
-            let run = |b0: usize,
-                       b1: usize,
-                       lanes: &mut [u32],
-                       costs: &mut [f32],
-                       ev: &mut [f32],
-                       ew: &mut [f32]| {
-                for b in 0..(b1 - b0) {
-                    let r = b * BLOCK..(b + 1) * BLOCK;
-                    rollout_block(
-                        &kern,
-                        nominal,
-                        p.obstacles,
-                        &mut lanes[r.clone()],
-                        &mut costs[r],
-                        &mut ev[b * BLOCK * t..(b + 1) * BLOCK * t],
-                        &mut ew[b * BLOCK * t..(b + 1) * BLOCK * t],
-                    );
-                }
-            };
-            if threads <= 1 {
-                run(0, blocks, lanes, costs, eps_v, eps_w);
-            } else {
-                let per = blocks.div_ceil(threads);
-                rayon::scope(|s| {
-                    let mut lanes = &mut lanes[..];
-                    let mut costs = &mut costs[..];
-                    let mut ev = &mut eps_v[..];
-                    let mut ew = &mut eps_w[..];
-                    let mut b0 = 0;
-                    while b0 < blocks {
-                        let b1 = (b0 + per).min(blocks);
-                        let n = (b1 - b0) * BLOCK;
-                        let (l, lr) = lanes.split_at_mut(n);
-                        let (c, cr) = costs.split_at_mut(n);
-                        let (v, vr) = ev.split_at_mut(n * t);
-                        let (w, wr) = ew.split_at_mut(n * t);
-                        (lanes, costs, ev, ew) = (lr, cr, vr, wr);
-                        let run = &run;
-                        s.spawn(move |_| run(b0, b1, l, c, v, w));
-                        b0 = b1;
-                    }
-                });
+        let grid = p.obstacles;
+        let threads = self.cfg.threads.max(1).min(self.blocks.len());
+        if threads <= 1 {
+            for block in &mut self.blocks {
+                rollout_block(&kern, nominal, grid, block);
+                reduce_block(kern.inv_lambda, block);
             }
+        } else {
+            let per = self.blocks.len().div_ceil(threads);
+            rayon::scope(|s| {
+                for chunk in self.blocks.chunks_mut(per) {
+                    let kern = &kern;
+                    s.spawn(move |_| {
+                        for block in chunk {
+                            rollout_block(kern, nominal, grid, block);
+                            reduce_block(kern.inv_lambda, block);
+                        }
+                    });
+                }
+            });
         }
 
-        // Weights over the real samples (the padding of the last block is ignored), then the
-        // update, in sample order so that the result does not depend on the thread count.
-        let k = self.cfg.samples;
+        // Combine the blocks in block order: block b's weights are exp(-(S - min_b) / lambda),
+        // rescaled here by exp(-(min_b - min) / lambda).
         let lambda = self.cfg.temperature as f32;
-        let min = self.costs[..k]
+        let min = self
+            .blocks
             .iter()
-            .copied()
+            .map(|b| b.min)
             .fold(f32::INFINITY, f32::min);
-        let weights = &mut self.weights;
-        for (w, c) in weights[..k].iter_mut().zip(&self.costs[..k]) {
-            *w = (-(c - min) / lambda).exp();
-        }
-        // Padding samples of the last block carry no weight.
-        weights[k..].iter_mut().for_each(|w| *w = 0.0);
-        let eta: f32 = weights[..k].iter().sum();
-        weights[..k].iter_mut().for_each(|w| *w /= eta);
-        let ess = 1.0 / weights[..k].iter().map(|w| w * w).sum::<f32>();
-        let (dv, dw) = (&mut self.dv, &mut self.dw);
-        dv.iter_mut().for_each(|d| *d = [0.0; BLOCK]);
-        dw.iter_mut().for_each(|d| *d = [0.0; BLOCK]);
-        for (b, wb) in weights.chunks_exact(BLOCK).enumerate() {
-            let base = b * BLOCK * t;
-            for step in 0..t {
-                let ev = &self.eps_v[base + step * BLOCK..base + (step + 1) * BLOCK];
-                let ew = &self.eps_w[base + step * BLOCK..base + (step + 1) * BLOCK];
-                for i in 0..BLOCK {
-                    dv[step][i] += wb[i] * ev[i];
-                    dw[step][i] += wb[i] * ew[i];
-                }
+        let mut eta = 0.0f32;
+        let mut eta_sq = 0.0f32;
+        let mut dv = vec![0.0f32; nominal.len()];
+        let mut dw = vec![0.0f32; nominal.len()];
+        for b in &self.blocks {
+            let scale = (-(b.min - min) / lambda).exp();
+            eta += scale * b.weight;
+            eta_sq += scale * scale * b.weight_sq;
+            for step in 0..dv.len() {
+                dv[step] += scale * b.dv[step];
+                dw[step] += scale * b.dw[step];
             }
         }
-        for step in 0..t {
-            self.nominal[step][0] += dv[step].iter().sum::<f32>();
-            self.nominal[step][1] += dw[step].iter().sum::<f32>();
+        let ess = eta * eta / eta_sq;
+        for (u, (dv, dw)) in self.nominal.iter_mut().zip(dv.iter().zip(&dw)) {
+            u[0] += dv / eta;
+            u[1] += dw / eta;
         }
         if let Some(coeffs) = &self.smoother {
             crate::savgol::smooth(&mut self.nominal, coeffs);
@@ -457,13 +440,13 @@ impl Mppi {
         (0..count.min(k))
             .map(|n| {
                 let i = n * k / count.max(1);
-                let b = i / BLOCK;
+                let block = &self.blocks[i / BLOCK];
                 let (mut x, mut y, mut th) = (0.0f32, 0.0f32, 0.0f32);
                 let mut path = vec![(0.0, 0.0)];
                 for step in 0..t {
-                    let o = b * BLOCK * t + step * BLOCK + i % BLOCK;
-                    let v = self.nominal[step][0] + self.eps_v[o];
-                    let w = self.nominal[step][1] + self.eps_w[o];
+                    let o = step * BLOCK + i % BLOCK;
+                    let v = self.nominal[step][0] + block.eps_v[o];
+                    let w = self.nominal[step][1] + block.eps_w[o];
                     x += v * th.cos() * dt;
                     y += v * th.sin() * dt;
                     th += w * dt;
@@ -475,71 +458,68 @@ impl Mppi {
     }
 }
 
-fn rollout_block(
-    k: &Kernel,
-    nominal: &[[f32; 2]],
-    grid: &ObstacleGrid,
-    lanes: &mut [u32],
-    costs: &mut [f32],
-    eps_v: &mut [f32],
-    eps_w: &mut [f32],
-) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports AVX-512F, checked just above.
-            unsafe { rollout_block_avx512(k, nominal, grid, lanes, costs, eps_v, eps_w) };
-            return;
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2, checked just above.
-            unsafe { rollout_block_avx2(k, nominal, grid, lanes, costs, eps_v, eps_w) };
-            return;
-        }
-    }
-    rollout_block_impl(k, nominal, grid, lanes, costs, eps_v, eps_w);
+/// The sum of 16 lanes, pairwise: a fixed order that vectorises (a plain sum is a serial chain).
+#[inline(always)]
+fn sum16(a: [f32; 16]) -> f32 {
+    let b: [f32; 8] = std::array::from_fn(|i| a[i] + a[i + 8]);
+    let c: [f32; 4] = std::array::from_fn(|i| b[i] + b[i + 4]);
+    (c[0] + c[2]) + (c[1] + c[3])
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn rollout_block_avx2(
-    k: &Kernel,
-    nominal: &[[f32; 2]],
-    grid: &ObstacleGrid,
-    lanes: &mut [u32],
-    costs: &mut [f32],
-    eps_v: &mut [f32],
-    eps_w: &mut [f32],
-) {
-    rollout_block_impl(k, nominal, grid, lanes, costs, eps_v, eps_w);
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn rollout_block_avx512(
-    k: &Kernel,
-    nominal: &[[f32; 2]],
-    grid: &ObstacleGrid,
-    lanes: &mut [u32],
-    costs: &mut [f32],
-    eps_v: &mut [f32],
-    eps_w: &mut [f32],
-) {
-    rollout_block_impl(k, nominal, grid, lanes, costs, eps_v, eps_w);
+multiversion! {
+    /// This block's share of the update (see Block), right after its rollouts. Apart from the
+    /// rollouts: in one function the vectoriser gave up on the rollout loop.
+    fn reduce_block(inv_lambda: f32, block: &mut Block) => reduce_block_impl
 }
 
 #[inline(always)]
-fn rollout_block_impl(
-    k: &Kernel,
-    nominal: &[[f32; 2]],
-    grid: &ObstacleGrid,
-    lanes: &mut [u32],
-    costs: &mut [f32],
-    eps_v: &mut [f32],
-    eps_w: &mut [f32],
-) {
-    let lanes: &mut [u32; BLOCK] = lanes.try_into().expect("a block of lanes");
-    let costs: &mut [f32; BLOCK] = costs.try_into().expect("a block of costs");
+fn reduce_block_impl(inv_lambda: f32, block: &mut Block) {
+    let costs = &block.costs;
+    let (eps_v, eps_w) = (&block.eps_v[..], &block.eps_w[..]);
+    let valid = block.valid;
+    let min = costs[..valid].iter().copied().fold(f32::INFINITY, fmin);
+    let mut weight = [0.0f32; BLOCK];
+    for i in 0..BLOCK {
+        let w = exp_neg((costs[i] - min) * inv_lambda);
+        weight[i] = if i < valid { w } else { 0.0 };
+    }
+    block.min = min;
+    block.weight = weight.iter().sum();
+    block.weight_sq = weight.iter().map(|w| w * w).sum();
+    for (step, (dv, dw)) in block.dv.iter_mut().zip(block.dw.iter_mut()).enumerate() {
+        let ev: &[f32; BLOCK] = eps_v[step * BLOCK..(step + 1) * BLOCK]
+            .try_into()
+            .expect("block");
+        let ew: &[f32; BLOCK] = eps_w[step * BLOCK..(step + 1) * BLOCK]
+            .try_into()
+            .expect("block");
+        // 16 partial sums (one vector), then across them: a fixed order, vectorisable.
+        let (mut sv, mut sw) = ([0.0f32; 16], [0.0f32; 16]);
+        for c in 0..BLOCK / 16 {
+            for j in 0..16 {
+                sv[j] += weight[c * 16 + j] * ev[c * 16 + j];
+                sw[j] += weight[c * 16 + j] * ew[c * 16 + j];
+            }
+        }
+        *dv = sum16(sv);
+        *dw = sum16(sw);
+    }
+}
+
+multiversion! {
+    /// The rollouts of one block of samples, compiled for the best vector unit of this CPU.
+    fn rollout_block(
+        k: &Kernel,
+        nominal: &[[f32; 2]],
+        grid: &ObstacleGrid,
+        block: &mut Block,
+    ) => rollout_block_impl
+}
+
+#[inline(always)]
+fn rollout_block_impl(k: &Kernel, nominal: &[[f32; 2]], grid: &ObstacleGrid, block: &mut Block) {
+    let lanes = &mut block.lanes;
+    let (eps_v, eps_w) = (&mut block.eps_v[..], &mut block.eps_w[..]);
     let mut x = [0.0f32; BLOCK];
     let mut y = [0.0f32; BLOCK];
     let mut c = [1.0f32; BLOCK];
@@ -604,8 +584,8 @@ fn rollout_block_impl(
                 + k.gamma_w * u[1] * ew[i];
             // The obstacle grid cell, computed here where it vectorises (same as
             // ObstacleGrid::value).
-            let gi = fclamp((x[i] - gx0) * ginv, 0.0, gmax_i) as u32;
-            let gj = fclamp((y[i] - gy0) * ginv, 0.0, gmax_j) as u32;
+            let gi = to_index((x[i] - gx0) * ginv, gmax_i);
+            let gj = to_index((y[i] - gy0) * ginv, gmax_j);
             cell[i] = gj * gnx + gi;
         }
         // w_obst * q_obst (and the optional near-field term): one grid read per sample.
@@ -615,7 +595,105 @@ fn rollout_block_impl(
             obst[i] += unsafe { *grid.values.get_unchecked(idx) };
         }
     }
+    let costs = &mut block.costs;
     for i in 0..BLOCK {
         costs[i] = cost[i] + obst[i];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pixelnav_camera::Intrinsics;
+
+    /// The block-wise, rescaled update equals the textbook one computed over all samples at once
+    /// in f64 (weights exp(-(S - min S) / lambda), normalised), with K not a multiple of 64 so
+    /// the padding of the last block is exercised, on one and on two threads.
+    #[test]
+    fn blockwise_update_equals_the_plain_weighted_average() {
+        let camera = GroundCamera {
+            intrinsics: Intrinsics::from_hfov(320, 240, 90.0),
+            height_m: 0.5,
+            forward_offset_m: 0.0,
+        };
+        let weights = CostWeights {
+            w_collision: 1000.0,
+            ..CostWeights::default()
+        };
+        let obstacles: Vec<(f32, f32)> = (0..20).map(|i| (2.0, -0.5 + i as f32 * 0.05)).collect();
+        let grid = ObstacleGrid::build(
+            &obstacles,
+            &[
+                (weights.r_safe_m as f32, weights.w_obst as f32),
+                (weights.r_collision_m as f32, weights.w_collision as f32),
+            ],
+            8.0,
+            0.05,
+        );
+        let limits = Limits::default();
+        let problem = Problem {
+            camera: &camera,
+            subgoal_px: Some((200.0, 140.0)),
+            obstacles: &grid,
+            weights: &weights,
+            limits: &limits,
+            v0: 0.2,
+            w0: 0.0,
+        };
+        for threads in [1, 2] {
+            let cfg = MppiConfig {
+                samples: 1000,
+                horizon: 20,
+                threads,
+                temperature: 3000.0,
+                ..MppiConfig::default()
+            };
+            let mut mppi = Mppi::new(cfg).unwrap();
+            let before = mppi.nominal.clone();
+            let (min, ess) = mppi.iterate(&problem);
+
+            let samples: Vec<(usize, &Block)> = mppi
+                .blocks
+                .iter()
+                .flat_map(|b| (0..b.valid).map(move |i| (i, b)))
+                .collect();
+            assert_eq!(samples.len(), 1000);
+            let plain_min = samples
+                .iter()
+                .map(|(i, b)| b.costs[*i] as f64)
+                .fold(f64::INFINITY, f64::min);
+            assert_eq!(min as f64, plain_min);
+            let w: Vec<f64> = samples
+                .iter()
+                .map(|(i, b)| (-(b.costs[*i] as f64 - plain_min) / cfg.temperature).exp())
+                .collect();
+            let eta: f64 = w.iter().sum();
+            let plain_ess = eta * eta / w.iter().map(|w| w * w).sum::<f64>();
+            assert!(
+                (ess as f64 - plain_ess).abs() < 1e-3 * plain_ess,
+                "{ess} vs {plain_ess}"
+            );
+            assert!(
+                plain_ess > 2.0 && plain_ess < 999.0,
+                "a real weighting: {plain_ess}"
+            );
+            for (step, (b4, got)) in before.iter().zip(&mppi.nominal).enumerate() {
+                let mean = |eps: fn(&Block) -> &Vec<f32>| {
+                    samples
+                        .iter()
+                        .zip(&w)
+                        .map(|((i, b), w)| w * eps(b)[step * BLOCK + i] as f64)
+                        .sum::<f64>()
+                        / eta
+                };
+                let want_v =
+                    (before[step][0] as f64 + mean(|b| &b.eps_v)).clamp(limits.v_min, limits.v_max);
+                let want_w = (b4[1] as f64 + mean(|b| &b.eps_w)).clamp(-limits.w_max, limits.w_max);
+                assert!(
+                    (got[0] as f64 - want_v).abs() < 1e-5 && (got[1] as f64 - want_w).abs() < 1e-5,
+                    "threads {threads} step {step}: {got:?} vs ({want_v}, {want_w})"
+                );
+            }
+        }
     }
 }
