@@ -106,6 +106,17 @@ impl Default for CostWeights {
     }
 }
 
+impl CostWeights {
+    /// The (radius, weight) pairs of the obstacle terms, as `ObstacleGrid::build` takes them:
+    /// the paper's r_safe count and the near-field collision count.
+    pub fn obstacle_terms(&self) -> [(f32, f32); 2] {
+        [
+            (self.r_safe_m as f32, self.w_obst as f32),
+            (self.r_collision_m as f32, self.w_collision as f32),
+        ]
+    }
+}
+
 /// One control problem: where to go, what to avoid, how the base moves now.
 pub struct Problem<'a> {
     /// Ideal (undistorted) pinhole camera used by P.
@@ -621,15 +632,7 @@ mod tests {
             ..CostWeights::default()
         };
         let obstacles: Vec<(f32, f32)> = (0..20).map(|i| (2.0, -0.5 + i as f32 * 0.05)).collect();
-        let grid = ObstacleGrid::build(
-            &obstacles,
-            &[
-                (weights.r_safe_m as f32, weights.w_obst as f32),
-                (weights.r_collision_m as f32, weights.w_collision as f32),
-            ],
-            8.0,
-            0.05,
-        );
+        let grid = ObstacleGrid::build(&obstacles, &weights.obstacle_terms(), 8.0, 0.05);
         let limits = Limits::default();
         let problem = Problem {
             camera: &camera,

@@ -81,15 +81,7 @@ fn closed_loop_with(
             })
             .filter(|(a, _)| *a > 0.6) // only what the camera sees
             .collect();
-        let grid = ObstacleGrid::build(
-            &local,
-            &[
-                (weights.r_safe_m as f32, weights.w_obst as f32),
-                (weights.r_collision_m as f32, weights.w_collision as f32),
-            ],
-            8.0,
-            0.05,
-        );
+        let grid = ObstacleGrid::build(&local, &weights.obstacle_terms(), 8.0, 0.05);
         let sol = mppi.solve(&Problem {
             camera: &cam,
             subgoal_px: Some((u as f32, v as f32)),
