@@ -53,6 +53,11 @@ pub struct Behaviour {
     /// near-field collision term. An obstacle at the robot's side or right under the camera
     /// (closer than the image's bottom row reaches) still counts.
     pub obstacle_memory_s: f64,
+    /// A remembered point is also forgotten once the robot has driven this far since it was last
+    /// seen (0 = no such limit). What makes memory go stale is motion (odometry drift), not time:
+    /// a robot hesitating beside an obstacle must not forget it (a run in Space 1 crept into a
+    /// crate's corner after 4 s of hesitation, when a 3 s memory had run out).
+    pub obstacle_memory_m: f64,
 }
 
 impl Default for Behaviour {
@@ -60,6 +65,7 @@ impl Default for Behaviour {
         Behaviour {
             subgoal_max_age_s: 3.0,
             obstacle_memory_s: 0.0,
+            obstacle_memory_m: 0.0,
         }
     }
 }
@@ -94,8 +100,18 @@ pub struct Planner {
     limits: Limits,
     mppi: Mppi,
     last_grid: Option<ObstacleGrid>,
-    /// Remembered obstacle points in the current robot frame, with their age in seconds.
-    memory: Vec<(f32, f32, f32)>,
+    /// Remembered obstacle points in the current robot frame.
+    memory: Vec<Remembered>,
+}
+
+/// An obstacle point out of view, in the current robot frame, with how long ago and how far back
+/// it was last seen.
+#[derive(Debug, Clone, Copy)]
+struct Remembered {
+    x: f32,
+    y: f32,
+    age_s: f32,
+    travelled_m: f32,
 }
 
 impl Planner {
@@ -179,12 +195,18 @@ impl Planner {
         let dt = elapsed_s as f32;
         let (dth, dx) = (w * dt, v * dt);
         let (s, c) = dth.sin_cos();
-        let keep = self.cfg.behaviour.obstacle_memory_s as f32;
+        let keep_s = self.cfg.behaviour.obstacle_memory_s as f32;
+        let keep_m = match self.cfg.behaviour.obstacle_memory_m {
+            m if m > 0.0 => m as f32,
+            _ => f32::INFINITY,
+        };
         self.memory.retain_mut(|p| {
             // The old frame's point in the new frame: translate along the old heading, then turn.
-            let (x, y) = (p.0 - dx * (dth / 2.0).cos(), p.1 - dx * (dth / 2.0).sin());
-            *p = (c * x + s * y, -s * x + c * y, p.2 + dt);
-            p.2 <= keep
+            let (x, y) = (p.x - dx * (dth / 2.0).cos(), p.y - dx * (dth / 2.0).sin());
+            (p.x, p.y) = (c * x + s * y, -s * x + c * y);
+            p.age_s += dt;
+            p.travelled_m += dx.abs();
+            p.age_s <= keep_s && p.travelled_m <= keep_m
         });
     }
 
@@ -213,20 +235,25 @@ impl Planner {
         if self.cfg.behaviour.obstacle_memory_s > 0.0 {
             // What the camera sees now replaces the memory inside the field of view; outside
             // it, remembered points stand in for what the camera cannot see.
-            let fresh: Vec<(f32, f32, f32)> = obstacles
+            let fresh: Vec<Remembered> = obstacles
                 .dense_ground
                 .iter()
-                .map(|p| (p.0, p.1, 0.0))
+                .map(|p| Remembered {
+                    x: p.0,
+                    y: p.1,
+                    age_s: 0.0,
+                    travelled_m: 0.0,
+                })
                 .collect();
-            let remembered: Vec<(f32, f32, f32)> = self
+            let remembered: Vec<Remembered> = self
                 .memory
                 .iter()
                 .copied()
-                .filter(|p| !self.in_view(p.0, p.1))
+                .filter(|p| !self.in_view(p.x, p.y))
                 .collect();
             obstacles
                 .dense_ground
-                .extend(remembered.iter().map(|p| (p.0, p.1)));
+                .extend(remembered.iter().map(|p| (p.x, p.y)));
             self.memory = fresh;
             self.memory.extend(remembered);
             // Bound the memory: thin out old points past a few thousand.
@@ -264,5 +291,88 @@ impl Planner {
             obstacles,
             solution,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pixelnav_camera::Intrinsics;
+
+    const W: usize = 320;
+    const H: usize = 240;
+
+    fn planner() -> Planner {
+        let mut cfg = ControllerConfig::default();
+        cfg.cost.w_collision = 1000.0;
+        cfg.behaviour.obstacle_memory_s = 30.0;
+        cfg.behaviour.obstacle_memory_m = 2.0;
+        let camera = GroundCamera {
+            intrinsics: Intrinsics::from_hfov(W as u32, H as u32, 90.0),
+            height_m: 0.5,
+            forward_offset_m: 0.0,
+        };
+        Planner::new(cfg, camera, Limits::default()).unwrap()
+    }
+
+    fn step(p: &mut Planner, mask: &[u8]) -> Plan {
+        p.plan(&PlanInput {
+            mask,
+            width: W,
+            height: H,
+            subgoal_px: Some((160.0, 140.0)),
+            v0: 0.0,
+            w0: 0.0,
+            seed: 1,
+        })
+    }
+
+    /// A box seen 1 m ahead, then driven up to (under the camera's view), is remembered while the
+    /// robot stands beside it for longer than a few seconds, and forgotten once the robot has
+    /// driven obstacle_memory_m on.
+    #[test]
+    fn memory_lasts_while_standing_and_ends_with_distance() {
+        let mut p = planner();
+        let free = vec![1u8; W * H];
+        // The box seen from `d` metres: its bottom edge is the image row of the ground d ahead,
+        // or the image's bottom border once it is nearer than the bottom row reaches.
+        let boxed = |d: f64| {
+            let mut m = free.clone();
+            let bottom = ((120.0 + 160.0 * 0.5 / d) as usize).min(H);
+            for v in 150..bottom {
+                m[v * W + 140..v * W + 180].fill(0);
+            }
+            m
+        };
+        let near = |plan: &Plan| {
+            plan.obstacles
+                .dense_ground
+                .iter()
+                .filter(|(x, y)| x.abs() < 0.3 && y.abs() < 0.3)
+                .count()
+        };
+        assert!(!step(&mut p, &boxed(1.0)).obstacles.dense_ground.is_empty());
+        // Drive 0.9 m: the box's front edge is now 0.1 m ahead, below the image's bottom row.
+        for i in 1..=18 {
+            p.advance(0.1, 0.5, 0.0);
+            step(&mut p, &boxed(1.0 - 0.05 * i as f64));
+        }
+        let plan = step(&mut p, &boxed(0.1));
+        assert!(near(&plan) > 0, "the box under the camera is remembered");
+        // Hesitate for 10 s: still there.
+        for _ in 0..100 {
+            p.advance(0.1, 0.0, 0.0);
+            step(&mut p, &boxed(0.1));
+        }
+        assert!(
+            near(&step(&mut p, &boxed(0.1))) > 0,
+            "remembered while standing"
+        );
+        // Drive on 2.5 m: forgotten.
+        for _ in 0..50 {
+            p.advance(0.1, 0.5, 0.0);
+            step(&mut p, &free);
+        }
+        assert!(step(&mut p, &free).obstacles.dense_ground.is_empty());
     }
 }
