@@ -35,6 +35,11 @@ pub struct IpcArgs {
     /// Process boundaries the frame crosses in the relay case.
     #[arg(long, default_value_t = 4)]
     hops: u32,
+    /// Also run the 30 Hz iceoryx2 cases with the CPU wake-up latency capped at this many
+    /// microseconds (PM QoS, as `[supervisor] cpu_wakeup_latency_us`; needs write access to
+    /// /dev/cpu_dma_latency).
+    #[arg(long)]
+    cpu_wakeup_latency_us: Option<u32>,
 }
 
 #[derive(clap::Args)]
@@ -89,6 +94,16 @@ struct Report {
     ratio_p50_max_rate: f64,
     /// Unix socket p99 / iceoryx2 p99 at 30 Hz.
     ratio_p99_30hz: f64,
+    /// The 30 Hz iceoryx2 cases again, with the CPU wake-up latency capped (if asked).
+    capped_wakeup_latency: Option<CappedCases>,
+}
+
+#[derive(Serialize, Debug)]
+struct CappedCases {
+    max_us: u32,
+    iceoryx2_30hz: CaseResult,
+    relay_30hz_end_to_end: CaseResult,
+    pipeline_shaped_30hz_end_to_end: CaseResult,
 }
 
 #[derive(Clone, Copy)]
@@ -119,31 +134,28 @@ pub fn run(args: IpcArgs) -> Result<()> {
     let iox_max = iceoryx2_case(&args, 1, 0, args.frames, Pace::Max)?;
     progress("unix socket, as fast as possible");
     let uds_max = uds_case(&args, args.frames, Pace::Max)?;
-    progress("iceoryx2, 30 Hz");
-    let iox_30 = iceoryx2_case(&args, 1, 0, args.frames_30hz, Pace::Hz(30.0))?;
+    let (iox_30, relay_30, shaped_30) = cases_30hz(&args, &progress, "")?;
     progress("unix socket, 30 Hz");
     let uds_30 = uds_case(&args, args.frames_30hz, Pace::Hz(30.0))?;
-    progress(&format!(
-        "iceoryx2, {} hops, frame copied at each hop, 30 Hz",
-        args.hops
-    ));
-    let relay_30 = iceoryx2_case(&args, args.hops, 0, args.frames_30hz, Pace::Hz(30.0))?;
-    progress(&format!(
-        "iceoryx2, {} hops, frame then 1 KiB, 30 Hz",
-        args.hops
-    ));
-    let shaped_30 = iceoryx2_case(
-        &args,
-        args.hops,
-        SHAPED_BYTES,
-        args.frames_30hz,
-        Pace::Hz(30.0),
-    )?;
     progress(&format!(
         "iceoryx2, {} hops, frame copied at each hop, max rate",
         args.hops
     ));
     let relay_max = iceoryx2_case(&args, args.hops, 0, args.frames, Pace::Max)?;
+    let capped = match args.cpu_wakeup_latency_us {
+        Some(us) => {
+            let _held = pixelnav_host_tuning::CpuWakeupLatency::hold(us)
+                .map_err(|e| anyhow!("--cpu-wakeup-latency-us: {e}"))?;
+            let (a, b, c) = cases_30hz(&args, &progress, &format!(", wake-up <= {us} us"))?;
+            Some(CappedCases {
+                max_us: us,
+                iceoryx2_30hz: a,
+                relay_30hz_end_to_end: b,
+                pipeline_shaped_30hz_end_to_end: c,
+            })
+        }
+        None => None,
+    };
 
     let report = Report {
         frame_bytes: len,
@@ -157,6 +169,7 @@ pub fn run(args: IpcArgs) -> Result<()> {
         relay_30hz_end_to_end: relay_30,
         pipeline_shaped_30hz_end_to_end: shaped_30,
         relay_max_rate_end_to_end: relay_max,
+        capped_wakeup_latency: capped,
     };
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
@@ -164,6 +177,34 @@ pub fn run(args: IpcArgs) -> Result<()> {
         print_table(&report, args.width, args.height);
     }
     Ok(())
+}
+
+/// The iceoryx2 cases at 30 Hz: one hop, the frame relayed through every hop, and the frame
+/// then 1 KiB (the pipeline's shape).
+fn cases_30hz(
+    args: &IpcArgs,
+    progress: &dyn Fn(&str),
+    note: &str,
+) -> Result<(CaseResult, CaseResult, CaseResult)> {
+    progress(&format!("iceoryx2, 30 Hz{note}"));
+    let one = iceoryx2_case(args, 1, 0, args.frames_30hz, Pace::Hz(30.0))?;
+    progress(&format!(
+        "iceoryx2, {} hops, frame copied at each hop, 30 Hz{note}",
+        args.hops
+    ));
+    let relay = iceoryx2_case(args, args.hops, 0, args.frames_30hz, Pace::Hz(30.0))?;
+    progress(&format!(
+        "iceoryx2, {} hops, frame then 1 KiB, 30 Hz{note}",
+        args.hops
+    ));
+    let shaped = iceoryx2_case(
+        args,
+        args.hops,
+        SHAPED_BYTES,
+        args.frames_30hz,
+        Pace::Hz(30.0),
+    )?;
+    Ok((one, relay, shaped))
 }
 
 fn print_table(r: &Report, w: u32, h: u32) {
@@ -195,6 +236,18 @@ fn print_table(r: &Report, w: u32, h: u32) {
         &format!("iceoryx2, {} hops e2e, max rate", r.relay_hops),
         &r.relay_max_rate_end_to_end,
     );
+    if let Some(c) = &r.capped_wakeup_latency {
+        let us = c.max_us;
+        row(&format!("  wake-up <= {us} us: 30 Hz"), &c.iceoryx2_30hz);
+        row(
+            &format!("  wake-up <= {us} us: {} hops, 30 Hz", r.relay_hops),
+            &c.relay_30hz_end_to_end,
+        );
+        row(
+            &format!("  wake-up <= {us} us: {} hops, 1 KiB", r.relay_hops),
+            &c.pipeline_shaped_30hz_end_to_end,
+        );
+    }
     println!(
         "unix socket / iceoryx2: p50 as fast as possible {:.1}x, p99 at 30 Hz {:.1}x",
         r.ratio_p50_max_rate, r.ratio_p99_30hz

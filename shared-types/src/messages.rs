@@ -266,7 +266,10 @@ pub struct Odometry {
     pub theta: f32,
     pub v: f32,
     pub w: f32,
-    pub _reserved: u32,
+    /// How often the robot was placed by hand so far (an operator's intervention): the motion
+    /// since the last message is not in x, y, theta, and what a service remembers of the
+    /// surroundings is wrong once this changes.
+    pub placed: u32,
 }
 
 /// What the simulator knows and a robot never would: the true pose and every contact.

@@ -238,7 +238,8 @@ pub fn run(args: BaseArgs) -> Result<()> {
                     theta: pose.2 as f32,
                     v: m.v as f32,
                     w: m.w as f32,
-                    _reserved: 0,
+                    // No driver here reports being carried; a teleop takeover could.
+                    placed: 0,
                 })?;
             }
             heartbeat.beat_if_due(sent)?;

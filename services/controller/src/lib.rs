@@ -188,6 +188,13 @@ impl Planner {
         grid
     }
 
+    /// The robot was placed by hand: what it remembers of the surroundings and its warm start
+    /// no longer fit where it is.
+    pub fn placed(&mut self) {
+        self.memory.clear();
+        self.mppi.reset();
+    }
+
     /// Prepares the next control step: shifts the warm start by `elapsed_s` and moves the
     /// remembered obstacles by the motion (v, w) the base made meanwhile.
     pub fn advance(&mut self, elapsed_s: f64, v: f32, w: f32) {
@@ -327,38 +334,44 @@ mod tests {
         })
     }
 
-    /// A box seen 1 m ahead, then driven up to (under the camera's view), is remembered while the
-    /// robot stands beside it for longer than a few seconds, and forgotten once the robot has
-    /// driven obstacle_memory_m on.
+    /// The box seen from `d` metres: its bottom edge is the image row of the ground d ahead, or
+    /// the image's bottom border once it is nearer than the bottom row reaches.
+    fn boxed(d: f64) -> Vec<u8> {
+        let mut m = vec![1u8; W * H];
+        let bottom = ((120.0 + 160.0 * 0.5 / d) as usize).min(H);
+        for v in 150..bottom {
+            m[v * W + 140..v * W + 180].fill(0);
+        }
+        m
+    }
+
+    /// Obstacle points under the robot's footprint.
+    fn near(plan: &Plan) -> usize {
+        plan.obstacles
+            .dense_ground
+            .iter()
+            .filter(|(x, y)| x.abs() < 0.3 && y.abs() < 0.3)
+            .count()
+    }
+
+    /// Sees a box 1 m ahead and drives 0.9 m up to it: its front edge is then 0.1 m ahead, below
+    /// the image's bottom row.
+    fn approach(p: &mut Planner) {
+        assert!(!step(p, &boxed(1.0)).obstacles.dense_ground.is_empty());
+        for i in 1..=18 {
+            p.advance(0.1, 0.5, 0.0);
+            step(p, &boxed(1.0 - 0.05 * i as f64));
+        }
+        assert!(near(&step(p, &boxed(0.1))) > 0, "the box under the camera is remembered");
+    }
+
+    /// The box under the camera is remembered while the robot stands beside it for longer than a
+    /// few seconds, and forgotten once the robot has driven obstacle_memory_m on.
     #[test]
     fn memory_lasts_while_standing_and_ends_with_distance() {
         let mut p = planner();
         let free = vec![1u8; W * H];
-        // The box seen from `d` metres: its bottom edge is the image row of the ground d ahead,
-        // or the image's bottom border once it is nearer than the bottom row reaches.
-        let boxed = |d: f64| {
-            let mut m = free.clone();
-            let bottom = ((120.0 + 160.0 * 0.5 / d) as usize).min(H);
-            for v in 150..bottom {
-                m[v * W + 140..v * W + 180].fill(0);
-            }
-            m
-        };
-        let near = |plan: &Plan| {
-            plan.obstacles
-                .dense_ground
-                .iter()
-                .filter(|(x, y)| x.abs() < 0.3 && y.abs() < 0.3)
-                .count()
-        };
-        assert!(!step(&mut p, &boxed(1.0)).obstacles.dense_ground.is_empty());
-        // Drive 0.9 m: the box's front edge is now 0.1 m ahead, below the image's bottom row.
-        for i in 1..=18 {
-            p.advance(0.1, 0.5, 0.0);
-            step(&mut p, &boxed(1.0 - 0.05 * i as f64));
-        }
-        let plan = step(&mut p, &boxed(0.1));
-        assert!(near(&plan) > 0, "the box under the camera is remembered");
+        approach(&mut p);
         // Hesitate for 10 s: still there.
         for _ in 0..100 {
             p.advance(0.1, 0.0, 0.0);
@@ -374,5 +387,13 @@ mod tests {
             step(&mut p, &free);
         }
         assert!(step(&mut p, &free).obstacles.dense_ground.is_empty());
+    }
+
+    #[test]
+    fn placing_by_hand_forgets_the_memory() {
+        let mut p = planner();
+        approach(&mut p);
+        p.placed();
+        assert_eq!(near(&step(&mut p, &boxed(0.1))), 0);
     }
 }

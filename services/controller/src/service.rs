@@ -38,6 +38,9 @@ pub fn run(args: ControllerArgs) -> Result<()> {
     let bus = Bus::open(&PipelineName::new(&args.pipeline)?, &args.name)?;
     let masks = bus.slice_subscriber(&topics::MASK)?;
     let subgoals = bus.subscriber(&topics::SUBGOAL_PIXEL)?;
+    // Only to learn that the robot was placed by hand; the controller does not wait for it.
+    let odometry = bus.subscriber(&topics::ODOMETRY)?;
+    let mut placed = 0u32;
     let commands = bus.publisher(&topics::COMMAND)?;
     let mut heartbeat = HeartbeatPublisher::new(&bus, &args.name, Duration::from_millis(250))?;
     heartbeat.beat(service_state::READY, 0)?;
@@ -52,6 +55,13 @@ pub fn run(args: ControllerArgs) -> Result<()> {
         .run(&sources, |_wake| -> Result<Flow> {
             while let Some(s) = subgoals.receive()? {
                 last_subgoal = Some(*s.payload());
+            }
+            while let Some(o) = odometry.receive()? {
+                if o.payload().placed != placed {
+                    placed = o.payload().placed;
+                    planner.placed();
+                    (v0, w0) = (0.0, 0.0);
+                }
             }
             if let Some((mask, _skipped)) = masks.latest()? {
                 let received = monotonic_ns();

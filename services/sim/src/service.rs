@@ -169,6 +169,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         )
     });
     let mut odom = Pose::default();
+    let mut placed = 0u32;
     let mut odom_rng = SplitMix64(settings.seed ^ 0x0d0d);
     let mut img = Rendered::default();
     let mut latest: Option<Command> = None;
@@ -224,7 +225,7 @@ pub fn run(args: SimArgs) -> Result<()> {
             theta: odom.theta as f32,
             v: state.v as f32,
             w: state.w as f32,
-            _reserved: 0,
+            placed,
         })?;
 
         // The command for this step. Lockstep wants this frame's command; in real time the last
@@ -347,6 +348,7 @@ pub fn run(args: SimArgs) -> Result<()> {
             ) {
                 Action::Continue => {}
                 Action::Intervene(p) => {
+                    placed += 1;
                     state = BaseState {
                         pose: p,
                         ..BaseState::default()

@@ -127,6 +127,10 @@ pub struct SupervisorSettings {
     pub stop_timeout_s: f64,
     /// Lines of each service's stderr kept for error reports.
     pub stderr_lines: usize,
+    /// If set, the CPU wake-up latency (PM QoS, microseconds) is capped at this while the
+    /// pipeline runs: faster wake-ups of blocked services for more idle power (0 = idle CPUs
+    /// poll). Needs write access to /dev/cpu_dma_latency. Unset: the host's setting.
+    pub cpu_wakeup_latency_us: Option<u32>,
 }
 
 impl Default for SupervisorSettings {
@@ -134,6 +138,7 @@ impl Default for SupervisorSettings {
         SupervisorSettings {
             stop_timeout_s: 3.0,
             stderr_lines: 20,
+            cpu_wakeup_latency_us: None,
         }
     }
 }

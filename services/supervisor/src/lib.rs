@@ -17,7 +17,7 @@ use std::os::unix::net::{UnixListener, UnixStream};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result, anyhow, bail};
 use pixelnav_bus::{Bus, EventLoop, Flow, Source};
 use pixelnav_types::{Command, PipelineName, monotonic_ns, service_state, topics};
 
@@ -92,6 +92,19 @@ pub fn run(args: SupervisorArgs) -> Result<i32> {
     let vars = parse_vars(&args.set)?;
     let cfg = PipelineConfig::load(&args.config, &vars)?;
     let pipeline = PipelineName::new(&cfg.pipeline)?;
+    // Held until the supervisor exits; the kernel drops the request with the file.
+    let _wakeup_latency = cfg
+        .supervisor
+        .cpu_wakeup_latency_us
+        .map(|us| {
+            pixelnav_host_tuning::CpuWakeupLatency::hold(us).map_err(|e| {
+                anyhow!(
+                    "{}: [supervisor] cpu_wakeup_latency_us: {e}",
+                    args.config.display()
+                )
+            })
+        })
+        .transpose()?;
     let bus = Bus::open(&pipeline, "supervisor")?;
     let heartbeats = bus.subscriber(&topics::HEARTBEAT)?;
     let commands = bus.publisher(&topics::COMMAND)?;
