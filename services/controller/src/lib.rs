@@ -242,10 +242,14 @@ impl Planner {
         if self.cfg.behaviour.obstacle_memory_s > 0.0 {
             // What the camera sees now replaces the memory inside the field of view; outside
             // it, remembered points stand in for what the camera cannot see.
+            // Only feet: a point beside a silhouette's edge is free floor, remembered it would
+            // be a phantom obstacle in the robot's way once it gets there.
             let fresh: Vec<Remembered> = obstacles
                 .dense_ground
                 .iter()
-                .map(|p| Remembered {
+                .zip(&obstacles.dense_foot)
+                .filter(|(_, foot)| **foot)
+                .map(|(p, _)| Remembered {
                     x: p.0,
                     y: p.1,
                     age_s: 0.0,
@@ -261,6 +265,9 @@ impl Planner {
             obstacles
                 .dense_ground
                 .extend(remembered.iter().map(|p| (p.x, p.y)));
+            obstacles
+                .dense_foot
+                .extend(std::iter::repeat_n(true, remembered.len()));
             self.memory = fresh;
             self.memory.extend(remembered);
             // Bound the memory: thin out old points past a few thousand.

@@ -50,6 +50,11 @@ pub struct ObstaclePoints {
     /// Every contour pixel on the ground (not sampled): for the near-field collision term, which
     /// must not miss the corner of a box.
     pub dense_ground: Vec<(f32, f32)>,
+    /// For each dense point: whether the mask is not traversable right above its pixel, i.e.
+    /// the floor ends upward there (the foot of an obstacle or wall). The others lie beside a
+    /// silhouette's vertical edge: the floor there is free and merely occluded beyond, so
+    /// only feet are worth remembering once out of view.
+    pub dense_foot: Vec<bool>,
     /// All contour pixels (before sampling), for pictures.
     pub contour_pixels: usize,
 }
@@ -95,6 +100,8 @@ pub fn sample_obstacle_points(
                 && gx.hypot(gy) <= cfg.max_range_m
             {
                 out.dense_ground.push((gx as f32, gy as f32));
+                out.dense_foot
+                    .push(y > 0 && mask[(y as usize - 1) * width + x as usize] == 0);
             }
         }
         let n = ((pts.len() as f64 * cfg.sample_fraction).round() as usize)
@@ -312,5 +319,36 @@ mod tests {
         assert!(pts.ground.iter().any(|(x, y)| *x > 0.5 && y.abs() < 0.3));
         let again = sample_obstacle_points(&mask, w, h, &cam, &cfg, 1);
         assert_eq!(pts, again, "same seed, same points");
+    }
+
+    #[test]
+    fn feet_are_where_the_floor_ends_upward() {
+        let cam = GroundCamera {
+            intrinsics: Intrinsics::from_hfov(64, 48, 90.0),
+            height_m: 0.5,
+            forward_offset_m: 0.0,
+        };
+        // All floor but a box in rows 30..40, columns 28..36.
+        let (w, h) = (64usize, 48usize);
+        let mut mask = vec![1u8; w * h];
+        for y in 30..40 {
+            mask[y * w + 28..y * w + 36].fill(0);
+        }
+        let pts = sample_obstacle_points(&mask, w, h, &cam, &ObstacleSampling::default(), 1);
+        assert_eq!(pts.dense_foot.len(), pts.dense_ground.len());
+        let depth = |v: f64| 0.5 * cam.intrinsics.fy / (v - cam.intrinsics.cy);
+        // The floor pixels right under the box (row 40) are its foot, 1 m or so ahead; the floor
+        // beside its sides and above its top is not.
+        let foot_depth = depth(40.5) as f32;
+        let (feet, others): (Vec<_>, Vec<_>) = pts
+            .dense_ground
+            .iter()
+            .zip(&pts.dense_foot)
+            .partition(|(_, foot)| **foot);
+        assert!(!feet.is_empty() && !others.is_empty());
+        for ((x, _), _) in &feet {
+            assert!((x - foot_depth).abs() < 0.02, "foot at {x}, box foot {foot_depth}");
+        }
+        assert!(others.iter().all(|((x, _), _)| *x > foot_depth + 0.02));
     }
 }
