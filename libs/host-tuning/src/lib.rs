@@ -68,7 +68,10 @@ mod tests {
 
         let missing = dir.join("missing");
         let err = CpuWakeupLatency::hold_at(&missing, 0).unwrap_err();
-        assert!(err.contains("missing") && err.contains("no PM QoS device"), "{err}");
+        assert!(
+            err.contains("missing") && err.contains("no PM QoS device"),
+            "{err}"
+        );
         assert!(CpuWakeupLatency::hold_at(&fake, u32::MAX).is_err());
         std::fs::remove_dir_all(&dir).unwrap();
     }

@@ -508,11 +508,10 @@ mod tests {
 
     /// Points in front of camera 1, seen from a camera 2 that moved forward and turned left by
     /// `yaw` (counter-clockwise from above).
-    fn scene(
-        yaw: f64,
-        noise_px: f64,
-        outliers: usize,
-    ) -> (Intrinsics, Vec<(f64, f64)>, Vec<(f64, f64)>) {
+    /// The camera and the matched pixels in image 1 and image 2.
+    type Scene = (Intrinsics, Vec<(f64, f64)>, Vec<(f64, f64)>);
+
+    fn scene(yaw: f64, noise_px: f64, outliers: usize) -> Scene {
         let k = Intrinsics::from_hfov(320, 240, 90.0);
         // Camera 2's centre in camera-1 coordinates: 0.5 m forward, 0.2 m right.
         let c2 = Vector3::new(0.2, 0.0, 0.5);
@@ -548,8 +547,8 @@ mod tests {
                 b.1 + noise_px * (rnd() - 0.5),
             ));
         }
-        for i in 0..outliers {
-            p2[i] = (rnd() * 320.0, rnd() * 240.0);
+        for p in p2.iter_mut().take(outliers) {
+            *p = (rnd() * 320.0, rnd() * 240.0);
         }
         (k, p1, p2)
     }

@@ -369,7 +369,10 @@ mod tests {
             p.advance(0.1, 0.5, 0.0);
             step(p, &boxed(1.0 - 0.05 * i as f64));
         }
-        assert!(near(&step(p, &boxed(0.1))) > 0, "the box under the camera is remembered");
+        assert!(
+            near(&step(p, &boxed(0.1))) > 0,
+            "the box under the camera is remembered"
+        );
     }
 
     /// The box under the camera is remembered while the robot stands beside it for longer than a

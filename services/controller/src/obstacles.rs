@@ -347,7 +347,10 @@ mod tests {
             .partition(|(_, foot)| **foot);
         assert!(!feet.is_empty() && !others.is_empty());
         for ((x, _), _) in &feet {
-            assert!((x - foot_depth).abs() < 0.02, "foot at {x}, box foot {foot_depth}");
+            assert!(
+                (x - foot_depth).abs() < 0.02,
+                "foot at {x}, box foot {foot_depth}"
+            );
         }
         assert!(others.iter().all(|((x, _), _)| *x > foot_depth + 0.02));
     }
