@@ -689,8 +689,7 @@ mod tests {
                         .sum::<f64>()
                         / eta
                 };
-                let want_v =
-                    (before[step][0] as f64 + mean(|b| &b.eps_v)).clamp(limits.v_min, limits.v_max);
+                let want_v = (b4[0] as f64 + mean(|b| &b.eps_v)).clamp(limits.v_min, limits.v_max);
                 let want_w = (b4[1] as f64 + mean(|b| &b.eps_w)).clamp(-limits.w_max, limits.w_max);
                 assert!(
                     (got[0] as f64 - want_v).abs() < 1e-5 && (got[1] as f64 - want_w).abs() < 1e-5,

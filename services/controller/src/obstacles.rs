@@ -285,13 +285,18 @@ mod tests {
         }
     }
 
-    #[test]
-    fn obstacle_points_come_from_the_mask_edge_not_the_image_border() {
-        let cam = GroundCamera {
+    /// A 64x48 camera, 90 degrees wide, 0.5 m above the ground.
+    fn small_camera() -> GroundCamera {
+        GroundCamera {
             intrinsics: Intrinsics::from_hfov(64, 48, 90.0),
             height_m: 0.5,
             forward_offset_m: 0.0,
-        };
+        }
+    }
+
+    #[test]
+    fn obstacle_points_come_from_the_mask_edge_not_the_image_border() {
+        let cam = small_camera();
         // Floor below row 30 everywhere, except an obstacle blob in the middle.
         let (w, h) = (64usize, 48usize);
         let mut mask = vec![0u8; w * h];
@@ -323,11 +328,7 @@ mod tests {
 
     #[test]
     fn feet_are_where_the_floor_ends_upward() {
-        let cam = GroundCamera {
-            intrinsics: Intrinsics::from_hfov(64, 48, 90.0),
-            height_m: 0.5,
-            forward_offset_m: 0.0,
-        };
+        let cam = small_camera();
         // All floor but a box in rows 30..40, columns 28..36.
         let (w, h) = (64usize, 48usize);
         let mut mask = vec![1u8; w * h];
