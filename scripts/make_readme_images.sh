@@ -25,6 +25,11 @@ fi
 
 $px inspect traversability $work/space1-frame.png --gt $work/space1-mask.png \
   --out $out/inspect-traversability.png
+# Where the floor changes from tiles to carpet (Space 1's atrium): a texture edge, not an obstacle.
+$px sim render --world config/worlds/space1.toml --pose 7.6,0.3,33 --out $work/edge.png \
+  --frame-out $work/edge-frame.png --mask-out $work/edge-mask.png
+$px inspect traversability $work/edge-frame.png --gt $work/edge-mask.png \
+  --out $out/inspect-traversability-floor-edge.png
 $px inspect localize $work/space1-frame.png --graph $work/graph.pnvg --out $out/inspect-localize.png
 $px inspect match $work/teach/frames/000180.png $work/teach/frames/000195.png \
   --out $out/inspect-match.png

@@ -10,7 +10,14 @@ use pixelnav_sim::geometry::Vec2;
 use pixelnav_sim::render::{Pose, Renderer};
 use pixelnav_sim::world::World;
 use pixelnav_subgoal::{Features, SubgoalConfig, YawStatus, relative_yaw};
-use pixelnav_traversability::{Segmenter, TraversabilityConfig, iou};
+use pixelnav_traversability::{
+    NearestObstacleErrors, Segmenter, TraversabilityConfig, iou, nearest_obstacle_errors,
+};
+
+/// Bounds on the columns whose nearest obstacle is more than 4 rows off (see
+/// `traversability_iou_on_worlds_never_seen_in_training`).
+const PHANTOM_MAX: f64 = 0.10;
+const MISSED_MAX: f64 = 0.01;
 
 fn repo(p: &str) -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
@@ -121,6 +128,7 @@ fn traversability_iou_on_worlds_never_seen_in_training() {
     let mut rng = SplitMix64(7);
     let (mut inter, mut union) = (0u64, 0u64);
     let mut per_frame = Vec::new();
+    let mut nearest = NearestObstacleErrors::default();
     // The evaluation worlds (training used config/worlds/training/ only), with their target
     // obstacles, along and beside the route, under varied light.
     for (world, pert) in [
@@ -152,6 +160,7 @@ fn traversability_iou_on_worlds_never_seen_in_training() {
             .apply(&mut img.rgb, i);
             let m = seg.mask(&img.rgb, 320, 240).unwrap();
             per_frame.push(iou(&m, &img.mask));
+            nearest.add(nearest_obstacle_errors(&m, &img.mask, 320, 240, 4));
             for (a, b) in m.iter().zip(&img.mask) {
                 inter += (*a != 0 && *b != 0) as u64;
                 union += (*a != 0 || *b != 0) as u64;
@@ -164,5 +173,23 @@ fn traversability_iou_on_worlds_never_seen_in_training() {
         "traversability IoU at threshold 0.95 on {} held-out frames: {total:.3} (worst frame {worst:.3})",
         per_frame.len()
     );
-    assert!(total >= 0.9, "IoU {total:.3}");
+    println!(
+        "nearest obstacle per column more than 4 rows off: phantom (nearer) {:.3}, missed (farther) {:.3} of {} columns",
+        nearest.phantom_rate(),
+        nearest.missed_rate(),
+        nearest.columns
+    );
+    assert!(total >= 0.95, "IoU {total:.3}");
+    // Phantom obstacles freeze the robot, missed ones hit it: bounds from the shipped network
+    // (see models/README.md).
+    assert!(
+        nearest.phantom_rate() <= PHANTOM_MAX,
+        "phantom rate {:.3}",
+        nearest.phantom_rate()
+    );
+    assert!(
+        nearest.missed_rate() <= MISSED_MAX,
+        "missed rate {:.3}",
+        nearest.missed_rate()
+    );
 }

@@ -553,16 +553,25 @@ fn subgoal_cmd(a: SubgoalArgs) -> Result<()> {
     emit(&a.common, Some(pic), report)
 }
 
+const NEAREST_TOLERANCE_ROWS: usize = 4;
+
 fn traversability_cmd(a: TraversabilityArgs) -> Result<()> {
     let img = Canvas::load(&a.image)?;
     let mask = mask_for(&img, None, &a.common.method)?;
     let frac = mask.iter().filter(|m| **m != 0).count() as f64 / mask.len() as f64;
     let mut over = img.clone();
     over.overlay_mask(&mask, pixelnav_draw::GREEN, 0.45);
-    let (iou, pic) = match &a.gt {
+    let (iou, nearest, pic) = match &a.gt {
         Some(g) => {
             let gt = mask_for(&img, Some(g), &a.common.method)?;
             let iou = pixelnav_traversability::iou(&mask, &gt);
+            let nearest = pixelnav_traversability::nearest_obstacle_errors(
+                &mask,
+                &gt,
+                img.width as usize,
+                img.height as usize,
+                NEAREST_TOLERANCE_ROWS,
+            );
             // Errors: red = called traversable but is not, blue = missed floor.
             let mut err = img.clone();
             let fp: Vec<u8> = mask
@@ -585,9 +594,9 @@ fn traversability_cmd(a: TraversabilityArgs) -> Result<()> {
                 [240, 240, 240],
                 1,
             );
-            (Some(iou), Canvas::hstack(&[&over, &err], 6))
+            (Some(iou), Some(nearest), Canvas::hstack(&[&over, &err], 6))
         }
-        None => (None, over),
+        None => (None, None, over),
     };
     let mut pic = pic;
     pic.label(
@@ -608,6 +617,11 @@ fn traversability_cmd(a: TraversabilityArgs) -> Result<()> {
         "threshold": cfg.threshold,
         "traversable_fraction": frac,
         "iou": iou,
+        // Per column: the nearest predicted obstacle more than NEAREST_TOLERANCE_ROWS rows
+        // nearer (phantom) or farther (missed) than the ground truth's.
+        "nearest_obstacle_tolerance_rows": NEAREST_TOLERANCE_ROWS,
+        "phantom_columns": nearest.map(|n| n.phantom_rate()),
+        "missed_columns": nearest.map(|n| n.missed_rate()),
     });
     emit(&a.common, Some(pic), report)
 }

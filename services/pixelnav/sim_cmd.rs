@@ -103,11 +103,16 @@ pub struct DatasetArgs {
     /// Vary brightness, colour temperature and noise per frame.
     #[arg(long)]
     vary_appearance: bool,
+    /// Up to this many floor patches of random texture and colour in front of the camera per
+    /// frame (0 = none): teaches the network that a floor-texture edge is not an obstacle.
+    #[arg(long, default_value_t = 0)]
+    floor_patches: usize,
 }
 
 fn dataset(a: DatasetArgs) -> Result<()> {
     use pixelnav_sim::appearance::{Appearance, SplitMix64};
     use pixelnav_sim::geometry::Vec2;
+    use pixelnav_sim::randomize::FloorPatches;
     let robot = RobotConfig::load(&a.robot)?;
     let r = Renderer::new(robot.camera).map_err(anyhow::Error::msg)?;
     std::fs::create_dir_all(a.out.join("images"))?;
@@ -138,7 +143,15 @@ fn dataset(a: DatasetArgs) -> Result<()> {
                 continue;
             }
             let pose = Pose::new(p.x, p.y, rng.uniform() * std::f64::consts::TAU);
-            let mut img = r.render(&w, pose);
+            let mut img = if a.floor_patches > 0 {
+                let patches = FloorPatches {
+                    max: a.floor_patches,
+                    ..FloorPatches::default()
+                };
+                r.render(&patches.apply(&w, pose, &mut rng), pose)
+            } else {
+                r.render(&w, pose)
+            };
             if a.vary_appearance {
                 Appearance {
                     brightness: 0.6 + 0.8 * rng.uniform(),

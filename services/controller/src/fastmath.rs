@@ -78,38 +78,6 @@ pub fn sin_cos_small(x: f32) -> (f32, f32) {
     (s, c)
 }
 
-/// Defines `fn name(args)` that runs `implementation(args)` compiled for AVX-512F or AVX2 when
-/// the CPU has them (checked at run time, so one binary serves every x86-64), plain otherwise.
-/// `implementation` should be `#[inline(always)]` so each copy is vectorised for its unit.
-#[macro_export]
-macro_rules! multiversion {
-    ($(#[$meta:meta])* fn $name:ident($($arg:ident: $ty:ty),* $(,)?) => $implementation:ident) => {
-        $(#[$meta])*
-        fn $name($($arg: $ty),*) {
-            #[cfg(target_arch = "x86_64")]
-            {
-                #[target_feature(enable = "avx512f")]
-                unsafe fn avx512($($arg: $ty),*) {
-                    $implementation($($arg),*)
-                }
-                #[target_feature(enable = "avx2")]
-                unsafe fn avx2($($arg: $ty),*) {
-                    $implementation($($arg),*)
-                }
-                if std::arch::is_x86_feature_detected!("avx512f") {
-                    // SAFETY: the CPU supports AVX-512F, checked just above.
-                    return unsafe { avx512($($arg),*) };
-                }
-                if std::arch::is_x86_feature_detected!("avx2") {
-                    // SAFETY: the CPU supports AVX2, checked just above.
-                    return unsafe { avx2($($arg),*) };
-                }
-            }
-            $implementation($($arg),*)
-        }
-    };
-}
-
 /// max without NaN handling (one instruction); f32::max's NaN rule costs a compare and blend.
 #[inline(always)]
 pub fn fmax(a: f32, b: f32) -> f32 {

@@ -24,8 +24,8 @@ use serde::{Deserialize, Serialize};
 use crate::fastmath::{
     exp_neg, fclamp, fmax, fmin, gaussian_pair, sin_cos_small, to_index, xorshift32,
 };
-use crate::multiversion;
 use crate::obstacles::ObstacleGrid;
+use pixelnav_cpu_dispatch::multiversion;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -150,6 +150,9 @@ pub struct Mppi {
     cfg: MppiConfig,
     nominal: Vec<[f32; 2]>,
     blocks: Vec<Block>,
+    /// The combined update per step (sum over blocks of the rescaled weighted noise); kept
+    /// here so a solve allocates nothing.
+    update: Vec<[f32; 2]>,
     smoother: Option<Vec<Vec<f32>>>,
 }
 
@@ -264,6 +267,7 @@ impl Mppi {
             cfg,
             nominal: vec![[0.0, 0.0]; c.horizon],
             blocks,
+            update: vec![[0.0, 0.0]; c.horizon],
             smoother,
         })
     }
@@ -401,21 +405,20 @@ impl Mppi {
             .fold(f32::INFINITY, f32::min);
         let mut eta = 0.0f32;
         let mut eta_sq = 0.0f32;
-        let mut dv = vec![0.0f32; nominal.len()];
-        let mut dw = vec![0.0f32; nominal.len()];
+        self.update.iter_mut().for_each(|d| *d = [0.0, 0.0]);
         for b in &self.blocks {
             let scale = (-(b.min - min) / lambda).exp();
             eta += scale * b.weight;
             eta_sq += scale * scale * b.weight_sq;
-            for step in 0..dv.len() {
-                dv[step] += scale * b.dv[step];
-                dw[step] += scale * b.dw[step];
+            for (d, (dv, dw)) in self.update.iter_mut().zip(b.dv.iter().zip(&b.dw)) {
+                d[0] += scale * dv;
+                d[1] += scale * dw;
             }
         }
         let ess = eta * eta / eta_sq;
-        for (u, (dv, dw)) in self.nominal.iter_mut().zip(dv.iter().zip(&dw)) {
-            u[0] += dv / eta;
-            u[1] += dw / eta;
+        for (u, d) in self.nominal.iter_mut().zip(&self.update) {
+            u[0] += d[0] / eta;
+            u[1] += d[1] / eta;
         }
         if let Some(coeffs) = &self.smoother {
             crate::savgol::smooth(&mut self.nominal, coeffs);

@@ -12,6 +12,7 @@ pub mod service;
 
 use std::collections::VecDeque;
 
+use pixelnav_cpu_dispatch::multiversion;
 use pixelnav_graph::{Graph, shortest_path};
 use serde::{Deserialize, Serialize};
 
@@ -98,18 +99,17 @@ fn dot_i8(a: &[i8], b: &[i8]) -> i32 {
     s
 }
 
+multiversion! {
+    /// Cosine scores of the quantised query against every node's code.
+    fn score_all(codes: &[i8], q: &[i8], dim: usize, out: &mut [f32]) => score_all_impl
+}
+
 #[inline(always)]
-fn score_all(codes: &[i8], q: &[i8], dim: usize, out: &mut [f32]) {
+fn score_all_impl(codes: &[i8], q: &[i8], dim: usize, out: &mut [f32]) {
     let scale = 1.0 / (127.0 * 127.0);
     for (o, c) in out.iter_mut().zip(codes.chunks_exact(dim)) {
         *o = dot_i8(c, q) as f32 * scale;
     }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn score_all_avx2(codes: &[i8], q: &[i8], dim: usize, out: &mut [f32]) {
-    score_all(codes, q, dim, out);
 }
 
 pub fn quantize(v: &[f32]) -> Vec<i8> {
@@ -148,14 +148,6 @@ impl NodeIndex {
     pub fn scores(&self, query: &[f32]) -> Vec<f32> {
         let q = quantize(&centred(query, &self.mean));
         let mut out = vec![0f32; self.len()];
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU supports AVX2, checked just above.
-                unsafe { score_all_avx2(&self.codes, &q, self.dim, &mut out) };
-                return out;
-            }
-        }
         score_all(&self.codes, &q, self.dim, &mut out);
         out
     }

@@ -15,6 +15,7 @@ pub mod appearance;
 pub mod episode;
 pub mod geometry;
 pub mod physics;
+pub mod randomize;
 pub mod render;
 pub mod service;
 pub mod teach;

@@ -199,7 +199,7 @@ fn to_u8(v: f32) -> u8 {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use pixelnav_camera::Intrinsics;
 
@@ -211,7 +211,8 @@ mod tests {
         }
     }
 
-    const ROOM: &str = r#"
+    /// A closed room with one pillar beside a straight route (also used by other modules' tests).
+    pub(crate) const ROOM: &str = r#"
 name = "test-room"
 floor = "tiles"
 [[walls]]

@@ -242,6 +242,66 @@ pub fn iou(a: &[u8], b: &[u8]) -> f64 {
     }
 }
 
+/// Per image column, how the nearest obstacle of a predicted mask compares with the truth: the
+/// error that moves a robot. IoU hides it: a thin false band across the floor costs little IoU
+/// yet is a wall for the controller (the shipped network once drew one at every floor-texture
+/// edge, and the robot froze in front of each).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct NearestObstacleErrors {
+    pub columns: usize,
+    /// Columns where the prediction puts the nearest obstacle lower in the image (nearer) than
+    /// the truth by more than the tolerance: a phantom obstacle.
+    pub phantom: usize,
+    /// Columns where it is higher (farther): an obstacle missed, or seen too late.
+    pub missed: usize,
+}
+
+impl NearestObstacleErrors {
+    pub fn add(&mut self, o: NearestObstacleErrors) {
+        self.columns += o.columns;
+        self.phantom += o.phantom;
+        self.missed += o.missed;
+    }
+
+    pub fn phantom_rate(&self) -> f64 {
+        self.phantom as f64 / self.columns.max(1) as f64
+    }
+
+    pub fn missed_rate(&self) -> f64 {
+        self.missed as f64 / self.columns.max(1) as f64
+    }
+}
+
+/// Compares, per column, the lowest non-traversable row (scanning up from the bottom) of
+/// `predicted` and `truth` (both `width * height`, non-zero = traversable), with a tolerance in
+/// rows.
+pub fn nearest_obstacle_errors(
+    predicted: &[u8],
+    truth: &[u8],
+    width: usize,
+    height: usize,
+    tolerance_rows: usize,
+) -> NearestObstacleErrors {
+    // The row of the nearest obstacle; -1 when the floor reaches the top of the image.
+    let nearest = |m: &[u8], x: usize| -> isize {
+        (0..height)
+            .rev()
+            .find(|&y| m[y * width + x] == 0)
+            .map_or(-1, |y| y as isize)
+    };
+    let tol = tolerance_rows as isize;
+    let mut e = NearestObstacleErrors {
+        columns: width,
+        ..Default::default()
+    };
+    for x in 0..width {
+        let (p, t) = (nearest(predicted, x), nearest(truth, x));
+        e.phantom += (p > t + tol) as usize;
+        e.missed += (p < t - tol) as usize;
+    }
+    e
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -251,5 +311,23 @@ mod tests {
         let up = upsample(&[0.5; 4], 2, 2, 8, 8);
         assert!(up.iter().all(|v| (*v - 0.5).abs() < 1e-6));
         assert_eq!(iou(&[1, 1, 0, 0], &[1, 0, 1, 0]), 1.0 / 3.0);
+    }
+
+    #[test]
+    fn a_false_band_across_the_floor_is_a_phantom_in_every_column_it_crosses() {
+        // 4 columns, 10 rows: obstacle above row 3 in the truth (rows 0..=2).
+        let (w, h) = (4, 10);
+        let truth: Vec<u8> = (0..w * h).map(|i| (i / w >= 3) as u8).collect();
+        let mut pred = truth.clone();
+        // A false band at row 7 in columns 0 and 1; column 3 misses the obstacle's lowest row.
+        pred[7 * w] = 0;
+        pred[7 * w + 1] = 0;
+        pred[2 * w + 3] = 1;
+        let e = nearest_obstacle_errors(&pred, &truth, w, h, 0);
+        assert_eq!((e.columns, e.phantom, e.missed), (4, 2, 1));
+        // Within a tolerance of one row the phantom band still counts, the one-row miss not.
+        let e = nearest_obstacle_errors(&pred, &truth, w, h, 1);
+        assert_eq!((e.phantom, e.missed), (2, 0));
+        assert_eq!(nearest_obstacle_errors(&truth, &truth, w, h, 0).phantom, 0);
     }
 }
