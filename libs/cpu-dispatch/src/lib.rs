@@ -5,7 +5,9 @@
 //! other architectures falls back to the plain build. The vectoriser is fragile: after changing
 //! a kernel, check the wide registers (zmm/ymm) in `perf annotate` of its benchmark.
 
-/// Defines `fn name(args)` that runs `implementation(args)` compiled for AVX-512F or AVX2 when
+/// Defines `fn name(args)` that runs `implementation(args)` compiled for AVX-512 (F and BW: byte
+/// and word lanes, which integer kernels need; without BW the localizer's i8 scores ran 4x
+/// slower than on AVX2) or AVX2 when
 /// the CPU has them (checked at run time, so one binary serves every x86-64), plain otherwise.
 /// `implementation` should be `#[inline(always)]` so each copy is vectorised for its unit.
 #[macro_export]
@@ -15,7 +17,7 @@ macro_rules! multiversion {
         fn $name($($arg: $ty),*) {
             #[cfg(target_arch = "x86_64")]
             {
-                #[target_feature(enable = "avx512f")]
+                #[target_feature(enable = "avx512f,avx512bw")]
                 unsafe fn avx512($($arg: $ty),*) {
                     $implementation($($arg),*)
                 }
@@ -23,8 +25,10 @@ macro_rules! multiversion {
                 unsafe fn avx2($($arg: $ty),*) {
                     $implementation($($arg),*)
                 }
-                if std::arch::is_x86_feature_detected!("avx512f") {
-                    // SAFETY: the CPU supports AVX-512F, checked just above.
+                if std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("avx512bw")
+                {
+                    // SAFETY: the CPU supports AVX-512F and BW, checked just above.
                     return unsafe { avx512($($arg),*) };
                 }
                 if std::arch::is_x86_feature_detected!("avx2") {
