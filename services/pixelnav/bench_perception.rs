@@ -109,7 +109,8 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
                 h,
                 &k,
                 robot.camera.height_m,
-                y.alpha,
+                y.steering(&scfg),
+                None,
                 &scfg,
             ))
         })?;

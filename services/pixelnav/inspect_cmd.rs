@@ -491,7 +491,8 @@ fn subgoal_cmd(a: SubgoalArgs) -> Result<()> {
             img.height as usize,
             &k,
             robot.camera.height_m,
-            yaw.alpha,
+            yaw.steering(&cfg),
+            None,
             &cfg,
         )
     } else {

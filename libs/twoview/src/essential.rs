@@ -54,6 +54,16 @@ pub struct RelativePose {
     pub yaw: f64,
 }
 
+impl RelativePose {
+    /// Where camera 2 stands as seen from camera 1: the angle of its centre from the optical
+    /// axis on the ground plane, positive to the left, and whether it lies in front of camera 1.
+    pub fn bearing(&self) -> (f64, bool) {
+        // x2 = R x1 + t, so camera 2's centre in camera-1 coordinates is -R^T t.
+        let c2 = -(self.rotation.transpose() * self.translation);
+        ((-c2.x).atan2(c2.z), c2.z > 0.0)
+    }
+}
+
 /// Yaw of a camera-frame rotation `x2 = R x1`: the turn about the vertical axis, positive to the
 /// left (camera 2 counter-clockwise from camera 1 seen from above).
 pub fn yaw_from_rotation(r: &Matrix3<f64>) -> f64 {
@@ -571,6 +581,14 @@ mod tests {
             );
             // The translation points forward-right (camera 1 -> 2, in camera 2's frame it is -R c2).
             assert!(pose.translation.norm() > 0.99);
+            let (bearing, ahead) = pose.bearing();
+            let truth = (-0.2f64).atan2(0.5);
+            assert!(
+                ahead && (bearing - truth).abs() < 4f64.to_radians(),
+                "yaw {yaw_deg}: bearing {:.1} deg, true {:.1}",
+                bearing.to_degrees(),
+                truth.to_degrees()
+            );
         }
     }
 

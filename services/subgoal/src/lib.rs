@@ -45,12 +45,23 @@ pub struct SubgoalConfig {
     pub ray_clearance_m: f64,
     pub detour_step_deg: f64,
     pub detour_min_depth_m: f64,
+    /// Not in the paper: while a detour lasts, search its side first (see [`choose_pixel`]).
+    pub detour_keep_side: bool,
+    /// A detour ray must also stay open this far (metres) beyond where the way along alpha is
+    /// blocked: open just as far, it may end at the next obstacle behind the first.
+    pub detour_past_m: f64,
+    /// Not in the paper (0 = the paper's yaw alone): steer this fraction of the way from the
+    /// relative yaw toward the bearing of the place the subgoal image was taken (from the
+    /// two-view translation). The yaw alone keeps a robot parallel to the taught route however
+    /// far beside it a detour or a cut corner left it; the bearing points back onto the route.
+    pub bearing_gain: f64,
     /// Not in the paper (0 = off): when the subgoal image cannot be matched, try this many nodes
     /// on the path back toward the robot (they overlap more with the current view).
     pub fallback_nodes: usize,
     /// Not in the paper (0 = off): when no yaw can be estimated, the last one, if at most this
-    /// old (seconds of capture time), still places the pixel on the current mask. The status
-    /// reports the failure all the same.
+    /// old (seconds of capture time), still places the pixel on the current mask, turned by the
+    /// heading change the odometry reports since. The status reports the failure all the same.
+    /// (A robot turning to pass an obstacle often faces a wall the subgoal image does not show.)
     pub hold_alpha_s: f64,
 }
 
@@ -82,6 +93,9 @@ impl Default for SubgoalConfig {
             ray_clearance_m: 0.0,
             detour_step_deg: 5.0,
             detour_min_depth_m: 2.0,
+            detour_keep_side: false,
+            detour_past_m: 0.0,
+            bearing_gain: 0.0,
             fallback_nodes: 0,
             hold_alpha_s: 0.0,
         }
@@ -99,9 +113,26 @@ pub enum YawStatus {
 pub struct Yaw {
     /// Radians, positive = the subgoal view is turned left of the current one.
     pub alpha: f64,
+    /// Radians, positive = left: where the subgoal image was taken, seen from here; `None`
+    /// without a pose or when that place lies behind the camera.
+    pub bearing: Option<f64>,
     pub matches: usize,
     pub inliers: usize,
     pub status: YawStatus,
+}
+
+impl Yaw {
+    /// The heading change the ray is drawn for: the paper's alpha, turned `bearing_gain` of the
+    /// way toward the bearing of the subgoal's place where that is known.
+    pub fn steering(&self, cfg: &SubgoalConfig) -> f64 {
+        match self.bearing {
+            Some(b) if cfg.bearing_gain != 0.0 => {
+                let d = (b - self.alpha).sin().atan2((b - self.alpha).cos());
+                self.alpha + cfg.bearing_gain * d
+            }
+            _ => self.alpha,
+        }
+    }
 }
 
 /// Keypoints (x, y) and unit descriptors (n x dim) of one image.
@@ -127,6 +158,7 @@ pub fn relative_yaw(
     if m.len() < cfg.min_matches.max(8) {
         return Yaw {
             alpha: 0.0,
+            bearing: None,
             matches: m.len(),
             inliers: 0,
             status: YawStatus::TooFewMatches,
@@ -137,12 +169,14 @@ pub fn relative_yaw(
     match estimate_relative_pose(k, &p1, &p2, &cfg.two_view) {
         Some(pose) => Yaw {
             alpha: pose.yaw,
+            bearing: Some(pose.bearing()).filter(|b| b.1).map(|b| b.0),
             matches: m.len(),
             inliers: pose.inlier_count,
             status: YawStatus::Ok,
         },
         None => Yaw {
             alpha: 0.0,
+            bearing: None,
             matches: m.len(),
             inliers: 0,
             status: YawStatus::TooFewInliers,
@@ -160,6 +194,16 @@ pub struct PixelChoice {
     pub direction: (f64, f64),
     /// The traversable segment along the ray (start, end), if the ray crossed the mask.
     pub segment: Option<((f64, f64), (f64, f64))>,
+    /// Where the ray's first traversable run ends: how far the way is actually open (with
+    /// `segment = full` the segment runs on past obstacles to floor seen beyond them).
+    pub open_end: Option<(f64, f64)>,
+}
+
+/// The side a detour passes an obstacle on, as seen by the robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Side {
+    Left,
+    Right,
 }
 
 /// The subgoal pixel for heading change `alpha` in a `w x h` mask (1 = traversable), with the
@@ -221,6 +265,7 @@ pub fn select_pixel(
     let mut on = Vec::new();
     let mut start = None;
     let mut end = None;
+    let mut open_end = None;
     let mut t = 0.0;
     loop {
         let p = pt(t);
@@ -232,8 +277,11 @@ pub fn select_pixel(
         if inside {
             start.get_or_insert(t);
             end = Some(t);
-        } else if start.is_some() && cfg.segment == SegmentMode::First {
-            break;
+        } else if start.is_some() {
+            open_end.get_or_insert(end.unwrap_or(t));
+            if cfg.segment == SegmentMode::First {
+                break;
+            }
         }
         t += step;
     }
@@ -259,6 +307,7 @@ pub fn select_pixel(
             origin,
             direction,
             segment: Some((pt(s), pt(e))),
+            open_end: Some(pt(open_end.unwrap_or(e))),
         });
     }
     // No crossing: the traversable pixel nearest to the ray (a half-line from the origin).
@@ -287,6 +336,7 @@ pub fn select_pixel(
         origin,
         direction,
         segment: None,
+        open_end: None,
     })
 }
 
@@ -337,6 +387,12 @@ fn row_depth(k: &Intrinsics, h: f64, v: f64) -> f64 {
 
 /// [`select_pixel`], plus the detour search when the way along alpha is blocked. Returns the
 /// choice and the angle it was made for.
+///
+/// "Blocked" is judged on the ray's open run ([`PixelChoice::open_end`]), not on its segment: a
+/// side ray through a gap too narrow for the robot often sees floor beyond the gap, and taking
+/// it steers the robot into the gap. `keep` is the side of the previous detour: with
+/// `detour_keep_side` its rays are all tried before the other side's, so the robot does not
+/// swing from one side of an obstacle to the other as its view changes.
 pub fn choose_pixel(
     mask: &[u8],
     w: usize,
@@ -344,34 +400,66 @@ pub fn choose_pixel(
     k: &Intrinsics,
     camera_height_m: f64,
     alpha: f64,
+    keep: Option<Side>,
     cfg: &SubgoalConfig,
 ) -> Option<(PixelChoice, f64)> {
     let first = select_pixel(mask, w, h, k, camera_height_m, alpha, cfg)?;
     let reach = |c: &PixelChoice| {
-        c.segment
-            .map(|(_, e)| row_depth(k, camera_height_m, e.1))
+        c.open_end
+            .map(|e| row_depth(k, camera_height_m, e.1))
             .unwrap_or(0.0)
     };
     if cfg.detour_deg <= 0.0 || reach(&first) >= cfg.detour_min_depth_m {
         return Some((first, alpha));
     }
+    let needed = cfg
+        .detour_min_depth_m
+        .max(reach(&first) + cfg.detour_past_m.max(0.0));
     let step = cfg.detour_step_deg.max(0.5).to_radians();
+    let steps = (cfg.detour_deg.to_radians() / step + 1e-9).floor() as usize;
+    let ray = |i: usize, side: Side| match side {
+        Side::Left => alpha + i as f64 * step,
+        Side::Right => alpha - i as f64 * step,
+    };
+    // Nearest first, left before right at equal angles; the kept side entirely first.
+    let order: Vec<(usize, Side)> = match keep.filter(|_| cfg.detour_keep_side) {
+        Some(s) => {
+            let other = if s == Side::Left {
+                Side::Right
+            } else {
+                Side::Left
+            };
+            (1..=steps)
+                .map(|i| (i, s))
+                .chain((1..=steps).map(|i| (i, other)))
+                .collect()
+        }
+        None => (1..=steps)
+            .flat_map(|i| [(i, Side::Left), (i, Side::Right)])
+            .collect(),
+    };
     let mut best = (first, alpha);
-    let mut i = 1;
-    while i as f64 * step <= cfg.detour_deg.to_radians() + 1e-9 {
-        for a in [alpha + i as f64 * step, alpha - i as f64 * step] {
-            if let Some(c) = select_pixel(mask, w, h, k, camera_height_m, a, cfg) {
-                if reach(&c) >= cfg.detour_min_depth_m {
-                    return Some((c, a));
-                }
-                if reach(&c) > reach(&best.0) {
-                    best = (c, a);
-                }
+    for (i, side) in order {
+        let a = ray(i, side);
+        if let Some(c) = select_pixel(mask, w, h, k, camera_height_m, a, cfg) {
+            if reach(&c) >= needed {
+                return Some((c, a));
+            }
+            if reach(&c) > reach(&best.0) {
+                best = (c, a);
             }
         }
-        i += 1;
     }
     Some(best)
+}
+
+/// The side of `alpha` a detour ray at `chosen` lies on (`None`: no detour).
+pub fn detour_side(alpha: f64, chosen: f64) -> Option<Side> {
+    match chosen - alpha {
+        d if d > 1e-9 => Some(Side::Left),
+        d if d < -1e-9 => Some(Side::Right),
+        _ => None,
+    }
 }
 
 #[cfg(test)]
@@ -445,13 +533,13 @@ mod tests {
 
     #[test]
     fn a_blocked_direction_detours_to_the_nearest_open_ray() {
-        // Floor everywhere below the horizon row 15, except a box in the centre columns 14..26
+        // Floor everywhere below the horizon row 15, except a box in the centre columns 18..22
         // from row 15 to row 25: straight ahead is blocked close by.
         let (w, h) = (40, 30);
         let mut m = vec![0u8; w * h];
         for y in 15..h {
             for x in 0..w {
-                m[y * w + x] = !((14..26).contains(&x) && y < 25) as u8;
+                m[y * w + x] = !((18..22).contains(&x) && y < 25) as u8;
             }
         }
         let cfg = SubgoalConfig {
@@ -459,15 +547,85 @@ mod tests {
             detour_min_depth_m: 1.5,
             ..SubgoalConfig::default()
         };
-        let (c, a) = choose_pixel(&m, w, h, &k(), 0.5, 0.0, &cfg).unwrap();
+        let (c, a) = choose_pixel(&m, w, h, &k(), 0.5, 0.0, None, &cfg).unwrap();
         assert!(a.abs() > 0.1, "took a side ray: {a}");
         assert!(
-            c.u < 14.0 || c.u > 26.0,
+            c.u < 18.0 || c.u > 22.0,
             "the pixel is beside the box: {c:?}"
         );
         let (_, straight) =
-            choose_pixel(&m, w, h, &k(), 0.5, 0.0, &SubgoalConfig::default()).unwrap();
+            choose_pixel(&m, w, h, &k(), 0.5, 0.0, None, &SubgoalConfig::default()).unwrap();
         assert_eq!(straight, 0.0, "without detour the paper's ray is kept");
+    }
+
+    #[test]
+    fn a_detour_judges_a_ray_by_its_open_run_and_keeps_its_side() {
+        // Floor below row 15; a low wall across rows 20..24 (floor seen beyond it) from the
+        // left border to column 26, open from there to the right border.
+        let (w, h) = (40, 30);
+        let mut m = vec![0u8; w * h];
+        for y in 15..h {
+            for x in 0..w {
+                let wall = (20..24).contains(&y) && x < 26;
+                m[y * w + x] = !wall as u8;
+            }
+        }
+        let cfg = SubgoalConfig {
+            detour_deg: 60.0,
+            detour_min_depth_m: 1.2,
+            detour_keep_side: true,
+            ..SubgoalConfig::default()
+        };
+        let (c, a) = choose_pixel(&m, w, h, &k(), 0.5, 0.0, None, &cfg).unwrap();
+        assert!(a < 0.0, "over the wall is no way through: {a}");
+        assert!(c.u > 26.0, "{c:?}");
+        assert_eq!(detour_side(0.0, a), Some(Side::Right));
+        // Open on both sides: the kept side wins even where the other is as near.
+        let mut m = vec![0u8; w * h];
+        for y in 15..h {
+            for x in 0..w {
+                m[y * w + x] = !((18..22).contains(&x) && y < 25) as u8;
+            }
+        }
+        let near = choose_pixel(&m, w, h, &k(), 0.5, 0.0, None, &cfg)
+            .unwrap()
+            .1;
+        let kept = choose_pixel(&m, w, h, &k(), 0.5, 0.0, Some(Side::Right), &cfg)
+            .unwrap()
+            .1;
+        assert!(near > 0.0 && kept < 0.0, "near {near}, kept {kept}");
+        let free = SubgoalConfig {
+            detour_keep_side: false,
+            ..cfg
+        };
+        let (_, unkept) = choose_pixel(&m, w, h, &k(), 0.5, 0.0, Some(Side::Right), &free).unwrap();
+        assert_eq!(
+            unkept, near,
+            "without detour_keep_side the side is not kept"
+        );
+    }
+
+    #[test]
+    fn steering_turns_from_the_yaw_toward_the_bearing_by_the_gain() {
+        let yaw = Yaw {
+            alpha: 0.1,
+            bearing: Some(0.5),
+            matches: 100,
+            inliers: 80,
+            status: YawStatus::Ok,
+        };
+        let cfg = |g| SubgoalConfig {
+            bearing_gain: g,
+            ..SubgoalConfig::default()
+        };
+        assert_eq!(yaw.steering(&cfg(0.0)), 0.1, "the paper: the yaw alone");
+        assert!((yaw.steering(&cfg(0.5)) - 0.3).abs() < 1e-12);
+        assert!((yaw.steering(&cfg(1.0)) - 0.5).abs() < 1e-12);
+        let behind = Yaw {
+            bearing: None,
+            ..yaw
+        };
+        assert_eq!(behind.steering(&cfg(0.5)), 0.1, "no bearing, no correction");
     }
 
     #[test]

@@ -13,7 +13,7 @@ use pixelnav_types::{
     topics,
 };
 
-use crate::{Features, SubgoalConfig, YawStatus, choose_pixel, relative_yaw};
+use crate::{Features, Side, SubgoalConfig, YawStatus, choose_pixel, detour_side, relative_yaw};
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct SubgoalArgs {
@@ -53,7 +53,14 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
     let mut heartbeat = HeartbeatPublisher::new(&bus, "subgoal", Duration::from_millis(250))?;
     heartbeat.beat(service_state::READY, 0)?;
     let mut last_subgoal: Option<Subgoal> = None;
-    let mut held_alpha: Option<(f64, u64)> = None;
+    // The last good steering angle: (angle, capture time, odometry heading then).
+    let mut held_alpha: Option<(f64, u64, f64)> = None;
+    // The heading the base reports, to turn a held angle by the turn made since it was measured.
+    let odometry = bus.subscriber(&topics::ODOMETRY)?;
+    let mut heading: Option<f64> = None;
+    let mut placed = 0u32;
+    // The side of the detour in progress, kept until the way along alpha is open again.
+    let mut detour: Option<Side> = None;
     let hold_ns = (cfg.hold_alpha_s * 1e9) as u64;
     let mut last_mask: Option<(u32, u32, Vec<u8>)> = None;
     let sources: [&dyn Source; 3] = [&features, &masks, &subgoals];
@@ -62,6 +69,14 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
         .run(&sources, |_| -> Result<Flow> {
             while let Some(s) = subgoals.receive()? {
                 last_subgoal = Some(*s.payload());
+            }
+            while let Some(o) = odometry.receive()? {
+                let o = o.payload();
+                if o.placed != placed {
+                    // Placed by hand: a held angle belongs to the old place.
+                    (placed, held_alpha) = (o.placed, None);
+                }
+                heading = Some(o.theta as f64);
             }
             if let Some((m, _)) = masks.latest()? {
                 let h = m.user_header();
@@ -167,12 +182,17 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
                     // Without a yaw now, the last one (if recent) still points the ray on the
                     // current mask; the status keeps reporting the failure.
                     let alpha = if yaw.status == YawStatus::Ok {
-                        held_alpha = Some((yaw.alpha, fh.trace.capture_ns));
-                        Some(yaw.alpha)
+                        let steer = yaw.steering(&cfg);
+                        held_alpha = Some((steer, fh.trace.capture_ns, heading.unwrap_or(0.0)));
+                        Some(steer)
                     } else {
                         held_alpha
-                            .filter(|(_, t)| fh.trace.capture_ns.saturating_sub(*t) <= hold_ns)
-                            .map(|(a, _)| a)
+                            .filter(|(_, t, _)| fh.trace.capture_ns.saturating_sub(*t) <= hold_ns)
+                            .map(|(a, _, then)| {
+                                // Without odometry the angle is held as it was.
+                                let turned = heading.map_or(0.0, |now| now - then);
+                                a - turned.sin().atan2(turned.cos())
+                            })
                     };
                     if let Some(alpha) = alpha {
                         let km = robot.camera.intrinsics.scaled(*mw, *mh);
@@ -183,9 +203,11 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
                             &km,
                             robot.camera.height_m,
                             alpha,
+                            detour,
                             &cfg,
                         ) {
-                            Some((c, _)) => {
+                            Some((c, chosen)) => {
+                                detour = detour_side(alpha, chosen);
                                 // Report the pixel in the camera's resolution.
                                 let sx = robot.camera.intrinsics.width as f64 / *mw as f64;
                                 let sy = robot.camera.intrinsics.height as f64 / *mh as f64;
