@@ -104,11 +104,13 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
                 &scfg,
             );
             Ok(pixelnav_subgoal::choose_pixel(
-                &masks[i],
-                w,
-                h,
-                &k,
-                robot.camera.height_m,
+                &pixelnav_subgoal::FloorView {
+                    mask: &masks[i],
+                    width: w,
+                    height: h,
+                    k: &k,
+                    camera_height_m: robot.camera.height_m,
+                },
                 y.steering(&scfg),
                 None,
                 &scfg,

@@ -486,11 +486,13 @@ fn subgoal_cmd(a: SubgoalArgs) -> Result<()> {
     let ok = yaw.status == pixelnav_subgoal::YawStatus::Ok;
     let chosen = if ok {
         pixelnav_subgoal::choose_pixel(
-            &mask,
-            img.width as usize,
-            img.height as usize,
-            &k,
-            robot.camera.height_m,
+            &pixelnav_subgoal::FloorView {
+                mask: &mask,
+                width: img.width as usize,
+                height: img.height as usize,
+                k: &k,
+                camera_height_m: robot.camera.height_m,
+            },
             yaw.steering(&cfg),
             None,
             &cfg,

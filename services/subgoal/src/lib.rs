@@ -385,6 +385,16 @@ fn row_depth(k: &Intrinsics, h: f64, v: f64) -> f64 {
     }
 }
 
+/// A traversability mask (1 = traversable) and the camera it was seen with, at its resolution.
+#[derive(Debug, Clone, Copy)]
+pub struct FloorView<'a> {
+    pub mask: &'a [u8],
+    pub width: usize,
+    pub height: usize,
+    pub k: &'a Intrinsics,
+    pub camera_height_m: f64,
+}
+
 /// [`select_pixel`], plus the detour search when the way along alpha is blocked. Returns the
 /// choice and the angle it was made for.
 ///
@@ -394,15 +404,18 @@ fn row_depth(k: &Intrinsics, h: f64, v: f64) -> f64 {
 /// `detour_keep_side` its rays are all tried before the other side's, so the robot does not
 /// swing from one side of an obstacle to the other as its view changes.
 pub fn choose_pixel(
-    mask: &[u8],
-    w: usize,
-    h: usize,
-    k: &Intrinsics,
-    camera_height_m: f64,
+    view: &FloorView,
     alpha: f64,
     keep: Option<Side>,
     cfg: &SubgoalConfig,
 ) -> Option<(PixelChoice, f64)> {
+    let FloorView {
+        mask,
+        width: w,
+        height: h,
+        k,
+        camera_height_m,
+    } = *view;
     let first = select_pixel(mask, w, h, k, camera_height_m, alpha, cfg)?;
     let reach = |c: &PixelChoice| {
         c.open_end
@@ -468,6 +481,16 @@ mod tests {
 
     fn k() -> Intrinsics {
         Intrinsics::from_hfov(40, 30, 90.0)
+    }
+
+    fn view<'a>(mask: &'a [u8], width: usize, height: usize, k: &'a Intrinsics) -> FloorView<'a> {
+        FloorView {
+            mask,
+            width,
+            height,
+            k,
+            camera_height_m: 0.5,
+        }
     }
 
     #[test]
@@ -547,14 +570,14 @@ mod tests {
             detour_min_depth_m: 1.5,
             ..SubgoalConfig::default()
         };
-        let (c, a) = choose_pixel(&m, w, h, &k(), 0.5, 0.0, None, &cfg).unwrap();
+        let (c, a) = choose_pixel(&view(&m, w, h, &k()), 0.0, None, &cfg).unwrap();
         assert!(a.abs() > 0.1, "took a side ray: {a}");
         assert!(
             c.u < 18.0 || c.u > 22.0,
             "the pixel is beside the box: {c:?}"
         );
         let (_, straight) =
-            choose_pixel(&m, w, h, &k(), 0.5, 0.0, None, &SubgoalConfig::default()).unwrap();
+            choose_pixel(&view(&m, w, h, &k()), 0.0, None, &SubgoalConfig::default()).unwrap();
         assert_eq!(straight, 0.0, "without detour the paper's ray is kept");
     }
 
@@ -576,7 +599,7 @@ mod tests {
             detour_keep_side: true,
             ..SubgoalConfig::default()
         };
-        let (c, a) = choose_pixel(&m, w, h, &k(), 0.5, 0.0, None, &cfg).unwrap();
+        let (c, a) = choose_pixel(&view(&m, w, h, &k()), 0.0, None, &cfg).unwrap();
         assert!(a < 0.0, "over the wall is no way through: {a}");
         assert!(c.u > 26.0, "{c:?}");
         assert_eq!(detour_side(0.0, a), Some(Side::Right));
@@ -587,10 +610,10 @@ mod tests {
                 m[y * w + x] = !((18..22).contains(&x) && y < 25) as u8;
             }
         }
-        let near = choose_pixel(&m, w, h, &k(), 0.5, 0.0, None, &cfg)
+        let near = choose_pixel(&view(&m, w, h, &k()), 0.0, None, &cfg)
             .unwrap()
             .1;
-        let kept = choose_pixel(&m, w, h, &k(), 0.5, 0.0, Some(Side::Right), &cfg)
+        let kept = choose_pixel(&view(&m, w, h, &k()), 0.0, Some(Side::Right), &cfg)
             .unwrap()
             .1;
         assert!(near > 0.0 && kept < 0.0, "near {near}, kept {kept}");
@@ -598,7 +621,8 @@ mod tests {
             detour_keep_side: false,
             ..cfg
         };
-        let (_, unkept) = choose_pixel(&m, w, h, &k(), 0.5, 0.0, Some(Side::Right), &free).unwrap();
+        let (_, unkept) =
+            choose_pixel(&view(&m, w, h, &k()), 0.0, Some(Side::Right), &free).unwrap();
         assert_eq!(
             unkept, near,
             "without detour_keep_side the side is not kept"

@@ -13,7 +13,9 @@ use pixelnav_types::{
     topics,
 };
 
-use crate::{Features, Side, SubgoalConfig, YawStatus, choose_pixel, detour_side, relative_yaw};
+use crate::{
+    Features, FloorView, Side, SubgoalConfig, YawStatus, choose_pixel, detour_side, relative_yaw,
+};
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct SubgoalArgs {
@@ -196,16 +198,14 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
                     };
                     if let Some(alpha) = alpha {
                         let km = robot.camera.intrinsics.scaled(*mw, *mh);
-                        match choose_pixel(
+                        let view = FloorView {
                             mask,
-                            *mw as usize,
-                            *mh as usize,
-                            &km,
-                            robot.camera.height_m,
-                            alpha,
-                            detour,
-                            &cfg,
-                        ) {
+                            width: *mw as usize,
+                            height: *mh as usize,
+                            k: &km,
+                            camera_height_m: robot.camera.height_m,
+                        };
+                        match choose_pixel(&view, alpha, detour, &cfg) {
                             Some((c, chosen)) => {
                                 detour = detour_side(alpha, chosen);
                                 // Report the pixel in the camera's resolution.
