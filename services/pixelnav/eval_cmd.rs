@@ -289,7 +289,7 @@ fn pipeline(
 
 /// The method file of a run: the shipped one, with the ablated terms switched off.
 fn method_file(base: &Path, method: &str) -> Result<String> {
-    let mut t: toml::Table = pixelnav_config::load(base)?;
+    let mut t = pixelnav_config::load_table(base)?;
     let cost = t
         .get_mut("controller")
         .and_then(|c| c.as_table_mut())

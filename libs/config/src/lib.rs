@@ -48,15 +48,55 @@ pub fn parse<T: DeserializeOwned>(path: impl AsRef<Path>, text: &str) -> Result<
     toml::from_str(text).map_err(|e| ConfigError::new(path, e.to_string().trim_end().to_string()))
 }
 
-/// Parses one top-level table `[name]` of a file as `T`; a missing table gives `T::default()`.
+/// Reads a TOML file as a table. A top-level `base = "other.toml"` (relative to the file) is
+/// read first and this file's values are laid over it, table by table: a variant of a method
+/// file names what it changes and nothing else.
+pub fn load_table(path: impl AsRef<Path>) -> Result<toml::Table, ConfigError> {
+    load_table_within(path.as_ref(), 0)
+}
+
+fn load_table_within(path: &Path, depth: usize) -> Result<toml::Table, ConfigError> {
+    const MAX_DEPTH: usize = 8;
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| ConfigError::new(path, format!("cannot read: {e}")))?;
+    let mut table: toml::Table = parse(path, &text)?;
+    let Some(base) = table.remove("base") else {
+        return Ok(table);
+    };
+    let Some(name) = base.as_str() else {
+        return Err(ConfigError::new(path, "base: must be a file name"));
+    };
+    if depth >= MAX_DEPTH {
+        return Err(ConfigError::new(
+            path,
+            format!("base: more than {MAX_DEPTH} files deep (a cycle?)"),
+        ));
+    }
+    let base_path = path.parent().unwrap_or(Path::new(".")).join(name);
+    let mut merged = load_table_within(&base_path, depth + 1)?;
+    overlay(&mut merged, table);
+    Ok(merged)
+}
+
+fn overlay(into: &mut toml::Table, from: toml::Table) {
+    for (key, value) in from {
+        match (into.get_mut(&key), value) {
+            (Some(toml::Value::Table(a)), toml::Value::Table(b)) => overlay(a, b),
+            (_, v) => {
+                into.insert(key, v);
+            }
+        }
+    }
+}
+
+/// Parses one top-level table `[name]` of a file (and its `base`, see [`load_table`]) as `T`; a
+/// missing table gives `T::default()`.
 pub fn load_section<T: DeserializeOwned + Default>(
     path: impl AsRef<Path>,
     name: &str,
 ) -> Result<T, ConfigError> {
     let path = path.as_ref();
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| ConfigError::new(path, format!("cannot read: {e}")))?;
-    let table: toml::Table = parse(path, &text)?;
+    let table = load_table(path)?;
     match table.get(name) {
         None => Ok(T::default()),
         Some(v) => T::deserialize(v.clone())
@@ -267,6 +307,40 @@ mod tests {
         let msg = err.to_string();
         assert!(msg.starts_with("robot.toml:"), "{msg}");
         assert!(msg.contains("radius_m") || msg.contains("camera"), "{msg}");
+    }
+
+    #[test]
+    fn a_base_file_is_read_first_and_overlaid_table_by_table() {
+        let dir = std::env::temp_dir().join(format!("pixelnav-base-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(
+            dir.join("method.toml"),
+            "[a]\nx = 1\ny = 2\n[a.inner]\nz = 3\n[b]\nw = 4\n",
+        )
+        .unwrap();
+        std::fs::write(
+            dir.join("variant.toml"),
+            "base = \"method.toml\"\n[a]\ny = 20\n[a.inner]\nq = 5\n",
+        )
+        .unwrap();
+        let t = load_table(dir.join("variant.toml")).unwrap();
+        let a = t["a"].as_table().unwrap();
+        assert_eq!(
+            (a["x"].as_integer(), a["y"].as_integer()),
+            (Some(1), Some(20))
+        );
+        let inner = a["inner"].as_table().unwrap();
+        assert_eq!(
+            (inner["z"].as_integer(), inner["q"].as_integer()),
+            (Some(3), Some(5))
+        );
+        assert_eq!(t["b"]["w"].as_integer(), Some(4));
+        assert!(!t.contains_key("base"));
+        // A cycle is an error naming the file, not a stack overflow.
+        std::fs::write(dir.join("loop.toml"), "base = \"loop.toml\"\n").unwrap();
+        let err = load_table(dir.join("loop.toml")).unwrap_err().to_string();
+        assert!(err.contains("loop.toml") && err.contains("base"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

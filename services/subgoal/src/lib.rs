@@ -398,9 +398,12 @@ pub struct FloorView<'a> {
 /// [`select_pixel`], plus the detour search when the way along alpha is blocked. Returns the
 /// choice and the angle it was made for.
 ///
-/// "Blocked" is judged on the ray's open run ([`PixelChoice::open_end`]), not on its segment: a
-/// side ray through a gap too narrow for the robot often sees floor beyond the gap, and taking
-/// it steers the robot into the gap. `keep` is the side of the previous detour: with
+/// A detour starts when the segment along alpha ends near (an obstacle hides the floor beyond
+/// it); a low mark on the floor, or a false one in a learned mask, leaves floor in sight beyond
+/// and starts none. A side ray must be open (its first traversable run,
+/// [`PixelChoice::open_end`]) that far: a ray through a gap too narrow for the robot often sees
+/// floor beyond the gap, and taking it steers the robot into the gap. `keep` is the side of the
+/// previous detour: with
 /// `detour_keep_side` its rays are all tried before the other side's, so the robot does not
 /// swing from one side of an obstacle to the other as its view changes.
 pub fn choose_pixel(
@@ -417,17 +420,18 @@ pub fn choose_pixel(
         camera_height_m,
     } = *view;
     let first = select_pixel(mask, w, h, k, camera_height_m, alpha, cfg)?;
-    let reach = |c: &PixelChoice| {
-        c.open_end
-            .map(|e| row_depth(k, camera_height_m, e.1))
+    let depth = |end: Option<(f64, f64)>| {
+        end.map(|e| row_depth(k, camera_height_m, e.1))
             .unwrap_or(0.0)
     };
-    if cfg.detour_deg <= 0.0 || reach(&first) >= cfg.detour_min_depth_m {
+    let seen = |c: &PixelChoice| depth(c.segment.map(|(_, e)| e));
+    let reach = |c: &PixelChoice| depth(c.open_end);
+    if cfg.detour_deg <= 0.0 || seen(&first) >= cfg.detour_min_depth_m {
         return Some((first, alpha));
     }
     let needed = cfg
         .detour_min_depth_m
-        .max(reach(&first) + cfg.detour_past_m.max(0.0));
+        .max(seen(&first) + cfg.detour_past_m.max(0.0));
     let step = cfg.detour_step_deg.max(0.5).to_radians();
     let steps = (cfg.detour_deg.to_radians() / step + 1e-9).floor() as usize;
     let ray = |i: usize, side: Side| match side {
@@ -583,14 +587,16 @@ mod tests {
 
     #[test]
     fn a_detour_judges_a_ray_by_its_open_run_and_keeps_its_side() {
-        // Floor below row 15; a low wall across rows 20..24 (floor seen beyond it) from the
-        // left border to column 26, open from there to the right border.
+        // Floor below row 15; a tall box (hiding the floor behind it) in columns 17..23 up to
+        // row 25 straight ahead, and left of it a low wall across rows 20..24 with floor seen
+        // beyond; the right is open.
         let (w, h) = (40, 30);
         let mut m = vec![0u8; w * h];
         for y in 15..h {
             for x in 0..w {
-                let wall = (20..24).contains(&y) && x < 26;
-                m[y * w + x] = !wall as u8;
+                let tall = (17..23).contains(&x) && y < 25;
+                let low = (20..24).contains(&y) && x < 17;
+                m[y * w + x] = !(tall || low) as u8;
             }
         }
         let cfg = SubgoalConfig {
@@ -600,9 +606,18 @@ mod tests {
             ..SubgoalConfig::default()
         };
         let (c, a) = choose_pixel(&view(&m, w, h, &k()), 0.0, None, &cfg).unwrap();
-        assert!(a < 0.0, "over the wall is no way through: {a}");
-        assert!(c.u > 26.0, "{c:?}");
+        assert!(a < 0.0, "over the low wall is no way through: {a}");
+        assert!(c.u > 23.0, "{c:?}");
         assert_eq!(detour_side(0.0, a), Some(Side::Right));
+        // A mark across the floor with floor seen beyond it starts no detour.
+        let mut mark = vec![0u8; w * h];
+        for y in 15..h {
+            for x in 0..w {
+                mark[y * w + x] = !(20..24).contains(&y) as u8;
+            }
+        }
+        let (_, straight) = choose_pixel(&view(&mark, w, h, &k()), 0.0, None, &cfg).unwrap();
+        assert_eq!(straight, 0.0);
         // Open on both sides: the kept side wins even where the other is as near.
         let mut m = vec![0u8; w * h];
         for y in 15..h {
