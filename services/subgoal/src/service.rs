@@ -56,7 +56,7 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
     heartbeat.beat(service_state::READY, 0)?;
     let mut last_subgoal: Option<Subgoal> = None;
     // The last good steering angle: (angle, capture time, odometry heading then).
-    let mut held_alpha: Option<(f64, u64, f64)> = None;
+    let mut held_alpha: Option<(f64, u64, Option<f64>)> = None;
     // The heading the base reports, to turn a held angle by the turn made since it was measured.
     let odometry = bus.subscriber(&topics::ODOMETRY)?;
     let mut heading: Option<f64> = None;
@@ -185,14 +185,17 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
                     // current mask; the status keeps reporting the failure.
                     let alpha = if yaw.status == YawStatus::Ok {
                         let steer = yaw.steering(&cfg);
-                        held_alpha = Some((steer, fh.trace.capture_ns, heading.unwrap_or(0.0)));
+                        held_alpha = Some((steer, fh.trace.capture_ns, heading));
                         Some(steer)
                     } else {
                         held_alpha
                             .filter(|(_, t, _)| fh.trace.capture_ns.saturating_sub(*t) <= hold_ns)
                             .map(|(a, _, then)| {
-                                // Without odometry the angle is held as it was.
-                                let turned = heading.map_or(0.0, |now| now - then);
+                                // Without odometry (then or now) the angle is held as it was.
+                                let turned = match (heading, then) {
+                                    (Some(now), Some(then)) => now - then,
+                                    _ => 0.0,
+                                };
                                 a - turned.sin().atan2(turned.cos())
                             })
                     };
