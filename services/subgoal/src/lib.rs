@@ -487,6 +487,13 @@ mod tests {
         Intrinsics::from_hfov(40, 30, 90.0)
     }
 
+    /// A `w x h` mask, 1 where `traversable(x, y)`.
+    fn mask(w: usize, h: usize, traversable: impl Fn(usize, usize) -> bool) -> Vec<u8> {
+        (0..w * h)
+            .map(|i| traversable(i % w, i / w) as u8)
+            .collect()
+    }
+
     fn view<'a>(mask: &'a [u8], width: usize, height: usize, k: &'a Intrinsics) -> FloorView<'a> {
         FloorView {
             mask,
@@ -501,12 +508,7 @@ mod tests {
     fn straight_ahead_takes_two_thirds_of_the_vertical_run() {
         // Traversable rows 10..30 (the bottom 20 rows).
         let (w, h) = (40, 30);
-        let mut m = vec![0u8; w * h];
-        for y in 10..h {
-            for x in 0..w {
-                m[y * w + x] = 1;
-            }
-        }
+        let m = mask(w, h, |_, y| y >= 10);
         let c = select_pixel(&m, w, h, &k(), 0.5, 0.0, &SubgoalConfig::default()).unwrap();
         let ((_, y0), (_, y1)) = c.segment.unwrap();
         assert!(
@@ -521,12 +523,7 @@ mod tests {
     fn the_full_segment_reaches_past_an_obstacle_on_the_floor() {
         // Floor from row 10 down, with a box (not traversable) on rows 18..22 across the ray.
         let (w, h) = (40, 30);
-        let mut m = vec![0u8; w * h];
-        for y in 10..h {
-            for x in 0..w {
-                m[y * w + x] = !(18..22).contains(&y) as u8;
-            }
-        }
+        let m = mask(w, h, |_, y| y >= 10 && !(18..22).contains(&y));
         let full = select_pixel(&m, w, h, &k(), 0.5, 0.0, &SubgoalConfig::default()).unwrap();
         let ((_, y0), (_, y1)) = full.segment.unwrap();
         assert!(
@@ -563,12 +560,7 @@ mod tests {
         // Floor everywhere below the horizon row 15, except a box in the centre columns 18..22
         // from row 15 to row 25: straight ahead is blocked close by.
         let (w, h) = (40, 30);
-        let mut m = vec![0u8; w * h];
-        for y in 15..h {
-            for x in 0..w {
-                m[y * w + x] = !((18..22).contains(&x) && y < 25) as u8;
-            }
-        }
+        let m = mask(w, h, |x, y| y >= 15 && !((18..22).contains(&x) && y < 25));
         let cfg = SubgoalConfig {
             detour_deg: 40.0,
             detour_min_depth_m: 1.5,
@@ -591,14 +583,11 @@ mod tests {
         // row 25 straight ahead, and left of it a low wall across rows 20..24 with floor seen
         // beyond; the right is open.
         let (w, h) = (40, 30);
-        let mut m = vec![0u8; w * h];
-        for y in 15..h {
-            for x in 0..w {
-                let tall = (17..23).contains(&x) && y < 25;
-                let low = (20..24).contains(&y) && x < 17;
-                m[y * w + x] = !(tall || low) as u8;
-            }
-        }
+        let m = mask(w, h, |x, y| {
+            let tall = (17..23).contains(&x) && y < 25;
+            let low = (20..24).contains(&y) && x < 17;
+            y >= 15 && !(tall || low)
+        });
         let cfg = SubgoalConfig {
             detour_deg: 60.0,
             detour_min_depth_m: 1.2,
@@ -610,21 +599,11 @@ mod tests {
         assert!(c.u > 23.0, "{c:?}");
         assert_eq!(detour_side(0.0, a), Some(Side::Right));
         // A mark across the floor with floor seen beyond it starts no detour.
-        let mut mark = vec![0u8; w * h];
-        for y in 15..h {
-            for x in 0..w {
-                mark[y * w + x] = !(20..24).contains(&y) as u8;
-            }
-        }
+        let mark = mask(w, h, |_, y| y >= 15 && !(20..24).contains(&y));
         let (_, straight) = choose_pixel(&view(&mark, w, h, &k()), 0.0, None, &cfg).unwrap();
         assert_eq!(straight, 0.0);
         // Open on both sides: the kept side wins even where the other is as near.
-        let mut m = vec![0u8; w * h];
-        for y in 15..h {
-            for x in 0..w {
-                m[y * w + x] = !((18..22).contains(&x) && y < 25) as u8;
-            }
-        }
+        let m = mask(w, h, |x, y| y >= 15 && !((18..22).contains(&x) && y < 25));
         let near = choose_pixel(&view(&m, w, h, &k()), 0.0, None, &cfg)
             .unwrap()
             .1;
@@ -670,21 +649,11 @@ mod tests {
     #[test]
     fn a_left_turn_tilts_the_ray_left_and_a_blocked_ray_takes_the_nearest_mask_pixel() {
         let (w, h) = (40, 30);
-        let mut m = vec![0u8; w * h];
-        for y in 10..h {
-            for x in 0..w {
-                m[y * w + x] = 1;
-            }
-        }
+        let m = mask(w, h, |_, y| y >= 10);
         let c = select_pixel(&m, w, h, &k(), 0.5, 0.4, &SubgoalConfig::default()).unwrap();
         assert!(c.u < 20.0, "left turn, pixel left of centre: {}", c.u);
         // Only a patch on the right is traversable; the ray (straight up) misses it.
-        let mut m = vec![0u8; w * h];
-        for y in 20..25 {
-            for x in 30..35 {
-                m[y * w + x] = 1;
-            }
-        }
+        let m = mask(w, h, |x, y| (20..25).contains(&y) && (30..35).contains(&x));
         let c = select_pixel(&m, w, h, &k(), 0.5, 0.0, &SubgoalConfig::default()).unwrap();
         assert!(c.segment.is_none());
         assert_eq!(c.u, 30.5, "the patch column nearest the vertical ray");
