@@ -117,6 +117,25 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
             ))
         })?;
     }
+    // The ray search's worst case: every frame searches all detour rays (no ray reaches an
+    // infinite depth), on the same masks.
+    let worst = pixelnav_subgoal::SubgoalConfig {
+        detour_min_depth_m: f64::INFINITY,
+        ..scfg.clone()
+    };
+    let mut t_detour = LatencyRecorder::default();
+    for m in &masks {
+        let view = pixelnav_subgoal::FloorView {
+            mask: m,
+            width: w,
+            height: h,
+            k: &k,
+            camera_height_m: robot.camera.height_m,
+        };
+        time(&mut t_detour, || {
+            Ok(pixelnav_subgoal::choose_pixel(&view, 0.0, None, &worst))
+        })?;
+    }
     // Localizer: one update per frame against a graph of these frames.
     let run = RunInput {
         name: "bench".into(),
@@ -213,6 +232,11 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
         (
             "subgoal (match, essential, ray)",
             t_sub.summary(),
+            serde_json::Value::Null,
+        ),
+        (
+            "subgoal ray, every detour ray searched",
+            t_detour.summary(),
             serde_json::Value::Null,
         ),
         (

@@ -218,6 +218,47 @@ pub fn select_pixel(
     alpha: f64,
     cfg: &SubgoalConfig,
 ) -> Option<PixelChoice> {
+    let view = FloorView {
+        mask,
+        width: w,
+        height: h,
+        k,
+        camera_height_m,
+    };
+    pixel_along(&view, &clearance_edges(&view, cfg), alpha, cfg)
+}
+
+/// With a clearance, a ray sample counts only if no obstacle edge of the mask is nearer than
+/// ray_clearance_m to its ground point: the robot's width stays clear (0: the pixel itself, as
+/// in the paper). The edges of one mask serve every ray of a detour search.
+fn clearance_edges(view: &FloorView, cfg: &SubgoalConfig) -> Vec<(f64, f64)> {
+    if cfg.ray_clearance_m > 0.0 {
+        obstacle_edges(
+            view.mask,
+            view.width,
+            view.height,
+            view.k,
+            view.camera_height_m,
+        )
+    } else {
+        Vec::new()
+    }
+}
+
+/// [`select_pixel`] with the mask's obstacle edges already found.
+fn pixel_along(
+    view: &FloorView,
+    obstacles: &[(f64, f64)],
+    alpha: f64,
+    cfg: &SubgoalConfig,
+) -> Option<PixelChoice> {
+    let FloorView {
+        mask,
+        width: w,
+        height: h,
+        k,
+        camera_height_m,
+    } = *view;
     assert_eq!(mask.len(), w * h, "mask size");
     let a = alpha.clamp(
         -cfg.max_alpha_deg.to_radians(),
@@ -233,14 +274,6 @@ pub fn select_pixel(
             && (x as usize) < w
             && (y as usize) < h
             && mask[y as usize * w + x as usize] != 0
-    };
-    // With a clearance, a ray sample counts only if no obstacle edge of the mask is nearer than
-    // ray_clearance_m to its ground point: the robot's width stays clear (0: the pixel itself, as
-    // in the paper).
-    let obstacles = if cfg.ray_clearance_m > 0.0 {
-        obstacle_edges(mask, w, h, k, camera_height_m)
-    } else {
-        Vec::new()
     };
     let clear2 = cfg.ray_clearance_m * cfg.ray_clearance_m;
     let at = |p: (f64, f64)| -> bool {
@@ -412,14 +445,9 @@ pub fn choose_pixel(
     keep: Option<Side>,
     cfg: &SubgoalConfig,
 ) -> Option<(PixelChoice, f64)> {
-    let FloorView {
-        mask,
-        width: w,
-        height: h,
-        k,
-        camera_height_m,
-    } = *view;
-    let first = select_pixel(mask, w, h, k, camera_height_m, alpha, cfg)?;
+    let (k, camera_height_m) = (view.k, view.camera_height_m);
+    let edges = clearance_edges(view, cfg);
+    let first = pixel_along(view, &edges, alpha, cfg)?;
     let depth = |end: Option<(f64, f64)>| {
         end.map(|e| row_depth(k, camera_height_m, e.1))
             .unwrap_or(0.0)
@@ -458,7 +486,7 @@ pub fn choose_pixel(
     let mut best = (first, alpha);
     for (i, side) in order {
         let a = ray(i, side);
-        if let Some(c) = select_pixel(mask, w, h, k, camera_height_m, a, cfg) {
+        if let Some(c) = pixel_along(view, &edges, a, cfg) {
             if reach(&c) >= needed {
                 return Some((c, a));
             }
