@@ -152,6 +152,19 @@ pub mod subgoal_pixel_status {
     pub const EMPTY_MASK: u32 = 3;
     pub const NO_SUBGOAL: u32 = 4;
     pub const GOAL_REACHED: u32 = 5;
+
+    /// A status in words, for reports and logs.
+    pub fn name(status: u32) -> &'static str {
+        match status {
+            OK => "ok",
+            TOO_FEW_MATCHES => "too few matches",
+            TOO_FEW_INLIERS => "too few inliers",
+            EMPTY_MASK => "empty mask",
+            NO_SUBGOAL => "no subgoal",
+            GOAL_REACHED => "goal reached",
+            _ => "unknown",
+        }
+    }
 }
 
 /// The pixel of the current frame the controller steers to (paper section 3.4).

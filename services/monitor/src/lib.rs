@@ -132,16 +132,7 @@ impl Monitor {
 
     /// Why subgoal pixels were (not) valid: what a user looks at when the robot freezes.
     pub fn subgoal_pixel(&mut self, status: u32) {
-        use pixelnav_types::subgoal_pixel_status as s;
-        let name = match status {
-            s::OK => "ok",
-            s::TOO_FEW_MATCHES => "too few matches",
-            s::TOO_FEW_INLIERS => "too few inliers",
-            s::EMPTY_MASK => "empty mask",
-            s::NO_SUBGOAL => "no subgoal",
-            s::GOAL_REACHED => "goal reached",
-            _ => "unknown",
-        };
+        let name = pixelnav_types::subgoal_pixel_status::name(status);
         *self.subgoal_status.entry(name.to_string()).or_default() += 1;
     }
 

@@ -99,7 +99,30 @@ pub struct EpisodeResult {
     pub events: Vec<Event>,
     /// Ground-truth path, [t, x, y, heading].
     pub path: Vec<[f64; 4]>,
+    /// What the pipeline believed along the path, at the path's rate (empty when the sim ran
+    /// without a pipeline publishing subgoals).
+    #[serde(default)]
+    pub navigation: Vec<NavigationSample>,
 }
+
+/// The pipeline's state at one moment, from its latest subgoal and subgoal-pixel messages: a
+/// lost or frozen run is read off these (a localizer that jumped ahead, a match that failed).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NavigationSample {
+    pub t: f64,
+    pub localized_node: Option<u32>,
+    pub subgoal_node: Option<u32>,
+    /// Posterior probability of the localized node.
+    pub confidence: Option<f32>,
+    /// Why the subgoal pixel was (not) valid, in words.
+    pub pixel_status: Option<String>,
+    /// Relative yaw to the subgoal image, radians (positive: left).
+    pub alpha: Option<f32>,
+}
+
+/// Seconds between two samples of the path and of the navigation record (less a rounding
+/// margin: steps of 0.1 s sum to 0.19999... s).
+const SAMPLE_PERIOD_S: f64 = 0.2;
 
 pub struct Episode {
     cfg: EpisodeConfig,
@@ -145,6 +168,7 @@ impl Episode {
                 interventions: 0,
                 events: Vec::new(),
                 path: Vec::new(),
+                navigation: Vec::new(),
             },
         }
     }
@@ -157,6 +181,17 @@ impl Episode {
         self.result.outcome = outcome;
         self.result.goal_reached = outcome == Outcome::GoalReached;
         self.result
+    }
+
+    /// Records the pipeline's state at `sample.t`, at most once per sample period.
+    pub fn note_navigation(&mut self, sample: NavigationSample) {
+        let nav = &mut self.result.navigation;
+        if nav
+            .last()
+            .is_none_or(|l| sample.t - l.t >= SAMPLE_PERIOD_S - 1e-9)
+        {
+            nav.push(sample);
+        }
     }
 
     /// Scores one step: `t` simulated time after the step, `pose` the true pose, `idle` whether
@@ -176,7 +211,12 @@ impl Episode {
             self.result.path_length_m += p.minus(last).norm();
         }
         self.last_pos = Some(p);
-        if self.result.path.last().is_none_or(|l| t - l[0] >= 0.2) {
+        if self
+            .result
+            .path
+            .last()
+            .is_none_or(|l| t - l[0] >= SAMPLE_PERIOD_S - 1e-9)
+        {
             self.result.path.push([t, p.x, p.y, pose.theta]);
         }
 
@@ -317,6 +357,37 @@ obstacles = [{ name = "t", shape = "box", center = [5, 0], size = [0.6, 0.6], he
             (1, 1, 1)
         );
         assert_eq!(r.interventions, 2);
+    }
+
+    #[test]
+    fn the_navigation_record_keeps_the_path_rate_and_reaches_the_json() {
+        let w = World::parse("w", WORLD).unwrap();
+        let mut e = Episode::new(EpisodeConfig::default(), &w, None, 0.5);
+        for i in 0..10 {
+            e.note_navigation(NavigationSample {
+                t: i as f64 * 0.1,
+                localized_node: Some(i),
+                subgoal_node: Some(i + 2),
+                confidence: Some(0.5),
+                pixel_status: Some("ok".into()),
+                alpha: None,
+            });
+        }
+        let nodes: Vec<_> = e
+            .result()
+            .navigation
+            .iter()
+            .filter_map(|n| n.localized_node)
+            .collect();
+        assert_eq!(nodes, [0, 2, 4, 6, 8]);
+        let json = serde_json::to_string(e.result()).unwrap();
+        let back: EpisodeResult = serde_json::from_str(&json).unwrap();
+        assert_eq!(&back, e.result());
+        // Episodes written before the record existed still load.
+        let mut old: serde_json::Value = serde_json::from_str(&json).unwrap();
+        old.as_object_mut().unwrap().remove("navigation");
+        let back: EpisodeResult = serde_json::from_value(old).unwrap();
+        assert!(back.navigation.is_empty());
     }
 
     #[test]

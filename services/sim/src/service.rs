@@ -20,7 +20,7 @@ use pixelnav_types::{
 use serde::Deserialize;
 
 use crate::appearance::{Appearance, SplitMix64};
-use crate::episode::{Action, Episode, EpisodeConfig, Outcome};
+use crate::episode::{Action, Episode, EpisodeConfig, NavigationSample, Outcome};
 use crate::physics::{BaseState, Physics, integrate};
 use crate::render::{Pose, Rendered, Renderer, VISIBLE_MIN_PIXELS};
 use crate::teach::write_atomically;
@@ -168,6 +168,15 @@ pub fn run(args: SimArgs) -> Result<()> {
             robot.limits.v_max,
         )
     });
+    // What the pipeline believes, recorded beside the true path (only for a scored episode).
+    let beliefs = match episode {
+        Some(_) => Some((
+            bus.subscriber(&topics::SUBGOAL)?,
+            bus.subscriber(&topics::SUBGOAL_PIXEL)?,
+        )),
+        None => None,
+    };
+    let (mut last_subgoal, mut last_pixel) = (None, None);
     let mut odom = Pose::default();
     let mut placed = 0u32;
     let mut odom_rng = SplitMix64(settings.seed ^ 0x0d0d);
@@ -337,7 +346,20 @@ pub fn run(args: SimArgs) -> Result<()> {
         if !idle && episode_start.is_none() {
             episode_start = Some(sim_time - dt);
         }
+        if let Some((subgoals, pixels)) = &beliefs {
+            while let Some(m) = subgoals.receive()? {
+                last_subgoal = Some(*m.payload());
+            }
+            while let Some(m) = pixels.receive()? {
+                last_pixel = Some(*m.payload());
+            }
+        }
         if let (Some(ep), Some(t0)) = (episode.as_mut(), episode_start) {
+            ep.note_navigation(navigation_sample(
+                sim_time - t0,
+                last_subgoal.as_ref(),
+                last_pixel.as_ref(),
+            ));
             match ep.step(
                 &world,
                 robot.radius_m,
@@ -375,4 +397,19 @@ pub fn run(args: SimArgs) -> Result<()> {
     }
     heartbeat.beat(service_state::STOPPING, frame_pub.sent())?;
     Ok(())
+}
+
+fn navigation_sample(
+    t: f64,
+    subgoal: Option<&pixelnav_types::Subgoal>,
+    pixel: Option<&pixelnav_types::SubgoalPixel>,
+) -> NavigationSample {
+    NavigationSample {
+        t,
+        localized_node: subgoal.map(|s| s.localized_node),
+        subgoal_node: subgoal.map(|s| s.subgoal_node),
+        confidence: subgoal.map(|s| s.confidence),
+        pixel_status: pixel.map(|p| pixelnav_types::subgoal_pixel_status::name(p.status).into()),
+        alpha: pixel.map(|p| p.alpha),
+    }
 }
