@@ -107,12 +107,22 @@ pub struct DatasetArgs {
     /// frame (0 = none): teaches the network that a floor-texture edge is not an obstacle.
     #[arg(long, default_value_t = 0)]
     floor_patches: usize,
+    /// Probability per frame that the world's whole floor is replaced by a random texture and
+    /// tone (0..1): teaches the network that an unusual floor (dark planks) is still floor.
+    #[arg(long, default_value_t = 0.0)]
+    whole_floor: f64,
 }
 
 fn dataset(a: DatasetArgs) -> Result<()> {
     use pixelnav_sim::appearance::{Appearance, SplitMix64};
     use pixelnav_sim::geometry::Vec2;
     use pixelnav_sim::randomize::FloorPatches;
+    if !(0.0..=1.0).contains(&a.whole_floor) {
+        anyhow::bail!(
+            "--whole-floor {}: must be a probability in 0..1",
+            a.whole_floor
+        );
+    }
     let robot = RobotConfig::load(&a.robot)?;
     let r = Renderer::new(robot.camera).map_err(anyhow::Error::msg)?;
     std::fs::create_dir_all(a.out.join("images"))?;
@@ -143,9 +153,10 @@ fn dataset(a: DatasetArgs) -> Result<()> {
                 continue;
             }
             let pose = Pose::new(p.x, p.y, rng.uniform() * std::f64::consts::TAU);
-            let mut img = if a.floor_patches > 0 {
+            let mut img = if a.floor_patches > 0 || a.whole_floor > 0.0 {
                 let patches = FloorPatches {
                     max: a.floor_patches,
+                    whole_floor_p: a.whole_floor,
                     ..FloorPatches::default()
                 };
                 r.render(&patches.apply(&w, pose, &mut rng), pose)

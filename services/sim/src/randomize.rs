@@ -24,6 +24,11 @@ pub struct FloorPatches {
     /// Side lengths of the rotated rectangles, metres.
     pub min_side_m: f64,
     pub max_side_m: f64,
+    /// Probability per frame that the world's own floor is replaced by a random one (beneath
+    /// the world's patches), half of them wood of a random tone, its planks turned at random:
+    /// planks that run away from the camera look like the wood panelling of walls, and Space 2's
+    /// hall floor seen along its planks was marked as an obstacle.
+    pub whole_floor_p: f64,
 }
 
 impl Default for FloorPatches {
@@ -34,6 +39,7 @@ impl Default for FloorPatches {
             far_m: 5.0,
             min_side_m: 0.6,
             max_side_m: 4.0,
+            whole_floor_p: 0.0,
         }
     }
 }
@@ -63,9 +69,28 @@ impl FloorPatches {
                 polygon,
                 texture: random_floor_texture(rng),
                 seed: rng.next_u64() as u32,
+                texture_turn_rad: rng.uniform() * std::f64::consts::PI,
             });
         }
         added.append(&mut w.patches);
+        if rng.uniform() < self.whole_floor_p {
+            // The first patch containing a point wins, so a square far larger than the view
+            // placed last is the floor wherever no other patch is.
+            let h = 50.0;
+            added.push(Patch {
+                polygon: [(-h, -h), (h, -h), (h, h), (-h, h)]
+                    .iter()
+                    .map(|&(x, y)| Vec2::new(pose.x + x, pose.y + y))
+                    .collect(),
+                texture: if rng.uniform() < 0.5 {
+                    Texture::WoodFloor(random_wood_tone(rng))
+                } else {
+                    random_floor_texture(rng)
+                },
+                seed: rng.next_u64() as u32,
+                texture_turn_rad: rng.uniform() * std::f64::consts::PI,
+            });
+        }
         w.patches = added;
         w
     }
@@ -81,9 +106,17 @@ pub fn random_floor_texture(rng: &mut SplitMix64) -> Texture {
     match rng.next_u64() % 5 {
         0 => Texture::Tiles(colour),
         1 | 2 => Texture::Carpet(colour),
-        3 => Texture::WoodFloor,
+        3 => Texture::WoodFloor(random_wood_tone(rng)),
         _ => Texture::Concrete,
     }
+}
+
+/// A wood tone from pale to nearly black, brown to greyish: real floors span all of them.
+fn random_wood_tone(rng: &mut SplitMix64) -> [f32; 3] {
+    let r = 0.15 + 0.7 * rng.uniform() as f32;
+    let g = r * (0.55 + 0.3 * rng.uniform() as f32);
+    let b = r * (0.3 + 0.4 * rng.uniform() as f32);
+    [r, g, b]
 }
 
 #[cfg(test)]
@@ -134,6 +167,39 @@ mod tests {
         assert!(
             changed_frames >= 4,
             "patches must land in view: {changed_frames}/8"
+        );
+    }
+
+    #[test]
+    fn a_whole_floor_replaces_the_world_floor_and_never_the_mask() {
+        let world = World::parse("room", ROOM).unwrap();
+        let r = Renderer::new(GroundCamera {
+            intrinsics: Intrinsics::from_hfov(160, 120, 90.0),
+            height_m: 0.5,
+            forward_offset_m: 0.0,
+        })
+        .unwrap();
+        let pose = Pose::new(0.0, 0.0, 0.3);
+        let plain = r.render(&world, pose);
+        let cfg = FloorPatches {
+            max: 0,
+            whole_floor_p: 1.0,
+            ..FloorPatches::default()
+        };
+        let w = cfg.apply(&world, pose, &mut SplitMix64(9));
+        let img = r.render(&w, pose);
+        assert_eq!(img.mask, plain.mask);
+        let floor = plain.mask.iter().filter(|m| **m == 1).count();
+        let changed = img
+            .rgb
+            .chunks_exact(3)
+            .zip(plain.rgb.chunks_exact(3))
+            .zip(&plain.mask)
+            .filter(|((a, b), m)| **m == 1 && a != b)
+            .count();
+        assert!(
+            changed * 10 > floor * 9,
+            "the new floor must cover the view: {changed} of {floor} floor pixels changed"
         );
     }
 }

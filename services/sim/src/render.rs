@@ -164,13 +164,17 @@ impl Renderer {
                     None if vc > k.cy => {
                         let depth = k.fy * hc / (vc - k.cy);
                         let p = cam.plus(dir.scale(depth));
-                        let tex = world
+                        let c = match world
                             .patches
                             .iter()
                             .find(|pa| point_in_polygon(p, &pa.polygon))
-                            .map(|pa| (&pa.texture, pa.seed))
-                            .unwrap_or((&world.floor, 11));
-                        let c = tex.0.sample(p.x, p.y, tex.1);
+                        {
+                            Some(pa) => {
+                                let (s, t) = pa.texture_coords(p);
+                                pa.texture.sample(s, t, pa.seed)
+                            }
+                            None => world.floor.sample(p.x, p.y, 11),
+                        };
                         (scale(c, floor_light * falloff(depth)), true)
                     }
                     None => {

@@ -19,7 +19,8 @@ pub enum Texture {
     /// Floor tiles of the given colour.
     Tiles(Rgb),
     Carpet(Rgb),
-    WoodFloor,
+    /// Wooden planks of the given tone (each plank a little lighter or darker).
+    WoodFloor(Rgb),
     /// A colourful sculpture surface.
     Art,
     /// A wooden crate.
@@ -29,7 +30,7 @@ pub enum Texture {
 }
 
 pub const TEXTURE_NAMES: &str = "plain[:colour], posters[:colour], doors[:colour], brick, panels[:colour], tiles[:colour], \
-     carpet[:colour], wood, art, crate, ceiling, concrete";
+     carpet[:colour], wood[:colour], art, crate, ceiling, concrete";
 
 fn named_colour(name: &str) -> Option<Rgb> {
     Some(match name {
@@ -45,6 +46,7 @@ fn named_colour(name: &str) -> Option<Rgb> {
         "orange" => [0.90, 0.48, 0.12],
         "teal" => [0.15, 0.55, 0.55],
         "brown" => [0.45, 0.30, 0.18],
+        "oak" => WOOD_OAK,
         _ => {
             let hex = name.strip_prefix('#')?;
             if hex.len() != 6 {
@@ -81,7 +83,7 @@ impl Texture {
             "panels" => Texture::Panels(col("offwhite")?),
             "tiles" => Texture::Tiles(col("grey")?),
             "carpet" => Texture::Carpet(col("blue")?),
-            "wood" => Texture::WoodFloor,
+            "wood" => Texture::WoodFloor(col("oak")?),
             "art" => Texture::Art,
             "crate" => Texture::Crate,
             "ceiling" => Texture::Ceiling,
@@ -101,7 +103,7 @@ impl Texture {
             Texture::Panels(c) => panels(*c, s, t, seed),
             Texture::Tiles(c) => tiles(*c, s, t, seed),
             Texture::Carpet(c) => carpet(*c, s, t, seed),
-            Texture::WoodFloor => wood_floor(s, t, seed),
+            Texture::WoodFloor(c) => wood_floor(*c, s, t, seed),
             Texture::Art => art(s, t, seed),
             Texture::Crate => crate_box(s, t, seed),
             Texture::Ceiling => ceiling(s, t, seed),
@@ -326,7 +328,10 @@ fn carpet(c: Rgb, x: f64, y: f64, seed: u32) -> Rgb {
     shade(c, 0.85 + n * 0.6 + fine * 0.15)
 }
 
-fn wood_floor(x: f64, y: f64, seed: u32) -> Rgb {
+/// The tone of `wood` without a colour.
+pub const WOOD_OAK: Rgb = [0.6, 0.42, 0.25];
+
+fn wood_floor(tone: Rgb, x: f64, y: f64, seed: u32) -> Rgb {
     let plank_w = 0.15;
     let row = (y / plank_w).floor();
     let off = unit(hash(row as i64, 3, seed)) * 1.2;
@@ -334,13 +339,12 @@ fn wood_floor(x: f64, y: f64, seed: u32) -> Rgb {
     let fy = (y / plank_w).fract().abs();
     let fx = ((x + off) / 1.2).fract().abs();
     if fy < 0.04 || fx < 0.01 {
-        return [0.22, 0.14, 0.08];
+        // Joints stay darker than the planks on a dark floor.
+        let joint: Rgb = [0.22, 0.14, 0.08];
+        return std::array::from_fn(|i| joint[i].min(tone[i] * 0.5));
     }
     let k = 0.8 + 0.35 * unit(hash(col as i64, row as i64, seed)) as f32;
-    shade(
-        [0.6, 0.42, 0.25],
-        k * (0.9 + 0.2 * noise(x * 8.0, y * 90.0, seed)),
-    )
+    shade(tone, k * (0.9 + 0.2 * noise(x * 8.0, y * 90.0, seed)))
 }
 
 fn art(s: f64, t: f64, seed: u32) -> Rgb {
@@ -392,6 +396,7 @@ mod tests {
             "tiles:grey",
             "carpet:red",
             "wood",
+            "wood:#3a2414",
             "art",
             "crate",
             "ceiling",
@@ -407,6 +412,24 @@ mod tests {
         }
         assert!(Texture::parse("marble").unwrap_err().contains("known:"));
         assert!(Texture::parse("plain:nocolour").is_err());
+    }
+
+    #[test]
+    fn wood_takes_a_tone_and_its_joints_stay_darker() {
+        let oak = Texture::parse("wood").unwrap();
+        assert_eq!(oak, Texture::WoodFloor(WOOD_OAK));
+        let dark = Texture::parse("wood:#2a1a0e").unwrap();
+        let mean = |t: &Texture| {
+            (0..400)
+                .map(|i| t.sample(i as f64 * 0.013, i as f64 * 0.0071, 2)[0])
+                .sum::<f32>()
+                / 400.0
+        };
+        assert!(mean(&dark) < 0.5 * mean(&oak));
+        // y = 0.0 lies on a joint between plank rows.
+        let joint = dark.sample(0.5, 0.0, 2);
+        let plank = dark.sample(0.5, 0.07, 2);
+        assert!(joint[0] < plank[0], "joint {joint:?}, plank {plank:?}");
     }
 
     #[test]

@@ -88,6 +88,9 @@ struct PatchSpec {
     texture: String,
     #[serde(default)]
     seed: u32,
+    /// Rotation of the texture on the floor, degrees (which way planks run).
+    #[serde(default)]
+    texture_turn_deg: f64,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -182,6 +185,19 @@ pub struct Patch {
     pub polygon: Vec<Vec2>,
     pub texture: Texture,
     pub seed: u32,
+    /// The texture's rotation on the floor (radians, counter-clockwise): which way planks run.
+    pub texture_turn_rad: f64,
+}
+
+impl Patch {
+    /// Texture coordinates of the floor point `p`.
+    pub fn texture_coords(&self, p: Vec2) -> (f64, f64) {
+        if self.texture_turn_rad == 0.0 {
+            return (p.x, p.y);
+        }
+        let q = p.rotate(-self.texture_turn_rad);
+        (q.x, q.y)
+    }
 }
 
 pub use pixelnav_route::{Route, RouteProjection};
@@ -284,6 +300,7 @@ impl World {
                 polygon: p.polygon.iter().copied().map(v).collect(),
                 texture: tex(&format!("floor_patches[{i}].texture"), &p.texture)?,
                 seed: p.seed,
+                texture_turn_rad: p.texture_turn_deg.to_radians(),
             });
         }
         if f.route.waypoints.len() < 2 {
@@ -520,6 +537,26 @@ obstacles = [{ name = "bin", shape = "cylinder", center = [7, 2], radius = 0.3, 
         let pw = w.with_perturbation("p1").unwrap();
         assert_eq!(pw.objects.last().unwrap().kind, ObjectKind::Target);
         assert!(w.with_perturbation("nope").is_err());
+    }
+
+    #[test]
+    fn a_floor_patch_turns_its_texture() {
+        let file = format!(
+            "{SMALL}\n[[floor_patches]]\npolygon = [[1, 1], [3, 1], [3, 3]]\ntexture = \"wood:brown\"\ntexture_turn_deg = 90\n"
+        );
+        let w = World::parse("small.toml", &file).unwrap();
+        let patch = &w.patches[0];
+        // Turned a quarter to the left, the floor's x axis is the texture's -y axis.
+        let (s, t) = patch.texture_coords(Vec2::new(2.0, 0.5));
+        assert!(
+            (s - 0.5).abs() < 1e-12 && (t + 2.0).abs() < 1e-12,
+            "{s} {t}"
+        );
+        let plain = World::parse("small.toml", &file.replace("texture_turn_deg = 90", ""));
+        assert_eq!(
+            plain.unwrap().patches[0].texture_coords(Vec2::new(2.0, 0.5)),
+            (2.0, 0.5)
+        );
     }
 
     #[test]
