@@ -121,7 +121,7 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
     // infinite depth), on the same masks.
     let worst = pixelnav_subgoal::SubgoalConfig {
         detour_min_depth_m: f64::INFINITY,
-        ..scfg.clone()
+        ..scfg
     };
     let mut t_detour = LatencyRecorder::default();
     for m in &masks {

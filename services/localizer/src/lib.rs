@@ -7,6 +7,12 @@
 //! is multiplied by the measurement likelihood exp((s - s_max) / T), and renormalised. When the
 //! posterior mass around the best node stays low, the localizer reports LOST and restarts from a
 //! uniform belief. The subgoal is the node at offset l_sg on the shortest path to the goal.
+//!
+//! Our addition, with odometry (`jump_reach_m`): the floor that lets the belief jump to any node
+//! is limited to nodes of the run that lie within the distance driven since the last update plus
+//! `jump_reach_m` of the last estimate, along the taught run. Without it a view turned towards a
+//! wall that resembles a place 25 m away moves the belief there in one update, with confidence 1,
+//! and the subgoal image (of that place) then matches nothing: the robot freezes.
 
 pub mod service;
 
@@ -42,6 +48,11 @@ pub struct LocalizerConfig {
     pub goal_tolerance_nodes: usize,
     /// Off: the best-scoring node, no filter (for comparison).
     pub filter: bool,
+    /// With odometry: the belief may jump only to nodes within the distance driven since the
+    /// last update plus this many metres of the last estimate, along its taught run (metric teach
+    /// poses, such as wheel odometry, needed). 0: anywhere (the paper). Dropped after LOST and
+    /// when the robot was placed by hand.
+    pub jump_reach_m: f64,
 }
 
 impl Default for LocalizerConfig {
@@ -58,6 +69,7 @@ impl Default for LocalizerConfig {
             lost_updates: 4,
             goal_tolerance_nodes: 1,
             filter: true,
+            jump_reach_m: 0.0,
         }
     }
 }
@@ -180,6 +192,10 @@ pub struct Localizer<'g> {
     belief: Vec<f64>,
     goal: usize,
     unconfident: usize,
+    /// Distance along its taught run of every node, metres.
+    along_m: Vec<f64>,
+    /// The last estimate and the distance driven since (None: no gate, anywhere is possible).
+    anchor: Option<(usize, f64)>,
 }
 
 impl<'g> Localizer<'g> {
@@ -202,15 +218,43 @@ impl<'g> Localizer<'g> {
                 "localizer.temperature must be positive and subgoal_offset at least 1".into(),
             );
         }
+        if !(cfg.jump_reach_m.is_finite() && cfg.jump_reach_m >= 0.0) {
+            return Err("localizer.jump_reach_m must be 0 (off) or a positive distance".into());
+        }
         let n = graph.len();
         Ok(Localizer {
             index: NodeIndex::new(&graph.globals, graph.meta.global_dim),
+            along_m: along_run_m(graph),
             graph,
             cfg,
             belief: vec![1.0 / n as f64; n],
             goal,
             unconfident: 0,
+            anchor: None,
         })
+    }
+
+    /// The robot drove `metres` (odometry) since the last call.
+    pub fn drove(&mut self, metres: f64) {
+        if let Some((_, d)) = &mut self.anchor {
+            *d += metres.abs();
+        }
+    }
+
+    /// The robot was moved by hand: it may be anywhere.
+    pub fn placed(&mut self) {
+        self.anchor = None;
+    }
+
+    /// Whether the floor may move the belief to node `j` (see `jump_reach_m`).
+    fn may_jump_to(&self, j: usize) -> bool {
+        let Some((a, driven)) = self.anchor else {
+            return true;
+        };
+        if self.cfg.jump_reach_m <= 0.0 || self.graph.nodes[a].run != self.graph.nodes[j].run {
+            return true;
+        }
+        (self.along_m[j] - self.along_m[a]).abs() <= driven + self.cfg.jump_reach_m
     }
 
     pub fn goal(&self) -> usize {
@@ -290,11 +334,17 @@ impl<'g> Localizer<'g> {
                     }
                 }
             }
-            // Update with the measurement, plus a floor so that no node is ever impossible.
+            // Update with the measurement, plus a floor so that a wrong belief can recover
+            // (within the reach of the odometry, when it is gated).
             let mut sum = 0.0;
             for j in 0..n {
                 let l = ((scores[j] - best_score) as f64 / self.cfg.temperature).exp();
-                self.belief[j] = predicted[j] * l + self.cfg.uniform_floor * l;
+                let floor = if self.may_jump_to(j) {
+                    self.cfg.uniform_floor
+                } else {
+                    0.0
+                };
+                self.belief[j] = (predicted[j] + floor) * l;
                 sum += self.belief[j];
             }
             self.belief.iter_mut().for_each(|b| *b /= sum);
@@ -323,6 +373,12 @@ impl<'g> Localizer<'g> {
         } else {
             self.unconfident = 0;
         }
+        // Odometry gates the next update's jumps from here, once the estimate is trusted.
+        self.anchor = match state {
+            State::Lost => None,
+            _ if self.unconfident > 0 => self.anchor,
+            _ => Some((node, 0.0)),
+        };
         let path = shortest_path(self.graph, node, self.goal);
         let (subgoal, path_nodes) = match &path {
             Some(p) => {
@@ -345,6 +401,25 @@ impl<'g> Localizer<'g> {
     }
 }
 
+/// Every node's distance along its run (node poses times the run's mu: metres for metric teach
+/// poses).
+fn along_run_m(graph: &Graph) -> Vec<f64> {
+    let mut out = Vec::with_capacity(graph.len());
+    let mut prev: Option<(u32, [f64; 2], f64)> = None;
+    for n in &graph.nodes {
+        let mu = graph.meta.runs.get(n.run as usize).map_or(1.0, |r| r.mu);
+        let d = match prev {
+            Some((run, p, d)) if run == n.run => {
+                d + ((n.pose[0] - p[0]).powi(2) + (n.pose[1] - p[1]).powi(2)).sqrt() * mu
+            }
+            _ => 0.0,
+        };
+        out.push(d);
+        prev = Some((n.run, n.pose, d));
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -358,5 +433,63 @@ mod tests {
         assert!(s[0] > 0.9, "{s:?}");
         assert!(s[1] < -0.5, "opposite deviation: {s:?}");
         assert!(s[0] > s[2] && s[2] > s[1]);
+    }
+
+    /// A straight run of `n` nodes 1 m apart, each with its own global descriptor (a common
+    /// component plus a unit deviation of its own).
+    fn straight_run(n: usize) -> Graph {
+        use pixelnav_graph::file::RunInput;
+        let global = |i: usize| -> Vec<f32> {
+            (0..n)
+                .map(|d| if d == i { 1.0 } else { 0.0 } + 0.5)
+                .collect()
+        };
+        let run = RunInput {
+            name: "run".into(),
+            frames: (0..n as u32).collect(),
+            images: vec![String::new(); n],
+            poses: (0..n).map(|i| [i as f64, 0.0]).collect(),
+            features: (0..n)
+                .map(|_| pixelnav_graph::NodeFeatures::from_f32(vec![], &[]))
+                .collect(),
+            globals: (0..n).map(global).collect(),
+        };
+        Graph::build(vec![run], pixelnav_graph::BuildParams::default(), None, "").unwrap()
+    }
+
+    #[test]
+    fn odometry_keeps_the_belief_from_jumping_to_a_far_lookalike() {
+        let g = straight_run(40);
+        assert_eq!(along_run_m(&g)[30], 30.0);
+        let view =
+            |i: usize| g.globals[i * g.meta.global_dim..(i + 1) * g.meta.global_dim].to_vec();
+        let run = |reach: f64, placed: bool| {
+            let cfg = LocalizerConfig {
+                jump_reach_m: reach,
+                ..LocalizerConfig::default()
+            };
+            let mut loc = Localizer::new(&g, cfg, 39).unwrap();
+            for i in 0..6 {
+                loc.drove(1.0);
+                assert_eq!(loc.update(&view(i)).node, i);
+            }
+            // The robot turns on the spot: the view now resembles node 30's.
+            if placed {
+                loc.placed();
+            }
+            loc.drove(0.05);
+            loc.update(&view(30)).node
+        };
+        assert_eq!(
+            run(0.0, false),
+            30,
+            "ungated, the floor moves the belief anywhere"
+        );
+        let gated = run(2.0, false);
+        assert!(
+            gated.abs_diff(5) <= 2,
+            "gated, it stays near node 5: {gated}"
+        );
+        assert_eq!(run(2.0, true), 30, "a robot placed by hand may be anywhere");
     }
 }

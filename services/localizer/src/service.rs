@@ -43,6 +43,9 @@ pub fn run(args: LocalizerArgs) -> Result<()> {
     let bus = Bus::open(&PipelineName::new(&args.pipeline)?, "localizer")?;
     let globals = bus.slice_subscriber(&topics::GLOBAL_DESCRIPTOR)?;
     let subgoals = bus.publisher(&topics::SUBGOAL)?;
+    // Odometry gates far jumps (`jump_reach_m`); without it nothing is gated by distance.
+    let odometry = bus.subscriber(&topics::ODOMETRY)?;
+    let mut last_odometry: Option<pixelnav_types::Odometry> = None;
     let mut heartbeat = HeartbeatPublisher::new(&bus, "localizer", Duration::from_millis(250))?;
     heartbeat.beat(service_state::READY, 0)?;
     let period_ns = (1e9 / cfg.rate_hz.max(1e-3)) as u64;
@@ -51,6 +54,17 @@ pub fn run(args: LocalizerArgs) -> Result<()> {
     EventLoop::new()
         .tick(Duration::from_millis(250))
         .run(&sources, |_| -> Result<Flow> {
+            while let Some(o) = odometry.receive()? {
+                let o = *o.payload();
+                if let Some(prev) = last_odometry {
+                    if o.placed != prev.placed {
+                        loc.placed();
+                    } else {
+                        loc.drove(((o.x - prev.x) as f64).hypot((o.y - prev.y) as f64));
+                    }
+                }
+                last_odometry = Some(o);
+            }
             if let Some((g, _)) = globals.latest()? {
                 let h = *g.user_header();
                 let due = last_capture.is_none_or(|t| h.trace.capture_ns.saturating_sub(t) >= period_ns);
