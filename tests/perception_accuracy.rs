@@ -16,7 +16,7 @@ use pixelnav_traversability::{
 
 /// Bounds on the columns whose nearest obstacle is more than 4 rows off (see
 /// `traversability_iou_on_worlds_never_seen_in_training`).
-const PHANTOM_MAX: f64 = 0.10;
+const PHANTOM_MAX: f64 = 0.06;
 const MISSED_MAX: f64 = 0.01;
 
 fn repo(p: &str) -> std::path::PathBuf {
@@ -113,18 +113,40 @@ fn yaw_of_rendered_pairs_with_known_relative_yaw() {
     assert!(p95 <= 3.0, "95th percentile {p95:.2} deg");
 }
 
-#[test]
-fn traversability_iou_on_worlds_never_seen_in_training() {
+/// The shipped traversability network and a renderer at the robot's camera.
+fn shipped_segmenter() -> (Segmenter, Renderer) {
     pixelnav_inference::runtime::ensure(None).unwrap();
     let robot = RobotConfig::load(repo("config/robot.toml")).unwrap();
     let tcfg: TraversabilityConfig =
         pixelnav_config::load_section(repo("config/method.toml"), "traversability").unwrap();
-    let mut seg = Segmenter::new(TraversabilityConfig {
+    let seg = Segmenter::new(TraversabilityConfig {
         model: repo("models/traversability-tiny.onnx"),
         ..tcfg
     })
     .unwrap();
-    let r = Renderer::new(robot.camera).unwrap();
+    (seg, Renderer::new(robot.camera).unwrap())
+}
+
+#[test]
+fn the_wood_floor_of_space2s_hall_entrance_is_floor() {
+    // Where the hall's planks run away from the camera, a network trained without turned wood
+    // floors (models/README.md) saw wall panelling: IoU down to 0.71, and the robot froze.
+    let (mut seg, r) = shipped_segmenter();
+    let w = World::load(repo("config/worlds/space2.toml")).unwrap();
+    for s in [1.0, 1.5, 1.8, 2.0, 2.2, 2.5, 2.8, 3.2] {
+        let (p, h) = w.route.at(s);
+        let img = r.render(&w, Pose::new(p.x, p.y, h));
+        let m = seg
+            .mask(&img.rgb, img.width as usize, img.height as usize)
+            .unwrap();
+        let v = iou(&m, &img.mask);
+        assert!(v >= 0.93, "IoU {v:.3} at {s} m along the route");
+    }
+}
+
+#[test]
+fn traversability_iou_on_worlds_never_seen_in_training() {
+    let (mut seg, r) = shipped_segmenter();
     let mut rng = SplitMix64(7);
     let (mut inter, mut union) = (0u64, 0u64);
     let mut per_frame = Vec::new();
