@@ -124,6 +124,7 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
         ..scfg
     };
     let mut t_detour = LatencyRecorder::default();
+    let mut t_detour_per_ray = LatencyRecorder::default();
     for m in &masks {
         let view = pixelnav_subgoal::FloorView {
             mask: m,
@@ -134,6 +135,24 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
         };
         time(&mut t_detour, || {
             Ok(pixelnav_subgoal::choose_pixel(&view, 0.0, None, &worst))
+        })?;
+        // Reference: the same rays, each finding the mask's obstacle edges anew (the search
+        // before the edges were shared).
+        let steps = (worst.detour_deg / worst.detour_step_deg.max(0.5) + 1e-9).floor() as i32;
+        time(&mut t_detour_per_ray, || {
+            Ok((-steps..=steps)
+                .filter_map(|i| {
+                    pixelnav_subgoal::select_pixel(
+                        m,
+                        w,
+                        h,
+                        &k,
+                        robot.camera.height_m,
+                        (i as f64 * worst.detour_step_deg).to_radians(),
+                        &worst,
+                    )
+                })
+                .count())
         })?;
     }
     // Localizer: one update per frame against a graph of these frames.
@@ -245,8 +264,13 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
             serde_json::Value::Null,
         ),
     ];
+    let (search, per_ray) = (t_detour.summary(), t_detour_per_ray.summary());
     let report = json!({
         "width": w, "height": h, "frames": a.frames, "threads": 1,
+        "detour_search": {
+            "shared_edges": search, "edges_per_ray": per_ray,
+            "ratio_p50_per_ray_vs_shared": per_ray.p50_us / search.p50_us,
+        },
         "stages": rows.iter().map(|(n, s, r)| json!({
             "stage": n, "latency": s, "python_onnxruntime_model_only": r,
             "ratio_p50_vs_python_model_only": r.get("p50_us").and_then(|v| v.as_f64()).map(|p| s.p50_us / p),
@@ -273,5 +297,11 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
         };
         println!("{n:<40} {}  {refcol:>24}", s.row());
     }
+    println!(
+        "{:<40} {}  (edges found per ray: {:.1}x the time)",
+        "  the same rays, edges found per ray",
+        per_ray.row(),
+        per_ray.p50_us / search.p50_us
+    );
     Ok(())
 }
