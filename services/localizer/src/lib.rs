@@ -48,10 +48,11 @@ pub struct LocalizerConfig {
     pub goal_tolerance_nodes: usize,
     /// Off: the best-scoring node, no filter (for comparison).
     pub filter: bool,
-    /// With odometry: the belief may jump only to nodes within the distance driven since the
-    /// last update plus this many metres of the last estimate, along its taught run (metric teach
-    /// poses, such as wheel odometry, needed). 0: anywhere (the paper). Dropped after LOST and
-    /// when the robot was placed by hand.
+    /// With odometry: the floor that lets the belief jump anywhere applies only to nodes within
+    /// the distance driven since the last update plus this many metres of the last estimate,
+    /// along its taught run (metric teach poses, such as wheel odometry, needed). 0: anywhere
+    /// (the paper). Dropped after LOST and when the robot was placed by hand. Mass a far node
+    /// kept from earlier updates is not removed.
     pub jump_reach_m: f64,
 }
 
