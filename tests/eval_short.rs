@@ -38,6 +38,18 @@ fn short_suite_runs_and_pixelnav_hits_the_target_no_more_than_the_blind_baseline
             std::path::Path::new(run["picture"].as_str().unwrap()).is_file(),
             "{run}"
         );
+        // Every freeze is put down to a cause; PixelNav's from its navigation record.
+        let causes = run["freeze_causes"].as_array().unwrap();
+        assert_eq!(
+            causes.len() as u64,
+            run["freezes"].as_u64().unwrap(),
+            "{run}"
+        );
+        if run["method"] == "pixelnav" {
+            assert!(causes.iter().all(|c| c != "no record"), "{run}");
+        }
     }
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    assert!(md.contains("Freezes by the subgoal pixel's status"), "{md}");
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -82,6 +82,21 @@ pub struct Metrics {
     pub af: f64,
     pub grr: f64,
     pub target_runs: usize,
+    /// Freezes by the subgoal-pixel status when they happened: which stage stopped the robot.
+    pub freeze_causes: std::collections::BTreeMap<String, usize>,
+}
+
+/// "too few matches 4, goal reached 1" (most frequent first), or "none".
+pub fn causes_line(causes: &std::collections::BTreeMap<String, usize>) -> String {
+    let mut v: Vec<(&String, &usize)> = causes.iter().collect();
+    v.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
+    if v.is_empty() {
+        return "none".into();
+    }
+    v.iter()
+        .map(|(c, n)| format!("{c} {n}"))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 pub fn metrics(results: &[&EpisodeResult]) -> Metrics {
@@ -112,6 +127,13 @@ pub fn metrics(results: &[&EpisodeResult]) -> Metrics {
         af: results.iter().map(|r| r.freezes as f64).sum::<f64>() / n,
         grr: results.iter().filter(|r| r.goal_reached).count() as f64 / n,
         target_runs,
+        freeze_causes: results.iter().flat_map(|r| r.freeze_causes()).fold(
+            Default::default(),
+            |mut m, c| {
+                *m.entry(c).or_insert(0) += 1;
+                m
+            },
+        ),
     }
 }
 
@@ -559,6 +581,16 @@ pub fn plot_run(world: &World, r: &EpisodeResult, out: &Path, title: &str) -> Re
     Ok(())
 }
 
+/// " (too few matches, goal reached)" after a freeze count, empty without freezes.
+fn freezes_why(r: &EpisodeResult) -> String {
+    let causes = r.freeze_causes();
+    if causes.is_empty() {
+        String::new()
+    } else {
+        format!(" ({})", causes.join(", "))
+    }
+}
+
 fn list(s: &Option<String>, default: &[&str]) -> Vec<String> {
     match s {
         Some(v) => v
@@ -579,6 +611,10 @@ pub fn markdown_table(rows: &[(String, Metrics)]) -> String {
             "| {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |\n",
             m, x.adc, x.aic, x.tdcr, x.af, x.grr
         );
+    }
+    s += "\nFreezes by the subgoal pixel's status when they happened:\n\n";
+    for (m, x) in rows {
+        s += &format!("- {m}: {}\n", causes_line(&x.freeze_causes));
     }
     s
 }
@@ -645,13 +681,14 @@ pub fn run(a: EvalArgs) -> Result<()> {
                     done += 1;
                     let per = started.elapsed().as_secs_f64() / done as f64;
                     eprintln!(
-                        "[{done}/{total}] {space} {scenario} trial {trial} {method}: {:?} in {:.0} s, DC {} IC {} target {} freezes {} (~{:.0} min left)",
+                        "[{done}/{total}] {space} {scenario} trial {trial} {method}: {:?} in {:.0} s, DC {} IC {} target {} freezes {}{} (~{:.0} min left)",
                         r.outcome,
                         r.time_s,
                         r.direct_collisions,
                         r.indirect_collisions,
                         r.target_direct_collisions,
                         r.freezes,
+                        freezes_why(&r),
                         per * (total - done) as f64 / 60.0
                     );
                     all.push((spec, r));
@@ -689,7 +726,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
         .iter()
         .map(|(s, r)| serde_json::json!({"space": s.space, "scenario": s.scenario, "trial": s.trial, "method": s.method,
             "outcome": r.outcome, "time_s": r.time_s, "direct_collisions": r.direct_collisions, "indirect_collisions": r.indirect_collisions,
-            "target_direct_collisions": r.target_direct_collisions, "freezes": r.freezes, "picture": s.dir.join("run.png")}))
+            "target_direct_collisions": r.target_direct_collisions, "freezes": r.freezes, "freeze_causes": r.freeze_causes(), "picture": s.dir.join("run.png")}))
         .collect();
     report.insert("runs".into(), serde_json::Value::Array(runs));
     let json = serde_json::Value::Object(report);
@@ -737,8 +774,17 @@ pub fn demo(out: &Path, quiet: bool) -> Result<()> {
     bar.finish("");
     let m = metrics(&[&r]);
     println!(
-        "metrics: outcome {:?} after {:.0} s; ADC {:.0}, AIC {:.0}, TDCR {:.0}, AF {:.0}, GRR {:.0}; path {:.1} m, {} intervention(s)",
-        r.outcome, r.time_s, m.adc, m.aic, m.tdcr, m.af, m.grr, r.path_length_m, r.interventions
+        "metrics: outcome {:?} after {:.0} s; ADC {:.0}, AIC {:.0}, TDCR {:.0}, AF {:.0}{}, GRR {:.0}; path {:.1} m, {} intervention(s)",
+        r.outcome,
+        r.time_s,
+        m.adc,
+        m.aic,
+        m.tdcr,
+        m.af,
+        freezes_why(&r),
+        m.grr,
+        r.path_length_m,
+        r.interventions
     );
     let lat = spec.dir.join("latency.json");
     if let Ok(text) = std::fs::read_to_string(&lat) {
@@ -747,4 +793,22 @@ pub fn demo(out: &Path, quiet: bool) -> Result<()> {
     }
     println!("trajectory: {}", spec.dir.join("run.png").display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn freeze_causes_are_counted_per_method_most_frequent_first() {
+        let mut causes = std::collections::BTreeMap::new();
+        assert_eq!(causes_line(&causes), "none");
+        causes.insert("goal reached".to_string(), 1);
+        causes.insert("too few matches".to_string(), 4);
+        causes.insert("empty mask".to_string(), 1);
+        assert_eq!(
+            causes_line(&causes),
+            "too few matches 4, empty mask 1, goal reached 1"
+        );
+    }
 }

@@ -8,9 +8,9 @@
 //! posterior mass around the best node stays low, the localizer reports LOST and restarts from a
 //! uniform belief. The subgoal is the node at offset l_sg on the shortest path to the goal.
 //!
-//! Our addition, with odometry (`jump_reach_m`): the floor that lets the belief jump to any node
-//! is limited to nodes of the run that lie within the distance driven since the last update plus
-//! `jump_reach_m` of the last estimate, along the taught run. Without it a view turned towards a
+//! Our addition, with odometry (`jump_reach_m`): the belief may only move to nodes of the run that
+//! lie within the distance driven since the last update plus `jump_reach_m` of the last estimate,
+//! along the taught run (the others get neither the floor nor their old mass). Without it a view turned towards a
 //! wall that resembles a place 25 m away moves the belief there in one update, with confidence 1,
 //! and the subgoal image (of that place) then matches nothing: the robot freezes.
 
@@ -48,12 +48,17 @@ pub struct LocalizerConfig {
     pub goal_tolerance_nodes: usize,
     /// Off: the best-scoring node, no filter (for comparison).
     pub filter: bool,
-    /// With odometry: the floor that lets the belief jump anywhere applies only to nodes within
-    /// the distance driven since the last update plus this many metres of the last estimate,
-    /// along its taught run (metric teach poses, such as wheel odometry, needed). 0: anywhere
-    /// (the paper). Dropped after LOST and when the robot was placed by hand. Mass a far node
-    /// kept from earlier updates is not removed.
+    /// With odometry: the belief may only move to nodes within the distance driven since the
+    /// last update plus this many metres of the last estimate, along its taught run (metric
+    /// teach poses, such as wheel odometry, needed); the others get neither the floor nor their
+    /// old mass. 0: anywhere (the paper). Dropped after LOST and when the robot was placed by
+    /// hand (then the belief restarts from uniform).
     pub jump_reach_m: f64,
+    /// With odometry: the prediction moves the belief along the taught run by the distance
+    /// driven since the last update, spread by this many metres plus a fifth of the distance
+    /// (odometry drifts with motion). 0: the paper's motion model, blind to speed, whose weights
+    /// favour staying put: along a corridor of similar views the estimate fell metres behind.
+    pub odometry_sigma_m: f64,
 }
 
 impl Default for LocalizerConfig {
@@ -71,6 +76,7 @@ impl Default for LocalizerConfig {
             goal_tolerance_nodes: 1,
             filter: true,
             jump_reach_m: 0.0,
+            odometry_sigma_m: 0.0,
         }
     }
 }
@@ -197,6 +203,10 @@ pub struct Localizer<'g> {
     along_m: Vec<f64>,
     /// The last estimate and the distance driven since (None: no gate, anywhere is possible).
     anchor: Option<(usize, f64)>,
+    /// Signed distance driven since the last update (None: no odometry reported).
+    moved_m: Option<f64>,
+    /// The index range of every node's run (a run's nodes are consecutive).
+    run_span: Vec<(usize, usize)>,
 }
 
 impl<'g> Localizer<'g> {
@@ -222,6 +232,9 @@ impl<'g> Localizer<'g> {
         if !(cfg.jump_reach_m.is_finite() && cfg.jump_reach_m >= 0.0) {
             return Err("localizer.jump_reach_m must be 0 (off) or a positive distance".into());
         }
+        if !(cfg.odometry_sigma_m.is_finite() && cfg.odometry_sigma_m >= 0.0) {
+            return Err("localizer.odometry_sigma_m must be 0 (off) or a positive distance".into());
+        }
         let n = graph.len();
         Ok(Localizer {
             index: NodeIndex::new(&graph.globals, graph.meta.global_dim),
@@ -232,19 +245,27 @@ impl<'g> Localizer<'g> {
             goal,
             unconfident: 0,
             anchor: None,
+            moved_m: None,
+            run_span: run_spans(graph),
         })
     }
 
-    /// The robot drove `metres` (odometry) since the last call.
+    /// The robot drove `metres` (odometry, negative when reversing) since the last call.
     pub fn drove(&mut self, metres: f64) {
         if let Some((_, d)) = &mut self.anchor {
             *d += metres.abs();
         }
+        *self.moved_m.get_or_insert(0.0) += metres;
     }
 
-    /// The robot was moved by hand: it may be anywhere.
+    /// The robot was moved by hand: it may be anywhere. The belief restarts from uniform, as
+    /// after LOST: along a corridor of similar views the old belief would otherwise hold the
+    /// estimate where the robot was picked up, and the odometry gate would keep it there.
     pub fn placed(&mut self) {
         self.anchor = None;
+        self.unconfident = 0;
+        let n = self.belief.len();
+        self.belief.iter_mut().for_each(|b| *b = 1.0 / n as f64);
     }
 
     /// Whether the floor may move the belief to node `j` (see `jump_reach_m`).
@@ -285,6 +306,37 @@ impl<'g> Localizer<'g> {
         }
     }
 
+    /// Where the robot at node `i` may be now, with prior weights (not normalised).
+    fn motion_from(&self, i: usize) -> Vec<(usize, f64)> {
+        let hops = self.within(i, self.cfg.motion_hops);
+        let Some(moved) = self.moved_m.filter(|_| self.cfg.odometry_sigma_m > 0.0) else {
+            return hops
+                .iter()
+                .map(|(j, h)| (*j, self.transition(i, *j, *h)))
+                .collect();
+        };
+        // Across runs only the hop count is known; along the run, the odometry says how far.
+        let run = self.graph.nodes[i].run;
+        let mut out: Vec<(usize, f64)> = hops
+            .iter()
+            .filter(|(j, _)| self.graph.nodes[*j].run != run)
+            .map(|(j, h)| (*j, self.transition(i, *j, *h)))
+            .collect();
+        let sigma = self.cfg.odometry_sigma_m + 0.2 * moved.abs();
+        let target = self.along_m[i] + moved;
+        let (start, end) = self.run_span[i];
+        out.extend((start..end).filter_map(|j| {
+            let z = (self.along_m[j] - target) / sigma;
+            (z.abs() <= 3.0).then(|| (j, (-0.5 * z * z).exp()))
+        }));
+        if out.is_empty() {
+            // Driven past the run's end (or before its start): the nearest end.
+            let j = if moved > 0.0 { end - 1 } else { start };
+            out.push((j, 1.0));
+        }
+        out
+    }
+
     /// Nodes within `hops` of `start` with their hop count.
     fn within(&self, start: usize, hops: usize) -> Vec<(usize, usize)> {
         let mut seen = vec![(start, 0usize)];
@@ -318,37 +370,48 @@ impl<'g> Localizer<'g> {
             // Prediction: spread the belief of the likely nodes to their neighbours.
             let mut predicted = vec![0.0f64; n];
             let mut order: Vec<usize> = (0..n).filter(|i| self.belief[*i] > 1e-9).collect();
-            let uniform = order.len() == n;
+            // Exactly uniform (a fresh start): nothing to move. The floor can lift every node
+            // above the cut-off without the belief being uniform.
+            let uniform = self.belief.iter().all(|b| *b == self.belief[0]);
             if uniform {
                 predicted.copy_from_slice(&self.belief);
             } else {
                 order.sort_by(|a, b| self.belief[*b].total_cmp(&self.belief[*a]));
                 for &i in order.iter().take(200) {
-                    let reach = self.within(i, self.cfg.motion_hops);
-                    let w: Vec<f64> = reach
-                        .iter()
-                        .map(|(j, h)| self.transition(i, *j, *h))
-                        .collect();
-                    let total: f64 = w.iter().sum();
-                    for ((j, _), wj) in reach.iter().zip(&w) {
-                        predicted[*j] += self.belief[i] * wj / total;
+                    let reach = self.motion_from(i);
+                    let total: f64 = reach.iter().map(|(_, w)| w).sum();
+                    for (j, w) in &reach {
+                        predicted[*j] += self.belief[i] * w / total;
                     }
                 }
             }
-            // Update with the measurement, plus a floor so that a wrong belief can recover
-            // (within the reach of the odometry, when it is gated).
-            let mut sum = 0.0;
-            for j in 0..n {
-                let l = ((scores[j] - best_score) as f64 / self.cfg.temperature).exp();
-                let floor = if self.may_jump_to(j) {
-                    self.cfg.uniform_floor
-                } else {
-                    0.0
-                };
-                self.belief[j] = (predicted[j] + floor) * l;
-                sum += self.belief[j];
+            // Update with the measurement, plus a floor so that a wrong belief can recover.
+            // Gated by odometry, nodes out of reach get nothing: neither the floor nor mass left
+            // over from before the anchor (an ambiguous first view leaves some on a lookalike).
+            let in_reach: Vec<bool> = (0..n).map(|j| self.may_jump_to(j)).collect();
+            let (temperature, floor) = (self.cfg.temperature, self.cfg.uniform_floor);
+            let posterior = |gated: bool, out: &mut [f64]| -> f64 {
+                let mut sum = 0.0;
+                for j in 0..n {
+                    out[j] = if gated && !in_reach[j] {
+                        0.0
+                    } else {
+                        let l = ((scores[j] - best_score) as f64 / temperature).exp();
+                        (predicted[j] + floor) * l
+                    };
+                    sum += out[j];
+                }
+                sum
+            };
+            let mut sum = posterior(true, &mut self.belief);
+            if sum <= 0.0 {
+                // Cannot happen while the floor is positive; never divide by zero if it is 0.
+                sum = posterior(false, &mut self.belief);
             }
             self.belief.iter_mut().for_each(|b| *b /= sum);
+            if let Some(m) = &mut self.moved_m {
+                *m = 0.0;
+            }
             (0..n)
                 .max_by(|a, b| self.belief[*a].total_cmp(&self.belief[*b]))
                 .unwrap_or(0)
@@ -400,6 +463,20 @@ impl<'g> Localizer<'g> {
             top,
         }
     }
+}
+
+/// The index range of every node's run.
+fn run_spans(graph: &Graph) -> Vec<(usize, usize)> {
+    let n = graph.len();
+    let mut out = vec![(0, 0); n];
+    let mut start = 0;
+    for i in 1..=n {
+        if i == n || graph.nodes[i].run != graph.nodes[start].run {
+            out[start..i].fill((start, i));
+            start = i;
+        }
+    }
+    out
 }
 
 /// Every node's distance along its run (node poses times the run's mu: metres for metric teach
@@ -492,5 +569,95 @@ mod tests {
             "gated, it stays near node 5: {gated}"
         );
         assert_eq!(run(2.0, true), 30, "a robot placed by hand may be anywhere");
+    }
+
+    #[test]
+    fn odometry_moves_the_belief_along_the_run_where_the_views_say_nothing() {
+        let g = straight_run(40);
+        let start = g.globals[..g.meta.global_dim].to_vec();
+        // Scores the same for every node: only the motion model moves the estimate.
+        let blank = vec![1.0f32; g.meta.global_dim];
+        let run = |sigma: f64| {
+            let cfg = LocalizerConfig {
+                odometry_sigma_m: sigma,
+                ..LocalizerConfig::default()
+            };
+            let mut loc = Localizer::new(&g, cfg, 39).unwrap();
+            assert_eq!(loc.update(&start).node, 0);
+            let mut est = None;
+            for _ in 0..10 {
+                loc.drove(0.5);
+                loc.drove(0.5);
+                est = Some(loc.update(&blank));
+            }
+            let est = est.unwrap();
+            assert_ne!(est.state, State::Lost);
+            est.node
+        };
+        let with_odometry = run(0.3);
+        assert!(
+            with_odometry.abs_diff(10) <= 1,
+            "10 m driven along nodes 1 m apart: {with_odometry}"
+        );
+        let paper = run(0.0);
+        assert!(paper <= 7, "the paper's model falls behind: {paper}");
+    }
+
+    #[test]
+    fn a_robot_placed_by_hand_is_found_where_it_was_put_down() {
+        let g = straight_run(40);
+        let view =
+            |i: usize| g.globals[i * g.meta.global_dim..(i + 1) * g.meta.global_dim].to_vec();
+        // A corridor: the view where the robot was put down still resembles where it was.
+        let put_down: Vec<f32> = view(15)
+            .iter()
+            .zip(view(5))
+            .map(|(a, b)| a + 0.8 * b)
+            .collect();
+        let run = |placed: bool| {
+            let cfg = LocalizerConfig {
+                jump_reach_m: 2.0,
+                ..LocalizerConfig::default()
+            };
+            let mut loc = Localizer::new(&g, cfg, 39).unwrap();
+            for i in 0..6 {
+                loc.drove(1.0);
+                loc.update(&view(i));
+            }
+            if placed {
+                loc.placed();
+            }
+            loc.update(&put_down).node
+        };
+        assert_eq!(run(false), 5, "unannounced, the old belief holds");
+        assert_eq!(run(true), 15, "placed by hand, the view decides");
+    }
+
+    #[test]
+    fn the_gate_also_removes_mass_an_ambiguous_first_view_left_on_a_lookalike() {
+        let g = straight_run(40);
+        let view =
+            |i: usize| g.globals[i * g.meta.global_dim..(i + 1) * g.meta.global_dim].to_vec();
+        let blend: Vec<f32> = view(5)
+            .iter()
+            .zip(view(30))
+            .map(|(a, b)| 0.55 * a + 0.45 * b)
+            .collect();
+        let run = |reach: f64| {
+            let cfg = LocalizerConfig {
+                jump_reach_m: reach,
+                ..LocalizerConfig::default()
+            };
+            let mut loc = Localizer::new(&g, cfg, 39).unwrap();
+            assert_eq!(loc.update(&blend).node, 5, "the first view is ambiguous");
+            loc.drove(0.05);
+            loc.update(&view(30)).node
+        };
+        assert_eq!(run(0.0), 30, "ungated, the lookalike's old mass wins");
+        let gated = run(2.0);
+        assert!(
+            gated.abs_diff(5) <= 2,
+            "gated, it stays near node 5: {gated}"
+        );
     }
 }

@@ -43,9 +43,12 @@ pub fn run(args: LocalizerArgs) -> Result<()> {
     let bus = Bus::open(&PipelineName::new(&args.pipeline)?, "localizer")?;
     let globals = bus.slice_subscriber(&topics::GLOBAL_DESCRIPTOR)?;
     let subgoals = bus.publisher(&topics::SUBGOAL)?;
-    // Odometry gates far jumps (`jump_reach_m`); without it nothing is gated by distance.
+    // Odometry gates far jumps (`jump_reach_m`) and moves the belief (`odometry_sigma_m`);
+    // without it neither happens.
     let odometry = bus.subscriber(&topics::ODOMETRY)?;
     let mut last_odometry: Option<pixelnav_types::Odometry> = None;
+    // Frames captured before the robot was last placed by hand show the old place.
+    let mut placed_at_ns = 0u64;
     let mut heartbeat = HeartbeatPublisher::new(&bus, "localizer", Duration::from_millis(250))?;
     heartbeat.beat(service_state::READY, 0)?;
     let period_ns = (1e9 / cfg.rate_hz.max(1e-3)) as u64;
@@ -59,15 +62,19 @@ pub fn run(args: LocalizerArgs) -> Result<()> {
                 if let Some(prev) = last_odometry {
                     if o.placed != prev.placed {
                         loc.placed();
+                        placed_at_ns = o.trace.capture_ns;
                     } else {
-                        loc.drove(((o.x - prev.x) as f64).hypot((o.y - prev.y) as f64));
+                        let (dx, dy) = ((o.x - prev.x) as f64, (o.y - prev.y) as f64);
+                        let forward = dx * (prev.theta as f64).cos() + dy * (prev.theta as f64).sin();
+                        loc.drove(dx.hypot(dy).copysign(forward));
                     }
                 }
                 last_odometry = Some(o);
             }
             if let Some((g, _)) = globals.latest()? {
                 let h = *g.user_header();
-                let due = last_capture.is_none_or(|t| h.trace.capture_ns.saturating_sub(t) >= period_ns);
+                let due = h.trace.capture_ns >= placed_at_ns
+                    && last_capture.is_none_or(|t| h.trace.capture_ns.saturating_sub(t) >= period_ns);
                 if due {
                     if h.dim as usize != graph.meta.global_dim {
                         bail!(

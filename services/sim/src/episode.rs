@@ -105,6 +105,28 @@ pub struct EpisodeResult {
     pub navigation: Vec<NavigationSample>,
 }
 
+impl EpisodeResult {
+    /// Why each freeze happened, as far as the pipeline said: the subgoal-pixel status of the
+    /// last navigation sample at or before it ("no record" where there is none).
+    pub fn freeze_causes(&self) -> Vec<String> {
+        self.events
+            .iter()
+            .filter_map(|e| match e {
+                Event::Freeze { t, .. } => Some(*t),
+                _ => None,
+            })
+            .map(|t| {
+                self.navigation
+                    .iter()
+                    .rev()
+                    .find(|n| n.t <= t + 1e-9)
+                    .and_then(|n| n.pixel_status.clone())
+                    .unwrap_or_else(|| "no record".into())
+            })
+            .collect()
+    }
+}
+
 /// The pipeline's state at one moment, from its latest subgoal and subgoal-pixel messages: a
 /// lost or frozen run is read off these (a localizer that jumped ahead, a match that failed).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -380,6 +402,27 @@ obstacles = [{ name = "t", shape = "box", center = [5, 0], size = [0.6, 0.6], he
             .filter_map(|n| n.localized_node)
             .collect();
         assert_eq!(nodes, [0, 2, 4, 6, 8]);
+        // A freeze is put down to what the pipeline said last before it.
+        let mut r = e.result().clone();
+        r.navigation[3].pixel_status = Some("too few matches".into());
+        r.events = vec![
+            Event::Freeze {
+                t: 0.65,
+                x: 0.0,
+                y: 0.0,
+            },
+            Event::Freeze {
+                t: 0.1,
+                x: 0.0,
+                y: 0.0,
+            },
+            Event::Freeze {
+                t: -1.0,
+                x: 0.0,
+                y: 0.0,
+            },
+        ];
+        assert_eq!(r.freeze_causes(), ["too few matches", "ok", "no record"]);
         let json = serde_json::to_string(e.result()).unwrap();
         let back: EpisodeResult = serde_json::from_str(&json).unwrap();
         assert_eq!(&back, e.result());

@@ -122,12 +122,12 @@ fn random_wood_tone(rng: &mut SplitMix64) -> [f32; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::render::Rendered;
     use crate::render::Renderer;
     use crate::render::tests::ROOM;
     use pixelnav_camera::{GroundCamera, Intrinsics};
 
-    #[test]
-    fn patches_change_the_floor_in_view_and_never_the_mask() {
+    fn room_and_camera() -> (World, Renderer) {
         let world = World::parse("room", ROOM).unwrap();
         let r = Renderer::new(GroundCamera {
             intrinsics: Intrinsics::from_hfov(160, 120, 90.0),
@@ -135,6 +135,26 @@ mod tests {
             forward_offset_m: 0.0,
         })
         .unwrap();
+        (world, r)
+    }
+
+    /// Pixels of `img` that differ from `plain`, by `plain`'s ground-truth class: [not floor, floor].
+    fn changed_by_class(img: &Rendered, plain: &Rendered) -> [usize; 2] {
+        let mut changed = [0usize; 2];
+        for ((a, b), m) in img
+            .rgb
+            .chunks_exact(3)
+            .zip(plain.rgb.chunks_exact(3))
+            .zip(&plain.mask)
+        {
+            changed[*m as usize] += (a != b) as usize;
+        }
+        changed
+    }
+
+    #[test]
+    fn patches_change_the_floor_in_view_and_never_the_mask() {
+        let (world, r) = room_and_camera();
         let pose = Pose::new(0.0, 0.0, 0.0);
         let plain = r.render(&world, pose);
         let cfg = FloorPatches {
@@ -148,17 +168,7 @@ mod tests {
             assert!(w.patches.len() <= 4);
             let img = r.render(&w, pose);
             assert_eq!(img.mask, plain.mask, "a floor patch changed traversability");
-            // Changed pixels by ground-truth class: [not floor, floor].
-            let mut changed = [0usize; 2];
-            for ((a, b), m) in img
-                .rgb
-                .chunks_exact(3)
-                .zip(plain.rgb.chunks_exact(3))
-                .zip(&plain.mask)
-            {
-                changed[*m as usize] += (a != b) as usize;
-            }
-            let (other_changed, floor_changed) = (changed[0], changed[1]);
+            let [other_changed, floor_changed] = changed_by_class(&img, &plain);
             assert_eq!(other_changed, 0, "only floor pixels may change");
             if floor_changed > 200 {
                 changed_frames += 1;
@@ -172,13 +182,7 @@ mod tests {
 
     #[test]
     fn a_whole_floor_replaces_the_world_floor_and_never_the_mask() {
-        let world = World::parse("room", ROOM).unwrap();
-        let r = Renderer::new(GroundCamera {
-            intrinsics: Intrinsics::from_hfov(160, 120, 90.0),
-            height_m: 0.5,
-            forward_offset_m: 0.0,
-        })
-        .unwrap();
+        let (world, r) = room_and_camera();
         let pose = Pose::new(0.0, 0.0, 0.3);
         let plain = r.render(&world, pose);
         let cfg = FloorPatches {
@@ -190,13 +194,7 @@ mod tests {
         let img = r.render(&w, pose);
         assert_eq!(img.mask, plain.mask);
         let floor = plain.mask.iter().filter(|m| **m == 1).count();
-        let changed = img
-            .rgb
-            .chunks_exact(3)
-            .zip(plain.rgb.chunks_exact(3))
-            .zip(&plain.mask)
-            .filter(|((a, b), m)| **m == 1 && a != b)
-            .count();
+        let [_, changed] = changed_by_class(&img, &plain);
         assert!(
             changed * 10 > floor * 9,
             "the new floor must cover the view: {changed} of {floor} floor pixels changed"
