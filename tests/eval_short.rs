@@ -47,9 +47,14 @@ fn short_suite_runs_and_pixelnav_hits_the_target_no_more_than_the_blind_baseline
         );
         if run["method"] == "pixelnav" {
             assert!(causes.iter().all(|c| c != "no record"), "{run}");
+            // The localizer's lag is read off the navigation record; the blind baseline has none.
+            assert!(run["localizer_lag_p90_m"].as_f64().is_some(), "{run}");
+        } else {
+            assert!(run["localizer_lag_p90_m"].is_null(), "{run}");
         }
     }
     let md = std::fs::read_to_string(out.join("results.md")).unwrap();
     assert!(md.contains("Freezes by the subgoal pixel's status"), "{md}");
+    assert!(md.contains("Localizer lag"), "{md}");
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -11,7 +11,7 @@ use pixelnav_graph::{BuildParams, Graph, NodeFeatures};
 use pixelnav_localizer::{Localizer, LocalizerConfig};
 use pixelnav_sim::appearance::Appearance;
 use pixelnav_sim::render::{Pose, Renderer};
-use pixelnav_sim::teach::{TeachOptions, teach};
+use pixelnav_sim::teach::{TeachOptions, read_truth, teach};
 use pixelnav_sim::world::World;
 
 fn repo(p: &str) -> std::path::PathBuf {
@@ -35,15 +35,7 @@ fn filtered_localization_on_a_perturbed_repeat_run() {
     // Teach: frames and true poses.
     let dir = std::env::temp_dir().join(format!("pixelnav-loc-{}", std::process::id()));
     teach(&world, &robot, &dir, &TeachOptions::default(), &mut |_| {}).unwrap();
-    let truth: Vec<Pose> = std::fs::read_to_string(dir.join("truth.csv"))
-        .unwrap()
-        .lines()
-        .skip(1)
-        .map(|l| {
-            let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
-            Pose::new(v[1], v[2], v[3])
-        })
-        .collect();
+    let truth: Vec<Pose> = read_truth(&dir.join("truth.csv")).unwrap();
     let keep: Vec<usize> = (0..truth.len()).step_by(params.downsample).collect();
     let mut run = RunInput {
         name: "teach".into(),

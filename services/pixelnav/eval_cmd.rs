@@ -18,6 +18,8 @@ use pixelnav_sim::episode::{EpisodeResult, Event};
 use pixelnav_sim::world::{ObjectKind, World};
 use serde::Serialize;
 
+use crate::localizer_lag::{lag_m, quantile};
+
 #[derive(clap::Args)]
 pub struct EvalArgs {
     /// `paper`: both spaces, three scenarios, three trials, every method. `short`: Space 1,
@@ -644,11 +646,19 @@ pub fn run(a: EvalArgs) -> Result<()> {
     let total = spaces.len() * scenarios.len() * trials * methods.len();
     let started = Instant::now();
     let mut done = 0usize;
-    let mut all: Vec<(RunSpec, EpisodeResult)> = Vec::new();
+    // Each run with its localizer lag (90th percentile, metres; see localizer_lag).
+    let mut all: Vec<(RunSpec, EpisodeResult, Option<f64>)> = Vec::new();
     for space in &spaces {
         let world = PathBuf::from(format!("config/worlds/{space}.toml"));
         let (teach, graph) =
             prepare_space(&world, &a.out.join(space), &a.robot, &a.method, a.quiet)?;
+        let node_frames: Vec<u32> = pixelnav_graph::Graph::load(&graph)?
+            .nodes
+            .iter()
+            .map(|n| n.frame)
+            .collect();
+        let taught = pixelnav_sim::teach::read_truth(&teach.join("truth.csv"))
+            .map_err(anyhow::Error::msg)?;
         for scenario in &scenarios {
             for trial in 1..=trials {
                 for method in &methods {
@@ -679,9 +689,10 @@ pub fn run(a: EvalArgs) -> Result<()> {
                     )?;
                     bar.finish("");
                     done += 1;
+                    let lag = quantile(&lag_m(&r, &node_frames, &taught), 0.9);
                     let per = started.elapsed().as_secs_f64() / done as f64;
                     eprintln!(
-                        "[{done}/{total}] {space} {scenario} trial {trial} {method}: {:?} in {:.0} s, DC {} IC {} target {} freezes {}{} (~{:.0} min left)",
+                        "[{done}/{total}] {space} {scenario} trial {trial} {method}: {:?} in {:.0} s, DC {} IC {} target {} freezes {}{}{} (~{:.0} min left)",
                         r.outcome,
                         r.time_s,
                         r.direct_collisions,
@@ -689,9 +700,11 @@ pub fn run(a: EvalArgs) -> Result<()> {
                         r.target_direct_collisions,
                         r.freezes,
                         freezes_why(&r),
+                        lag.map(|l| format!(", localizer lag p90 {l:.2} m"))
+                            .unwrap_or_default(),
                         per * (total - done) as f64 / 60.0
                     );
-                    all.push((spec, r));
+                    all.push((spec, r, lag));
                 }
             }
         }
@@ -703,8 +716,8 @@ pub fn run(a: EvalArgs) -> Result<()> {
         for method in &methods {
             let rs: Vec<&EpisodeResult> = all
                 .iter()
-                .filter(|(s, _)| &s.space == space && &s.method == method)
-                .map(|(_, r)| r)
+                .filter(|(s, _, _)| &s.space == space && &s.method == method)
+                .map(|(_, r, _)| r)
                 .collect();
             rows.push((method_label(method).to_string(), metrics(&rs)));
         }
@@ -713,6 +726,23 @@ pub fn run(a: EvalArgs) -> Result<()> {
             rows.first().map(|r| r.1.runs).unwrap_or(0),
             markdown_table(&rows)
         );
+        md += "Localizer lag (how far the estimate was behind the robot along the taught path; \
+               90th percentile of each run):\n\n";
+        for method in &methods {
+            let lags: Vec<f64> = all
+                .iter()
+                .filter(|(s, _, _)| &s.space == space && &s.method == method)
+                .filter_map(|(_, _, l)| *l)
+                .collect();
+            md += &match (quantile(&lags, 0.5), quantile(&lags, 1.0)) {
+                (Some(median), Some(worst)) => format!(
+                    "- {}: median {median:.2} m, worst {worst:.2} m\n",
+                    method_label(method)
+                ),
+                _ => format!("- {}: no localizer\n", method_label(method)),
+            };
+        }
+        md += "\n";
         report.insert(
             space.clone(),
             serde_json::to_value(
@@ -724,9 +754,9 @@ pub fn run(a: EvalArgs) -> Result<()> {
     }
     let runs: Vec<_> = all
         .iter()
-        .map(|(s, r)| serde_json::json!({"space": s.space, "scenario": s.scenario, "trial": s.trial, "method": s.method,
+        .map(|(s, r, lag)| serde_json::json!({"space": s.space, "scenario": s.scenario, "trial": s.trial, "method": s.method,
             "outcome": r.outcome, "time_s": r.time_s, "direct_collisions": r.direct_collisions, "indirect_collisions": r.indirect_collisions,
-            "target_direct_collisions": r.target_direct_collisions, "freezes": r.freezes, "freeze_causes": r.freeze_causes(), "picture": s.dir.join("run.png")}))
+            "target_direct_collisions": r.target_direct_collisions, "freezes": r.freezes, "freeze_causes": r.freeze_causes(), "localizer_lag_p90_m": lag, "picture": s.dir.join("run.png")}))
         .collect();
     report.insert("runs".into(), serde_json::Value::Array(runs));
     let json = serde_json::Value::Object(report);

@@ -10,6 +10,7 @@ mod eval_cmd;
 mod frame_pattern;
 mod graph_cmd;
 mod inspect_cmd;
+mod localizer_lag;
 mod pipeline_cmd;
 mod progress;
 mod service_cmd;

@@ -32,7 +32,8 @@ pub struct LocalizerConfig {
     pub subgoal_offset: usize,
     /// T of the measurement likelihood exp((s - s_max) / T).
     pub temperature: f64,
-    /// The belief spreads at most this many nodes (graph hops across runs) per update.
+    /// The belief spreads at most this many nodes (graph hops across runs) per update; with
+    /// `odometry_sigma_m`, along a run the odometry decides instead.
     pub motion_hops: usize,
     /// Prior weight of staying put versus moving one node forward (each further node halves it).
     pub stay_weight: f64,

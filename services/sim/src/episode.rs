@@ -106,6 +106,26 @@ pub struct EpisodeResult {
 }
 
 impl EpisodeResult {
+    /// Nothing happened yet: aborted, until the episode says otherwise.
+    pub fn empty(world: &str, perturbation: Option<String>) -> EpisodeResult {
+        EpisodeResult {
+            world: world.to_string(),
+            perturbation,
+            outcome: Outcome::Aborted,
+            goal_reached: false,
+            time_s: 0.0,
+            path_length_m: 0.0,
+            direct_collisions: 0,
+            indirect_collisions: 0,
+            target_direct_collisions: 0,
+            freezes: 0,
+            interventions: 0,
+            events: Vec::new(),
+            path: Vec::new(),
+            navigation: Vec::new(),
+        }
+    }
+
     /// Why each freeze happened, as far as the pipeline said: the subgoal-pixel status of the
     /// last navigation sample at or before it ("no record" where there is none).
     pub fn freeze_causes(&self) -> Vec<String> {
@@ -176,22 +196,7 @@ impl Episode {
             idle_since: None,
             best_progress: 0.0,
             last_pos: None,
-            result: EpisodeResult {
-                world: world.name.clone(),
-                perturbation,
-                outcome: Outcome::Aborted,
-                goal_reached: false,
-                time_s: 0.0,
-                path_length_m: 0.0,
-                direct_collisions: 0,
-                indirect_collisions: 0,
-                target_direct_collisions: 0,
-                freezes: 0,
-                interventions: 0,
-                events: Vec::new(),
-                path: Vec::new(),
-                navigation: Vec::new(),
-            },
+            result: EpisodeResult::empty(&world.name, perturbation),
         }
     }
 

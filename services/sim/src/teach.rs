@@ -160,6 +160,32 @@ pub struct TeachFiles {
 }
 
 /// Drives the route with pure pursuit, rendering and recording as it goes. Writes
+/// The true poses of a teach run's frames, from its `truth.csv` (row i: frame i).
+pub fn read_truth(path: &Path) -> Result<Vec<Pose>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    text.lines()
+        .enumerate()
+        .skip(1)
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            let v: Vec<f64> = l
+                .split(',')
+                .map(|x| x.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|e| format!("{} line {}: {e}", path.display(), i + 1))?;
+            match v[..] {
+                [_, x, y, heading] => Ok(Pose::new(x, y, heading)),
+                _ => Err(format!(
+                    "{} line {}: expected t,x,y,heading, got {} fields",
+                    path.display(),
+                    i + 1,
+                    v.len()
+                )),
+            }
+        })
+        .collect()
+}
+
 /// `frames/NNNNNN.png`, `trajectory.tum`, `odometry.tum`, `truth.csv` and `teach.json` under `out`.
 pub fn teach(
     world: &crate::world::World,
