@@ -10,9 +10,10 @@
 //!
 //! Our addition, with odometry (`jump_reach_m`): the belief may only move to nodes of the run that
 //! lie within the distance driven since the last update plus `jump_reach_m` of the last estimate,
-//! along the taught run (the others get neither the floor nor their old mass). Without it a view turned towards a
-//! wall that resembles a place 25 m away moves the belief there in one update, with confidence 1,
-//! and the subgoal image (of that place) then matches nothing: the robot freezes.
+//! along the taught run (the others get neither the floor nor their old mass). Without it a view
+//! turned towards a wall that resembles a place 25 m away moves the belief there in one update,
+//! with confidence 1, and the subgoal image (of that place) then matches nothing: the robot
+//! freezes. With `odometry_sigma_m` the prediction also moves the belief by the distance driven.
 
 pub mod service;
 
@@ -536,12 +537,25 @@ mod tests {
         Graph::build(vec![run], pixelnav_graph::BuildParams::default(), None, "").unwrap()
     }
 
+    /// Node `i`'s global descriptor: the view from where it was taught.
+    fn view(g: &Graph, i: usize) -> Vec<f32> {
+        g.globals[i * g.meta.global_dim..(i + 1) * g.meta.global_dim].to_vec()
+    }
+
+    /// A view between two nodes' views: `wa` of node `a`'s plus `wb` of node `b`'s.
+    fn mix(g: &Graph, (a, wa): (usize, f32), (b, wb): (usize, f32)) -> Vec<f32> {
+        view(g, a)
+            .iter()
+            .zip(view(g, b))
+            .map(|(x, y)| wa * x + wb * y)
+            .collect()
+    }
+
     #[test]
     fn odometry_keeps_the_belief_from_jumping_to_a_far_lookalike() {
         let g = straight_run(40);
         assert_eq!(along_run_m(&g)[30], 30.0);
-        let view =
-            |i: usize| g.globals[i * g.meta.global_dim..(i + 1) * g.meta.global_dim].to_vec();
+        let view = |i: usize| view(&g, i);
         let run = |reach: f64, placed: bool| {
             let cfg = LocalizerConfig {
                 jump_reach_m: reach,
@@ -575,7 +589,7 @@ mod tests {
     #[test]
     fn odometry_moves_the_belief_along_the_run_where_the_views_say_nothing() {
         let g = straight_run(40);
-        let start = g.globals[..g.meta.global_dim].to_vec();
+        let start = view(&g, 0);
         // Scores the same for every node: only the motion model moves the estimate.
         let blank = vec![1.0f32; g.meta.global_dim];
         let run = |sigma: f64| {
@@ -607,14 +621,9 @@ mod tests {
     #[test]
     fn a_robot_placed_by_hand_is_found_where_it_was_put_down() {
         let g = straight_run(40);
-        let view =
-            |i: usize| g.globals[i * g.meta.global_dim..(i + 1) * g.meta.global_dim].to_vec();
+        let view = |i: usize| view(&g, i);
         // A corridor: the view where the robot was put down still resembles where it was.
-        let put_down: Vec<f32> = view(15)
-            .iter()
-            .zip(view(5))
-            .map(|(a, b)| a + 0.8 * b)
-            .collect();
+        let put_down = mix(&g, (15, 1.0), (5, 0.8));
         let run = |placed: bool| {
             let cfg = LocalizerConfig {
                 jump_reach_m: 2.0,
@@ -637,13 +646,8 @@ mod tests {
     #[test]
     fn the_gate_also_removes_mass_an_ambiguous_first_view_left_on_a_lookalike() {
         let g = straight_run(40);
-        let view =
-            |i: usize| g.globals[i * g.meta.global_dim..(i + 1) * g.meta.global_dim].to_vec();
-        let blend: Vec<f32> = view(5)
-            .iter()
-            .zip(view(30))
-            .map(|(a, b)| 0.55 * a + 0.45 * b)
-            .collect();
+        let view = |i: usize| view(&g, i);
+        let blend = mix(&g, (5, 0.55), (30, 0.45));
         let run = |reach: f64| {
             let cfg = LocalizerConfig {
                 jump_reach_m: reach,
