@@ -157,15 +157,15 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
     }
     // Localizer: one update per frame against a graph of these frames.
     let run = RunInput {
-        name: "bench".into(),
-        frames: (0..frames.len() as u32).collect(),
-        images: vec![String::new(); frames.len()],
-        poses: (0..frames.len()).map(|i| [i as f64, 0.0]).collect(),
         features: feats
             .iter()
             .map(|_| NodeFeatures::from_f32(vec![], &[]))
             .collect(),
         globals: feats.iter().map(|f| f.global.clone()).collect(),
+        ..RunInput::of_poses(
+            "bench",
+            (0..frames.len()).map(|i| [i as f64, 0.0]).collect(),
+        )
     };
     let graph = Graph::build(vec![run], pixelnav_graph::BuildParams::default(), None, "")
         .map_err(anyhow::Error::msg)?;

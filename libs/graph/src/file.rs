@@ -131,6 +131,20 @@ pub struct RunInput {
     pub globals: Vec<Vec<f32>>,
 }
 
+impl RunInput {
+    /// A run of poses alone (frame i, no images, features or descriptors): for plans and tests.
+    pub fn of_poses(name: &str, poses: Vec<[f64; 2]>) -> RunInput {
+        let n = poses.len();
+        RunInput {
+            name: name.into(),
+            frames: (0..n as u32).collect(),
+            images: vec![String::new(); n],
+            poses,
+            ..RunInput::default()
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct Graph {
     pub meta: GraphMeta,
@@ -289,6 +303,17 @@ impl Graph {
 
     pub fn neighbours(&self, i: usize) -> &[(u32, f32)] {
         &self.adjacency[i]
+    }
+
+    /// Metres between two nodes of one run (their poses times the run's mu: metres for metric
+    /// teach poses); `None` across runs, whose frames are unrelated.
+    pub fn metres_between(&self, a: usize, b: usize) -> Option<f64> {
+        let (na, nb) = (self.nodes.get(a)?, self.nodes.get(b)?);
+        if na.run != nb.run {
+            return None;
+        }
+        let mu = self.meta.runs.get(na.run as usize).map_or(1.0, |r| r.mu);
+        Some(((na.pose[0] - nb.pose[0]).powi(2) + (na.pose[1] - nb.pose[1]).powi(2)).sqrt() * mu)
     }
 
     pub fn global(&self, i: usize) -> &[f32] {

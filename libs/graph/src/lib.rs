@@ -19,4 +19,4 @@ pub mod tum;
 
 pub use build::{BuildParams, build_edges, node_directions};
 pub use file::{Edge, EdgeKind, Graph, GraphError, Node, NodeFeatures};
-pub use plan::shortest_path;
+pub use plan::{node_ahead, shortest_path};

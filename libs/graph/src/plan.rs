@@ -62,6 +62,21 @@ pub fn shortest_path(g: &Graph, start: usize, goal: usize) -> Option<Vec<u32>> {
     Some(path)
 }
 
+/// The first node of `path` at least `metres` along it from its start (the last node when the
+/// path is shorter). Steps between runs count nothing: loop closures join one place.
+pub fn node_ahead(g: &Graph, path: &[u32], metres: f64) -> Option<u32> {
+    let mut along = 0.0;
+    for w in path.windows(2) {
+        along += g
+            .metres_between(w[0] as usize, w[1] as usize)
+            .unwrap_or(0.0);
+        if along >= metres {
+            return Some(w[1]);
+        }
+    }
+    path.last().copied()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -78,14 +93,7 @@ mod tests {
         for i in (0..10).rev() {
             poses.push([i as f64, 1.5]);
         }
-        let n = poses.len();
-        let run = RunInput {
-            name: "u".into(),
-            frames: (0..n as u32).collect(),
-            images: vec![String::new(); n],
-            poses,
-            ..RunInput::default()
-        };
+        let run = RunInput::of_poses("u", poses);
         let g = Graph::build(vec![run], BuildParams::default(), None, "").unwrap();
         let p = shortest_path(&g, 0, 19).unwrap();
         assert_eq!(p.first(), Some(&0));
@@ -93,5 +101,22 @@ mod tests {
         // It must go round the turn: through node 9 or 10.
         assert!(p.contains(&9) || p.contains(&10), "{p:?}");
         assert!(shortest_path(&g, 0, 99).is_none());
+    }
+
+    #[test]
+    fn the_node_ahead_is_found_by_metres_along_the_path() {
+        let run = RunInput::of_poses("line", (0..10).map(|i| [0.5 * i as f64, 0.0]).collect());
+        let g = Graph::build(vec![run], BuildParams::default(), None, "").unwrap();
+        // Poses are stored divided by mu (0.5 here); metres multiply it back.
+        assert!((g.metres_between(2, 6).unwrap() - 2.0).abs() < 1e-9);
+        let path = shortest_path(&g, 2, 9).unwrap();
+        assert_eq!(node_ahead(&g, &path, 1.2), Some(5), "{path:?}");
+        assert_eq!(node_ahead(&g, &path, 0.0), Some(3));
+        assert_eq!(
+            node_ahead(&g, &path, 50.0),
+            Some(9),
+            "shorter path: its end"
+        );
+        assert_eq!(node_ahead(&g, &[], 1.0), None);
     }
 }

@@ -484,18 +484,13 @@ fn run_spans(graph: &Graph) -> Vec<(usize, usize)> {
 /// Every node's distance along its run (node poses times the run's mu: metres for metric teach
 /// poses).
 fn along_run_m(graph: &Graph) -> Vec<f64> {
-    let mut out = Vec::with_capacity(graph.len());
-    let mut prev: Option<(u32, [f64; 2], f64)> = None;
-    for n in &graph.nodes {
-        let mu = graph.meta.runs.get(n.run as usize).map_or(1.0, |r| r.mu);
-        let d = match prev {
-            Some((run, p, d)) if run == n.run => {
-                d + ((n.pose[0] - p[0]).powi(2) + (n.pose[1] - p[1]).powi(2)).sqrt() * mu
-            }
-            _ => 0.0,
+    let mut out: Vec<f64> = Vec::with_capacity(graph.len());
+    for i in 0..graph.len() {
+        let d = match i.checked_sub(1).and_then(|p| graph.metres_between(p, i)) {
+            Some(step) => out[i - 1] + step,
+            None => 0.0,
         };
         out.push(d);
-        prev = Some((n.run, n.pose, d));
     }
     out
 }
@@ -525,14 +520,11 @@ mod tests {
                 .collect()
         };
         let run = RunInput {
-            name: "run".into(),
-            frames: (0..n as u32).collect(),
-            images: vec![String::new(); n],
-            poses: (0..n).map(|i| [i as f64, 0.0]).collect(),
             features: (0..n)
                 .map(|_| pixelnav_graph::NodeFeatures::from_f32(vec![], &[]))
                 .collect(),
             globals: (0..n).map(global).collect(),
+            ..RunInput::of_poses("run", (0..n).map(|i| [i as f64, 0.0]).collect())
         };
         Graph::build(vec![run], pixelnav_graph::BuildParams::default(), None, "").unwrap()
     }

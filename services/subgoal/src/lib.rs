@@ -11,6 +11,7 @@
 pub mod service;
 
 use pixelnav_camera::Intrinsics;
+use pixelnav_graph::{Graph, node_ahead};
 use pixelnav_twoview::matching::{MatchConfig, mutual_nearest};
 use pixelnav_twoview::{TwoViewConfig, estimate_relative_pose};
 use serde::{Deserialize, Serialize};
@@ -55,6 +56,12 @@ pub struct SubgoalConfig {
     /// two-view translation). The yaw alone keeps a robot parallel to the taught route however
     /// far beside it a detour or a cut corner left it; the bearing points back onto the route.
     pub bearing_gain: f64,
+    /// Not in the paper (0 = the subgoal image's own place): the bearing is taken to the path
+    /// node this many metres ahead of the localized node instead (needs metric teach poses).
+    /// The subgoal node lies a few tenths of a metre ahead; from beside the route its place is
+    /// abeam and its bearing says little. Steering toward a point farther along the route is
+    /// pure pursuit: the offset decays over about this distance.
+    pub bearing_lookahead_m: f64,
     /// Not in the paper (0 = off): when the subgoal image cannot be matched, try this many nodes
     /// on the path back toward the robot (they overlap more with the current view).
     pub fallback_nodes: usize,
@@ -96,6 +103,7 @@ impl Default for SubgoalConfig {
             detour_keep_side: false,
             detour_past_m: 0.0,
             bearing_gain: 0.0,
+            bearing_lookahead_m: 0.0,
             fallback_nodes: 0,
             hold_alpha_s: 0.0,
         }
@@ -133,6 +141,15 @@ impl Yaw {
             _ => self.alpha,
         }
     }
+}
+
+/// The node whose place the bearing is taken to: the first of `path` (localized node to goal)
+/// at least `metres` along it, provided it lies beyond `yaw_node` (the node the yaw came from);
+/// otherwise none, and no correction.
+pub fn bearing_node(graph: &Graph, path: &[u32], yaw_node: u32, metres: f64) -> Option<u32> {
+    let ahead = node_ahead(graph, path, metres)?;
+    let at = |n: u32| path.iter().position(|p| *p == n);
+    (at(ahead) > at(yaw_node)).then_some(ahead)
 }
 
 /// Keypoints (x, y) and unit descriptors (n x dim) of one image.
@@ -649,6 +666,22 @@ mod tests {
             unkept, near,
             "without detour_keep_side the side is not kept"
         );
+    }
+
+    #[test]
+    fn the_bearing_node_lies_ahead_of_the_yaw_node_or_is_none() {
+        use pixelnav_graph::{BuildParams, file::RunInput};
+        let run = RunInput::of_poses("line", (0..20).map(|i| [0.25 * i as f64, 0.0]).collect());
+        let g = Graph::build(vec![run], BuildParams::default(), None, "").unwrap();
+        // Every node on the path (the planner may hop; this test is about metres).
+        let path: Vec<u32> = (4..20).collect();
+        // 1.5 m at 0.25 m per node: six nodes on.
+        assert_eq!(bearing_node(&g, &path, 6, 1.5), Some(10));
+        // The yaw came from a node at or past that one: its own bearing is no farther.
+        assert_eq!(bearing_node(&g, &path, 10, 1.5), None);
+        assert_eq!(bearing_node(&g, &path, 12, 1.5), None);
+        // Near the goal the goal itself.
+        assert_eq!(bearing_node(&g, &[17, 18, 19], 18, 1.5), Some(19));
     }
 
     #[test]

@@ -14,7 +14,8 @@ use pixelnav_types::{
 };
 
 use crate::{
-    Features, FloorView, Side, SubgoalConfig, YawStatus, choose_pixel, detour_side, relative_yaw,
+    Features, FloorView, Side, SubgoalConfig, YawStatus, bearing_node, choose_pixel, detour_side,
+    relative_yaw,
 };
 
 #[derive(clap::Args, Debug, Clone)]
@@ -135,7 +136,7 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
                     }
                     let mut node = s.subgoal_node;
                     let mut yaw = None;
-                    for c in candidates {
+                    let mut yaw_to = |c: u32| {
                         let (sub_pts, sub_desc) = cache.entry(c).or_insert_with(|| {
                             let nf = &graph.features[c as usize];
                             (
@@ -146,7 +147,7 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
                                 nf.descriptors_f32(dim),
                             )
                         });
-                        let y = relative_yaw(
+                        relative_yaw(
                             &k,
                             &Features {
                                 points: &pts,
@@ -159,7 +160,10 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
                                 dim,
                             },
                             &cfg,
-                        );
+                        )
+                    };
+                    for c in candidates {
+                        let y = yaw_to(c);
                         let ok = y.status == YawStatus::Ok;
                         if yaw.is_none() || ok {
                             (node, yaw) = (c, Some(y));
@@ -168,7 +172,23 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
                             break;
                         }
                     }
-                    let yaw = yaw.expect("at least the subgoal node was tried");
+                    let mut yaw = yaw.expect("at least the subgoal node was tried");
+                    if yaw.status == YawStatus::Ok
+                        && cfg.bearing_gain != 0.0
+                        && cfg.bearing_lookahead_m > 0.0
+                    {
+                        // The bearing of a place farther along the route; none if that node is
+                        // not beyond the one the yaw came from, or its image does not match.
+                        let ahead =
+                            shortest_path(&graph, s.localized_node as usize, s.goal_node as usize)
+                                .and_then(|path| {
+                                    bearing_node(&graph, &path, node, cfg.bearing_lookahead_m)
+                                });
+                        yaw.bearing = ahead.and_then(|a| {
+                            let y = yaw_to(a);
+                            y.bearing.filter(|_| y.status == YawStatus::Ok)
+                        });
+                    }
                     if cache.len() > 64 {
                         cache.clear();
                     }
