@@ -62,6 +62,9 @@ pub struct SubgoalConfig {
     /// abeam and its bearing says little. Steering toward a point farther along the route is
     /// pure pursuit: the offset decays over about this distance.
     pub bearing_lookahead_m: f64,
+    /// A localizer behind the robot puts that node beside or behind it, where no bearing is
+    /// taken: then the nodes at 2x, 3x, ... the lookahead are tried, up to this many in all.
+    pub bearing_tries: usize,
     /// Not in the paper (0 = off): when the subgoal image cannot be matched, try this many nodes
     /// on the path back toward the robot (they overlap more with the current view).
     pub fallback_nodes: usize,
@@ -104,6 +107,7 @@ impl Default for SubgoalConfig {
             detour_past_m: 0.0,
             bearing_gain: 0.0,
             bearing_lookahead_m: 0.0,
+            bearing_tries: 3,
             fallback_nodes: 0,
             hold_alpha_s: 0.0,
         }
@@ -143,13 +147,27 @@ impl Yaw {
     }
 }
 
-/// The node whose place the bearing is taken to: the first of `path` (localized node to goal)
-/// at least `metres` along it, provided it lies beyond `yaw_node` (the node the yaw came from);
-/// otherwise none, and no correction.
-pub fn bearing_node(graph: &Graph, path: &[u32], yaw_node: u32, metres: f64) -> Option<u32> {
-    let ahead = node_ahead(graph, path, metres)?;
+/// The nodes whose place the bearing may be taken to, in order: those of `path` (localized
+/// node to goal) first at least `metres`, 2 x `metres`, ... (`tries` of them) along it, beyond
+/// `yaw_node` (the node the yaw came from; a bearing no farther says nothing new).
+pub fn bearing_nodes(
+    graph: &Graph,
+    path: &[u32],
+    yaw_node: u32,
+    metres: f64,
+    tries: usize,
+) -> Vec<u32> {
     let at = |n: u32| path.iter().position(|p| *p == n);
-    (at(ahead) > at(yaw_node)).then_some(ahead)
+    let mut out: Vec<u32> = Vec::new();
+    for k in 1..=tries {
+        if let Some(a) = node_ahead(graph, path, metres * k as f64)
+            && at(a) > at(yaw_node)
+            && !out.contains(&a)
+        {
+            out.push(a);
+        }
+    }
+    out
 }
 
 /// Keypoints (x, y) and unit descriptors (n x dim) of one image.
@@ -669,19 +687,19 @@ mod tests {
     }
 
     #[test]
-    fn the_bearing_node_lies_ahead_of_the_yaw_node_or_is_none() {
+    fn bearing_nodes_lie_at_multiples_of_the_lookahead_beyond_the_yaw_node() {
         use pixelnav_graph::{BuildParams, file::RunInput};
         let run = RunInput::of_poses("line", (0..20).map(|i| [0.25 * i as f64, 0.0]).collect());
         let g = Graph::build(vec![run], BuildParams::default(), None, "").unwrap();
         // Every node on the path (the planner may hop; this test is about metres).
         let path: Vec<u32> = (4..20).collect();
-        // 1.5 m at 0.25 m per node: six nodes on.
-        assert_eq!(bearing_node(&g, &path, 6, 1.5), Some(10));
-        // The yaw came from a node at or past that one: its own bearing is no farther.
-        assert_eq!(bearing_node(&g, &path, 10, 1.5), None);
-        assert_eq!(bearing_node(&g, &path, 12, 1.5), None);
-        // Near the goal the goal itself.
-        assert_eq!(bearing_node(&g, &[17, 18, 19], 18, 1.5), Some(19));
+        // 1.5 m at 0.25 m per node: six nodes on, then twelve.
+        assert_eq!(bearing_nodes(&g, &path, 6, 1.5, 2), vec![10, 16]);
+        // The yaw came from a node past the first: only the second is left.
+        assert_eq!(bearing_nodes(&g, &path, 12, 1.5, 2), vec![16]);
+        assert_eq!(bearing_nodes(&g, &path, 16, 1.5, 2), Vec::<u32>::new());
+        // Near the goal the goal itself, once.
+        assert_eq!(bearing_nodes(&g, &[17, 18, 19], 18, 1.5, 3), vec![19]);
     }
 
     #[test]

@@ -14,7 +14,7 @@ use pixelnav_types::{
 };
 
 use crate::{
-    Features, FloorView, Side, SubgoalConfig, YawStatus, bearing_node, choose_pixel, detour_side,
+    Features, FloorView, Side, SubgoalConfig, YawStatus, bearing_nodes, choose_pixel, detour_side,
     relative_yaw,
 };
 
@@ -177,14 +177,21 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
                         && cfg.bearing_gain != 0.0
                         && cfg.bearing_lookahead_m > 0.0
                     {
-                        // The bearing of a place farther along the route; none if that node is
-                        // not beyond the one the yaw came from, or its image does not match.
+                        // The bearing of a place farther along the route: the first of the
+                        // nodes tried that matches and lies ahead; none, no correction.
                         let ahead =
                             shortest_path(&graph, s.localized_node as usize, s.goal_node as usize)
-                                .and_then(|path| {
-                                    bearing_node(&graph, &path, node, cfg.bearing_lookahead_m)
-                                });
-                        yaw.bearing = ahead.and_then(|a| {
+                                .map(|path| {
+                                    bearing_nodes(
+                                        &graph,
+                                        &path,
+                                        node,
+                                        cfg.bearing_lookahead_m,
+                                        cfg.bearing_tries,
+                                    )
+                                })
+                                .unwrap_or_default();
+                        yaw.bearing = ahead.into_iter().find_map(|a| {
                             let y = yaw_to(a);
                             y.bearing.filter(|_| y.status == YawStatus::Ok)
                         });

@@ -31,6 +31,13 @@ pub struct TraversabilityConfig {
     pub std: [f32; 3],
     /// Model input size when the model accepts any size; [0, 0] = the frame's size.
     pub input_size: [usize; 2],
+    /// Not in the paper (0 = off): islands of non-traversable pixels (4-connected, touching
+    /// neither side nor the top of the image) smaller than this many pixels of the mask become traversable. A learned
+    /// mask flags dark floor boards as such specks, and an obstacle speck in front of the robot
+    /// bends or stops the controller's path as a real obstacle would. An obstacle that small in
+    /// the image is seen once the robot is nearer and its island grows (at 320x240 and 100 px:
+    /// an object 10 cm across from about 1.2 m).
+    pub min_obstacle_px: usize,
     pub inference: InferenceConfig,
 }
 
@@ -43,6 +50,7 @@ impl Default for TraversabilityConfig {
             mean: [0.485, 0.456, 0.406],
             std: [0.229, 0.224, 0.225],
             input_size: [0, 0],
+            min_obstacle_px: 0,
             inference: InferenceConfig::default(),
         }
     }
@@ -166,12 +174,68 @@ impl Segmenter {
     /// The binary mask (1 = traversable).
     pub fn mask(&mut self, rgb: &[u8], w: usize, h: usize) -> Result<Vec<u8>, InferenceError> {
         let t = self.cfg.threshold;
-        Ok(self
+        let mut mask: Vec<u8> = self
             .probability(rgb, w, h)?
             .iter()
             .map(|p| (*p >= t) as u8)
-            .collect())
+            .collect();
+        fill_small_islands(&mut mask, w, h, self.cfg.min_obstacle_px);
+        Ok(mask)
     }
+}
+
+/// Makes traversable every 4-connected island of non-traversable pixels that touches neither
+/// side nor the top of the image and has fewer than `min_px` pixels. Returns how many pixels it changed.
+pub fn fill_small_islands(mask: &mut [u8], w: usize, h: usize, min_px: usize) -> usize {
+    assert_eq!(mask.len(), w * h, "mask size");
+    if min_px == 0 {
+        return 0;
+    }
+    let mut seen = vec![false; w * h];
+    let mut island = Vec::new();
+    let mut stack = Vec::new();
+    let mut filled = 0;
+    for start in 0..w * h {
+        if mask[start] != 0 || seen[start] {
+            continue;
+        }
+        island.clear();
+        let mut border = false;
+        seen[start] = true;
+        stack.push(start);
+        while let Some(i) = stack.pop() {
+            island.push(i);
+            let (x, y) = (i % w, i / w);
+            // The bottom row is the floor at the robot's feet: a speck there is no larger
+            // beyond it. Left, right and top, the image cuts off what may go on.
+            border |= x == 0 || y == 0 || x + 1 == w;
+            let mut visit = |j: usize| {
+                if mask[j] == 0 && !seen[j] {
+                    seen[j] = true;
+                    stack.push(j);
+                }
+            };
+            if x > 0 {
+                visit(i - 1);
+            }
+            if x + 1 < w {
+                visit(i + 1);
+            }
+            if y > 0 {
+                visit(i - w);
+            }
+            if y + 1 < h {
+                visit(i + w);
+            }
+        }
+        if !border && island.len() < min_px {
+            for &i in &island {
+                mask[i] = 1;
+            }
+            filled += island.len();
+        }
+    }
+    filled
 }
 
 /// Bilinear upsampling with pixel centres aligned (align_corners = false).
@@ -305,6 +369,41 @@ pub fn nearest_obstacle_errors(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn small_enclosed_islands_are_filled_and_border_or_large_ones_kept() {
+        let (w, h) = (12, 8);
+        let mut mask = vec![1u8; w * h];
+        let mut set = |x: usize, y: usize| mask[y * w + x] = 0;
+        // A 2-pixel speck, a 9-pixel block, a 2-pixel speck on the left border and one on the
+        // bottom border.
+        set(2, 2);
+        set(3, 2);
+        for y in 3..6 {
+            for x in 6..9 {
+                set(x, y);
+            }
+        }
+        set(0, 6);
+        set(1, 6);
+        set(4, 7);
+        set(5, 7);
+        let mut filtered = mask.clone();
+        assert_eq!(fill_small_islands(&mut filtered, w, h, 5), 4);
+        assert_eq!(filtered[2 * w + 2], 1, "the speck is floor now");
+        assert_eq!(filtered[7 * w + 4], 1, "the speck at the robot's feet too");
+        assert_eq!(filtered[4 * w + 7], 0, "the block stays an obstacle");
+        assert_eq!(
+            filtered[6 * w],
+            0,
+            "what the side cuts off may go on beyond the image"
+        );
+        let mut all = mask.clone();
+        assert_eq!(fill_small_islands(&mut all, w, h, 10), 13);
+        let mut off = mask.clone();
+        assert_eq!(fill_small_islands(&mut off, w, h, 0), 0);
+        assert_eq!(off, mask);
+    }
 
     #[test]
     fn upsampling_keeps_constants_and_iou_counts() {
