@@ -36,4 +36,14 @@ $px inspect match $work/teach/frames/000180.png $work/teach/frames/000195.png \
 $px inspect subgoal $work/teach/frames/000180.png $work/teach/frames/000195.png \
   --out $out/inspect-subgoal.png
 $px inspect controller $work/space1-frame.png --subgoal 200,150 --out $out/inspect-controller.png
+# Space 2's hall entrance: the learned mask's specks on dark floor boards, as obstacles
+# (min_obstacle_px = 0, the paper) and filled (the default).
+$px sim render --world config/worlds/space2.toml --pose=-0.3,0.0,-20 --out $work/hall.png \
+  --frame-out $work/hall-frame.png
+printf 'base = "../../config/method.toml"\n[traversability]\nmin_obstacle_px = 0\n' \
+  > $work/specks-kept.toml
+$px inspect controller $work/hall-frame.png --subgoal 131,155 --method $work/specks-kept.toml \
+  --out $out/inspect-controller-specks-kept.png
+$px inspect controller $work/hall-frame.png --subgoal 131,155 \
+  --out $out/inspect-controller-specks-filled.png
 echo "pictures in $out"
