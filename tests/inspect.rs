@@ -287,3 +287,32 @@ fn unreadable_images_are_clear_errors() {
         "{err}"
     );
 }
+
+#[test]
+fn an_out_of_range_method_value_names_the_file_and_the_key() {
+    let d = Dir::new("badcfg");
+    let (frame, _) = render(&d, "v", "space1", "0,0,0", &[]);
+    let method = d.p("method.toml");
+    std::fs::write(
+        &method,
+        format!(
+            "base = {:?}\n[subgoal]\nbearing_gain = 2.0\n",
+            repo("config/method.toml")
+        ),
+    )
+    .unwrap();
+    let out = pixelnav()
+        .args(["inspect", "subgoal", &frame, &frame, "--method", &method])
+        .args(["--robot", &repo("config/robot.toml")])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("method.toml")
+            && err.contains("subgoal.bearing_gain")
+            && err.contains("[0, 1]"),
+        "{err}"
+    );
+}

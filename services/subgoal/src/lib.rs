@@ -114,6 +114,60 @@ impl Default for SubgoalConfig {
     }
 }
 
+impl SubgoalConfig {
+    /// Values the selection cannot work with, named by their key in `[subgoal]`.
+    pub fn validate(&self) -> Result<(), String> {
+        use pixelnav_config::check;
+        let finite_at_least = |v: f64, min: f64| v.is_finite() && v >= min;
+        check(
+            (0.0..=1.0).contains(&self.fraction),
+            "subgoal.fraction",
+            format!(
+                "must be in [0, 1] (a point of the segment), got {}",
+                self.fraction
+            ),
+        )?;
+        check(
+            self.max_alpha_deg > 0.0 && self.max_alpha_deg < 90.0,
+            "subgoal.max_alpha_deg",
+            format!("must be in (0, 90) degrees, got {}", self.max_alpha_deg),
+        )?;
+        check(
+            (0.0..=1.0).contains(&self.bearing_gain),
+            "subgoal.bearing_gain",
+            format!(
+                "must be in [0, 1] (0 = the yaw, 1 = the bearing), got {}",
+                self.bearing_gain
+            ),
+        )?;
+        for (field, v) in [
+            ("subgoal.bearing_lookahead_m", self.bearing_lookahead_m),
+            ("subgoal.detour_deg", self.detour_deg),
+            ("subgoal.ray_clearance_m", self.ray_clearance_m),
+            ("subgoal.detour_min_depth_m", self.detour_min_depth_m),
+            ("subgoal.detour_past_m", self.detour_past_m),
+            ("subgoal.hold_alpha_s", self.hold_alpha_s),
+        ] {
+            check(
+                finite_at_least(v, 0.0),
+                field,
+                format!("must be >= 0 (0 = off), got {v}"),
+            )?;
+        }
+        check(
+            self.detour_step_deg.is_finite() && self.detour_step_deg > 0.0,
+            "subgoal.detour_step_deg",
+            format!("must be positive, got {}", self.detour_step_deg),
+        )?;
+        check(
+            self.bearing_lookahead_m == 0.0 || self.bearing_tries >= 1,
+            "subgoal.bearing_tries",
+            "must be at least 1 when bearing_lookahead_m is set",
+        )?;
+        Ok(())
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum YawStatus {
     Ok,
@@ -700,6 +754,32 @@ mod tests {
         assert_eq!(bearing_nodes(&g, &path, 16, 1.5, 2), Vec::<u32>::new());
         // Near the goal the goal itself, once.
         assert_eq!(bearing_nodes(&g, &[17, 18, 19], 18, 1.5, 3), vec![19]);
+    }
+
+    #[test]
+    fn validation_names_the_key_and_the_shipped_values_pass() {
+        assert_eq!(SubgoalConfig::default().validate(), Ok(()));
+        let shipped =
+            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../config/method.toml");
+        assert!(crate::service::load_config(&shipped).is_ok());
+        let tight = shipped.with_file_name("method-tight-gaps.toml");
+        assert!(crate::service::load_config(&tight).is_ok());
+        let bad = |f: fn(&mut SubgoalConfig)| {
+            let mut c = SubgoalConfig::default();
+            f(&mut c);
+            c.validate().unwrap_err()
+        };
+        assert!(bad(|c| c.bearing_gain = 1.5).starts_with("subgoal.bearing_gain:"));
+        assert!(bad(|c| c.bearing_lookahead_m = -1.0).starts_with("subgoal.bearing_lookahead_m:"));
+        assert!(bad(|c| c.fraction = f64::NAN).starts_with("subgoal.fraction:"));
+        assert!(bad(|c| c.max_alpha_deg = 90.0).starts_with("subgoal.max_alpha_deg:"));
+        assert!(
+            bad(|c| {
+                c.bearing_lookahead_m = 1.5;
+                c.bearing_tries = 0;
+            })
+            .starts_with("subgoal.bearing_tries:")
+        );
     }
 
     #[test]

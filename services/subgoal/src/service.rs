@@ -31,7 +31,10 @@ pub struct SubgoalArgs {
 }
 
 pub fn load_config(path: &PathBuf) -> Result<SubgoalConfig> {
-    Ok(pixelnav_config::load_section(path, "subgoal")?)
+    let cfg: SubgoalConfig = pixelnav_config::load_section(path, "subgoal")?;
+    cfg.validate()
+        .map_err(|reason| anyhow::anyhow!("{}: {reason}", path.display()))?;
+    Ok(cfg)
 }
 
 pub fn run(args: SubgoalArgs) -> Result<()> {
