@@ -159,7 +159,6 @@ pub struct TeachFiles {
     pub truth: String,
 }
 
-/// Drives the route with pure pursuit, rendering and recording as it goes. Writes
 /// The true poses of a teach run's frames, from its `truth.csv` (row i: frame i).
 pub fn read_truth(path: &Path) -> Result<Vec<Pose>, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
@@ -186,6 +185,7 @@ pub fn read_truth(path: &Path) -> Result<Vec<Pose>, String> {
         .collect()
 }
 
+/// Drives the route with pure pursuit, rendering and recording as it goes. Writes
 /// `frames/NNNNNN.png`, `trajectory.tum`, `odometry.tum`, `truth.csv` and `teach.json` under `out`.
 pub fn teach(
     world: &crate::world::World,

@@ -118,7 +118,6 @@ impl SubgoalConfig {
     /// Values the selection cannot work with, named by their key in `[subgoal]`.
     pub fn validate(&self) -> Result<(), String> {
         use pixelnav_config::check;
-        let finite_at_least = |v: f64, min: f64| v.is_finite() && v >= min;
         check(
             (0.0..=1.0).contains(&self.fraction),
             "subgoal.fraction",
@@ -149,7 +148,7 @@ impl SubgoalConfig {
             ("subgoal.hold_alpha_s", self.hold_alpha_s),
         ] {
             check(
-                finite_at_least(v, 0.0),
+                v.is_finite() && v >= 0.0,
                 field,
                 format!("must be >= 0 (0 = off), got {v}"),
             )?;

@@ -32,8 +32,8 @@ pub struct TraversabilityConfig {
     /// Model input size when the model accepts any size; [0, 0] = the frame's size.
     pub input_size: [usize; 2],
     /// Not in the paper (0 = off): islands of non-traversable pixels (4-connected, touching
-    /// neither side nor the top of the image) smaller than this many pixels of the mask become traversable. A learned
-    /// mask flags dark floor boards as such specks, and an obstacle speck in front of the robot
+    /// neither side nor the top of the image) smaller than this many pixels of the mask become
+    /// traversable. A learned mask flags dark floor boards as such specks, and an obstacle speck in front of the robot
     /// bends or stops the controller's path as a real obstacle would. An obstacle that small in
     /// the image is seen once the robot is nearer and its island grows (at 320x240 and 100 px:
     /// an object 10 cm across from about 1.2 m).
@@ -185,7 +185,8 @@ impl Segmenter {
 }
 
 /// Makes traversable every 4-connected island of non-traversable pixels that touches neither
-/// side nor the top of the image and has fewer than `min_px` pixels. Returns how many pixels it changed.
+/// side nor the top of the image and has fewer than `min_px` pixels. Returns how many pixels it
+/// changed.
 pub fn fill_small_islands(mask: &mut [u8], w: usize, h: usize, min_px: usize) -> usize {
     assert_eq!(mask.len(), w * h, "mask size");
     if min_px == 0 {
