@@ -16,7 +16,10 @@ fn camera() -> GroundCamera {
 }
 
 /// A target fixed on the ground, re-projected each step as the subgoal pixel (what the subgoal
-/// service would report), and obstacle points fixed on the ground.
+/// service would report), and obstacle points fixed on the ground. The camera sees the points
+/// more than 0.6 m ahead; a point it saw stays in the cost until the robot has driven the
+/// shipped `obstacle_memory_m` past its last sighting, as the `Planner`'s memory keeps it
+/// (without that, a wall's end beside the robot would not exist for the controller).
 struct Run {
     commands: Vec<(f32, f32)>,
     poses: Vec<(f64, f64, f64)>,
@@ -60,6 +63,10 @@ fn closed_loop_with(
         poses: vec![],
         min_clearance: f64::INFINITY,
     };
+    let memory_m = shipped().behaviour.obstacle_memory_m;
+    // For each obstacle point: the distance driven when the camera last saw it.
+    let mut last_seen: Vec<Option<f64>> = vec![None; obstacles.len()];
+    let mut driven = 0.0f64;
     for _ in 0..steps {
         let to_local = |px: f64, py: f64| {
             let (dx, dy) = (px - x, py - y);
@@ -73,14 +80,16 @@ fn closed_loop_with(
         let Some((u, v)) = cam.project(tx.max(0.3), ty) else {
             break;
         };
-        let local: Vec<(f32, f32)> = obstacles
-            .iter()
-            .map(|&(ox, oy)| {
-                let (a, b) = to_local(ox, oy);
-                (a as f32, b as f32)
-            })
-            .filter(|(a, _)| *a > 0.6) // only what the camera sees
-            .collect();
+        let mut local: Vec<(f32, f32)> = Vec::new();
+        for (&(ox, oy), seen) in obstacles.iter().zip(last_seen.iter_mut()) {
+            let (a, b) = to_local(ox, oy);
+            if a > 0.6 {
+                *seen = Some(driven);
+            }
+            if seen.is_some_and(|at| driven - at <= memory_m) {
+                local.push((a as f32, b as f32));
+            }
+        }
         let grid = ObstacleGrid::build(&local, &weights.obstacle_terms(), 8.0, 0.05);
         let sol = mppi.solve(&Problem {
             camera: &cam,
@@ -97,6 +106,7 @@ fn closed_loop_with(
         x += sol.v as f64 * th.cos() * period;
         y += sol.v as f64 * th.sin() * period;
         th += sol.w as f64 * period;
+        driven += (sol.v as f64 * period).abs();
         run.poses.push((x, y, th));
         for &(ox, oy) in obstacles {
             run.min_clearance = run

@@ -65,6 +65,11 @@ pub struct SubgoalConfig {
     /// A localizer behind the robot puts that node beside or behind it, where no bearing is
     /// taken: then the nodes at 2x, 3x, ... the lookahead are tried, up to this many in all.
     pub bearing_tries: usize,
+    /// Not in the paper (0 = off): no bearing pull while a detour is in progress, nor until the
+    /// robot has driven this far (odometry, metres) from where the last one was taken. The
+    /// obstacle passed has left the camera's view by then; pulled back toward the route as soon
+    /// as the way along alpha is open, the robot clipped the crate's far corner.
+    pub bearing_after_detour_m: f64,
     /// Not in the paper (0 = off): when the subgoal image cannot be matched, try this many nodes
     /// on the path back toward the robot (they overlap more with the current view).
     pub fallback_nodes: usize,
@@ -108,6 +113,7 @@ impl Default for SubgoalConfig {
             bearing_gain: 0.0,
             bearing_lookahead_m: 0.0,
             bearing_tries: 3,
+            bearing_after_detour_m: 0.0,
             fallback_nodes: 0,
             hold_alpha_s: 0.0,
         }
@@ -141,6 +147,10 @@ impl SubgoalConfig {
         )?;
         for (field, v) in [
             ("subgoal.bearing_lookahead_m", self.bearing_lookahead_m),
+            (
+                "subgoal.bearing_after_detour_m",
+                self.bearing_after_detour_m,
+            ),
             ("subgoal.detour_deg", self.detour_deg),
             ("subgoal.ray_clearance_m", self.ray_clearance_m),
             ("subgoal.detour_min_depth_m", self.detour_min_depth_m),
@@ -586,6 +596,40 @@ pub fn choose_pixel(
     Some(best)
 }
 
+/// Whether the bearing may pull now: holds it off during a detour and for
+/// `bearing_after_detour_m` of driving after (see [`SubgoalConfig::bearing_after_detour_m`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct BearingHold {
+    detouring: bool,
+    /// Odometry position (x, y) where the last detour ray was chosen.
+    last_detour_at: Option<(f64, f64)>,
+}
+
+impl BearingHold {
+    /// Records this frame's choice: a detour ray (`detouring`) or not, at odometry position `at`.
+    pub fn record(&mut self, detouring: bool, at: Option<(f64, f64)>) {
+        self.detouring = detouring;
+        if detouring && at.is_some() {
+            self.last_detour_at = at;
+        }
+    }
+
+    /// Whether the bearing may pull with the robot at `now`. Without odometry only the detour
+    /// in progress holds it off.
+    pub fn allows(&self, cfg: &SubgoalConfig, now: Option<(f64, f64)>) -> bool {
+        if cfg.bearing_after_detour_m == 0.0 {
+            return true;
+        }
+        if self.detouring {
+            return false;
+        }
+        match (self.last_detour_at, now) {
+            (Some(a), Some(b)) => (a.0 - b.0).hypot(a.1 - b.1) >= cfg.bearing_after_detour_m,
+            _ => true,
+        }
+    }
+}
+
 /// The side of `alpha` a detour ray at `chosen` lies on (`None`: no detour).
 pub fn detour_side(alpha: f64, chosen: f64) -> Option<Side> {
     match chosen - alpha {
@@ -779,6 +823,36 @@ mod tests {
             })
             .starts_with("subgoal.bearing_tries:")
         );
+    }
+
+    #[test]
+    fn the_bearing_waits_out_a_detour_and_the_distance_after_it() {
+        let cfg = SubgoalConfig {
+            bearing_after_detour_m: 1.0,
+            ..SubgoalConfig::default()
+        };
+        let mut hold = BearingHold::default();
+        assert!(hold.allows(&cfg, Some((0.0, 0.0))), "no detour yet");
+        hold.record(true, Some((0.0, 0.0)));
+        assert!(!hold.allows(&cfg, Some((0.5, 0.0))), "detour in progress");
+        hold.record(true, Some((0.5, 0.0)));
+        hold.record(false, Some((0.6, 0.0)));
+        assert!(
+            !hold.allows(&cfg, Some((1.4, 0.0))),
+            "0.9 m past the last detour ray"
+        );
+        assert!(hold.allows(&cfg, Some((1.5, 0.0))), "1 m past it");
+        let off = SubgoalConfig::default();
+        hold.record(true, Some((2.0, 0.0)));
+        assert!(hold.allows(&off, Some((2.0, 0.0))), "0 = never held off");
+        let mut blind = BearingHold::default();
+        blind.record(true, None);
+        assert!(
+            !blind.allows(&cfg, None),
+            "without odometry: during the detour"
+        );
+        blind.record(false, None);
+        assert!(blind.allows(&cfg, None), "and no longer");
     }
 
     #[test]

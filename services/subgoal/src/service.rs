@@ -14,8 +14,8 @@ use pixelnav_types::{
 };
 
 use crate::{
-    Features, FloorView, Side, SubgoalConfig, YawStatus, bearing_nodes, choose_pixel, detour_side,
-    relative_yaw,
+    BearingHold, Features, FloorView, Side, SubgoalConfig, YawStatus, bearing_nodes, choose_pixel,
+    detour_side, relative_yaw,
 };
 
 #[derive(clap::Args, Debug, Clone)]
@@ -64,6 +64,8 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
     // The heading the base reports, to turn a held angle by the turn made since it was measured.
     let odometry = bus.subscriber(&topics::ODOMETRY)?;
     let mut heading: Option<f64> = None;
+    let mut position: Option<(f64, f64)> = None;
+    let mut bearing_hold = BearingHold::default();
     let mut placed = 0u32;
     // The side of the detour in progress, kept until the way along alpha is open again.
     let mut detour: Option<Side> = None;
@@ -81,8 +83,10 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
                 if o.placed != placed {
                     // Placed by hand: a held angle belongs to the old place.
                     (placed, held_alpha) = (o.placed, None);
+                    bearing_hold = BearingHold::default();
                 }
                 heading = Some(o.theta as f64);
+                position = Some((o.x as f64, o.y as f64));
             }
             if let Some((m, _)) = masks.latest()? {
                 let h = m.user_header();
@@ -179,6 +183,7 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
                     if yaw.status == YawStatus::Ok
                         && cfg.bearing_gain != 0.0
                         && cfg.bearing_lookahead_m > 0.0
+                        && bearing_hold.allows(&cfg, position)
                     {
                         // The bearing of a place farther along the route: the first of the
                         // nodes tried that matches and lies ahead; none, no correction.
@@ -241,6 +246,7 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
                         match choose_pixel(&view, alpha, detour, &cfg) {
                             Some((c, chosen)) => {
                                 detour = detour_side(alpha, chosen);
+                                bearing_hold.record(detour.is_some(), position);
                                 // Report the pixel in the camera's resolution.
                                 let sx = robot.camera.intrinsics.width as f64 / *mw as f64;
                                 let sy = robot.camera.intrinsics.height as f64 / *mh as f64;
