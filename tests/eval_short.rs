@@ -47,6 +47,19 @@ fn short_suite_runs_and_pixelnav_hits_the_target_no_more_than_the_blind_baseline
         );
         if run["method"] == "pixelnav" {
             assert!(causes.iter().all(|c| c != "no record"), "{run}");
+            // The navigation record says where the ray was drawn and what pulled it.
+            let picture = std::path::Path::new(run["picture"].as_str().unwrap());
+            let episode: serde_json::Value = serde_json::from_str(
+                &std::fs::read_to_string(picture.with_file_name("episode.json")).unwrap(),
+            )
+            .unwrap();
+            let samples = episode["navigation"].as_array().unwrap();
+            for key in ["steer", "pixel", "bearing", "bearing_node"] {
+                assert!(
+                    samples.iter().any(|n| !n[key].is_null()),
+                    "no sample has {key}"
+                );
+            }
             // The localizer's lag is read off the navigation record; the blind baseline has none.
             assert!(run["localizer_lag_p90_m"].as_f64().is_some(), "{run}");
         } else {
@@ -57,4 +70,19 @@ fn short_suite_runs_and_pixelnav_hits_the_target_no_more_than_the_blind_baseline
     assert!(md.contains("Freezes by the subgoal pixel's status"), "{md}");
     assert!(md.contains("Localizer lag"), "{md}");
     let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn an_unknown_scenario_is_named_with_the_known_ones() {
+    let mut c = pixelnav();
+    c.args(["eval", "--scenarios", "perturbation-3", "--quiet", "--out"])
+        .arg(std::env::temp_dir().join("pixelnav-eval-never-written"));
+    let out = c.output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--scenarios: unknown scenario \"perturbation-3\"")
+            && err.contains("none, perturbation-1, perturbation-2"),
+        "{err}"
+    );
 }

@@ -36,6 +36,10 @@ pub struct EvalArgs {
     /// Comma-separated world names (config/worlds/NAME.toml).
     #[arg(long)]
     spaces: Option<String>,
+    /// Comma-separated subset of: none, perturbation-1, perturbation-2 (one scenario's runs
+    /// alone, to look into them).
+    #[arg(long)]
+    scenarios: Option<String>,
     #[arg(long, default_value_t = 1)]
     seed: u64,
     #[arg(long, default_value = "config/robot.toml")]
@@ -45,6 +49,9 @@ pub struct EvalArgs {
     #[arg(long)]
     quiet: bool,
 }
+
+/// The paper's three scenarios per space; a perturbation's obstacles are in the world file.
+pub const SCENARIOS: [&str; 3] = ["none", "perturbation-1", "perturbation-2"];
 
 pub const METHODS: [&str; 5] = [
     "pixelnav",
@@ -622,24 +629,33 @@ pub fn markdown_table(rows: &[(String, Metrics)]) -> String {
 }
 
 pub fn run(a: EvalArgs) -> Result<()> {
-    let (spaces, scenarios, trials, methods): (Vec<String>, Vec<&str>, usize, Vec<String>) =
+    let (spaces, scenarios, trials, methods): (Vec<String>, Vec<String>, usize, Vec<String>) =
         match a.suite.as_str() {
             "paper" => (
                 list(&a.spaces, &["space1", "space2"]),
-                vec!["none", "perturbation-1", "perturbation-2"],
+                list(&a.scenarios, &SCENARIOS),
                 a.trials.unwrap_or(3),
                 list(&a.methods, &METHODS),
             ),
             "short" => (
                 list(&a.spaces, &["space1"]),
-                vec!["perturbation-1"],
+                list(&a.scenarios, &["perturbation-1"]),
                 a.trials.unwrap_or(1),
                 list(&a.methods, &["pixelnav", "blind"]),
             ),
             other => bail!("--suite {other:?}: use paper or short"),
         };
     if let Some(bad) = methods.iter().find(|m| !METHODS.contains(&m.as_str())) {
-        bail!("unknown method {bad:?}; methods: {}", METHODS.join(", "));
+        bail!(
+            "--methods: unknown method {bad:?}; methods: {}",
+            METHODS.join(", ")
+        );
+    }
+    if let Some(bad) = scenarios.iter().find(|m| !SCENARIOS.contains(&m.as_str())) {
+        bail!(
+            "--scenarios: unknown scenario {bad:?}; scenarios: {}",
+            SCENARIOS.join(", ")
+        );
     }
     pixelnav_inference::runtime::ensure(None)?;
     std::fs::create_dir_all(&a.out)?;

@@ -62,10 +62,7 @@ mod tests {
         let sample = |t: f64, node: u32| NavigationSample {
             t,
             localized_node: Some(node),
-            subgoal_node: None,
-            confidence: None,
-            pixel_status: None,
-            alpha: None,
+            ..NavigationSample::default()
         };
         let r = EpisodeResult {
             // The robot 0.3 m beside the route, at x = 2.0 then 4.0.

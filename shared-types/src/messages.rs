@@ -170,13 +170,21 @@ pub mod subgoal_pixel_status {
 /// The pixel of the current frame the controller steers to (paper section 3.4).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("pixelnav.SubgoalPixel.v1")]
+#[type_name("pixelnav.SubgoalPixel.v2")]
 pub struct SubgoalPixel {
     pub trace: Trace,
     pub u: f32,
     pub v: f32,
     /// Relative yaw from the current frame to the subgoal image, radians, positive = turn left.
     pub alpha: f32,
+    /// The heading change the ray was drawn for: alpha pulled toward `bearing`, or a held angle;
+    /// NaN when none was.
+    pub steer: f32,
+    /// Bearing of the place of `bearing_node` (radians, positive = left); NaN when none was
+    /// taken (off, held off after a detour, or no node ahead matched).
+    pub bearing: f32,
+    /// `u32::MAX` when no bearing was taken.
+    pub bearing_node: u32,
     pub inliers: u32,
     pub matches: u32,
     pub subgoal_node: u32,

@@ -149,7 +149,7 @@ impl EpisodeResult {
 
 /// The pipeline's state at one moment, from its latest subgoal and subgoal-pixel messages: a
 /// lost or frozen run is read off these (a localizer that jumped ahead, a match that failed).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct NavigationSample {
     pub t: f64,
     pub localized_node: Option<u32>,
@@ -160,6 +160,20 @@ pub struct NavigationSample {
     pub pixel_status: Option<String>,
     /// Relative yaw to the subgoal image, radians (positive: left).
     pub alpha: Option<f32>,
+    /// The heading change the subgoal ray was drawn for (alpha pulled toward the bearing of a
+    /// place ahead, or a held angle); none when no ray was drawn.
+    #[serde(default)]
+    pub steer: Option<f32>,
+    /// The bearing of the route's place ahead that pulled alpha, and its node; none when no
+    /// bearing was taken (off, held off after a detour, nothing ahead matched).
+    #[serde(default)]
+    pub bearing: Option<f32>,
+    #[serde(default)]
+    pub bearing_node: Option<u32>,
+    /// The subgoal pixel (u, v) in the camera image, when valid: beside the ray of `steer`,
+    /// a detour was taken.
+    #[serde(default)]
+    pub pixel: Option<[f32; 2]>,
 }
 
 /// Seconds between two samples of the path and of the navigation record (less a rounding
@@ -397,7 +411,7 @@ obstacles = [{ name = "t", shape = "box", center = [5, 0], size = [0.6, 0.6], he
                 subgoal_node: Some(i + 2),
                 confidence: Some(0.5),
                 pixel_status: Some("ok".into()),
-                alpha: None,
+                ..NavigationSample::default()
             });
         }
         let nodes: Vec<_> = e

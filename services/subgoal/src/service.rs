@@ -100,6 +100,9 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
             let fh = *f.user_header();
             let mut out = SubgoalPixel {
                 subgoal_node: u32::MAX,
+                steer: f32::NAN,
+                bearing: f32::NAN,
+                bearing_node: u32::MAX,
                 ..SubgoalPixel::default()
             };
             match (&last_subgoal, &last_mask) {
@@ -199,10 +202,16 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
                                     )
                                 })
                                 .unwrap_or_default();
-                        yaw.bearing = ahead.into_iter().find_map(|a| {
+                        let found = ahead.into_iter().find_map(|a| {
                             let y = yaw_to(a);
-                            y.bearing.filter(|_| y.status == YawStatus::Ok)
+                            y.bearing
+                                .filter(|_| y.status == YawStatus::Ok)
+                                .map(|b| (a, b))
                         });
+                        if let Some((a, b)) = found {
+                            (out.bearing_node, out.bearing) = (a, b as f32);
+                        }
+                        yaw.bearing = found.map(|(_, b)| b);
                     }
                     if cache.len() > 64 {
                         cache.clear();
@@ -235,6 +244,7 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
                             })
                     };
                     if let Some(alpha) = alpha {
+                        out.steer = alpha as f32;
                         let km = robot.camera.intrinsics.scaled(*mw, *mh);
                         let view = FloorView {
                             mask,
