@@ -183,35 +183,39 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
                         }
                     }
                     let mut yaw = yaw.expect("at least the subgoal node was tried");
-                    if yaw.status == YawStatus::Ok
-                        && cfg.bearing_gain != 0.0
-                        && cfg.bearing_lookahead_m > 0.0
-                        && bearing_hold.allows(&cfg, position)
+                    // The place whose bearing pulls the yaw: none while held off after a
+                    // detour; with a lookahead, the first node farther along the route that
+                    // matches and lies ahead; without, the yaw node's own place.
+                    let pull = if yaw.status != YawStatus::Ok
+                        || cfg.bearing_gain == 0.0
+                        || !bearing_hold.allows(&cfg, position)
                     {
-                        // The bearing of a place farther along the route: the first of the
-                        // nodes tried that matches and lies ahead; none, no correction.
-                        let ahead =
-                            shortest_path(&graph, s.localized_node as usize, s.goal_node as usize)
-                                .map(|path| {
-                                    bearing_nodes(
-                                        &graph,
-                                        &path,
-                                        node,
-                                        cfg.bearing_lookahead_m,
-                                        cfg.bearing_tries,
-                                    )
-                                })
-                                .unwrap_or_default();
-                        let found = ahead.into_iter().find_map(|a| {
-                            let y = yaw_to(a);
-                            y.bearing
-                                .filter(|_| y.status == YawStatus::Ok)
-                                .map(|b| (a, b))
-                        });
-                        if let Some((a, b)) = found {
-                            (out.bearing_node, out.bearing) = (a, b as f32);
-                        }
-                        yaw.bearing = found.map(|(_, b)| b);
+                        None
+                    } else if cfg.bearing_lookahead_m > 0.0 {
+                        shortest_path(&graph, s.localized_node as usize, s.goal_node as usize)
+                            .map(|path| {
+                                bearing_nodes(
+                                    &graph,
+                                    &path,
+                                    node,
+                                    cfg.bearing_lookahead_m,
+                                    cfg.bearing_tries,
+                                )
+                            })
+                            .unwrap_or_default()
+                            .into_iter()
+                            .find_map(|a| {
+                                let y = yaw_to(a);
+                                y.bearing
+                                    .filter(|_| y.status == YawStatus::Ok)
+                                    .map(|b| (a, b))
+                            })
+                    } else {
+                        yaw.bearing.map(|b| (node, b))
+                    };
+                    yaw.bearing = pull.map(|(_, b)| b);
+                    if let Some((a, b)) = pull {
+                        (out.bearing_node, out.bearing) = (a, b as f32);
                     }
                     if cache.len() > 64 {
                         cache.clear();
