@@ -210,6 +210,29 @@ impl Yaw {
     }
 }
 
+/// The place whose bearing pulls `yaw` (from `yaw_node`), as (node, bearing): none without a
+/// good yaw, with `bearing_gain` 0 or while `allowed` is false (held off after a detour: then
+/// not the yaw node's own place either); with a lookahead, the first of `ahead()` whose
+/// `bearing_of` is known; without, the yaw node's own place.
+pub fn bearing_pull(
+    cfg: &SubgoalConfig,
+    yaw: &Yaw,
+    yaw_node: u32,
+    allowed: bool,
+    ahead: impl FnOnce() -> Vec<u32>,
+    bearing_of: impl FnMut(u32) -> Option<f64>,
+) -> Option<(u32, f64)> {
+    if yaw.status != YawStatus::Ok || cfg.bearing_gain == 0.0 || !allowed {
+        return None;
+    }
+    if cfg.bearing_lookahead_m > 0.0 {
+        let mut bearing_of = bearing_of;
+        ahead().into_iter().find_map(|n| bearing_of(n).map(|b| (n, b)))
+    } else {
+        yaw.bearing.map(|b| (yaw_node, b))
+    }
+}
+
 /// The nodes whose place the bearing may be taken to, in order: those of `path` (localized
 /// node to goal) first at least `metres`, 2 x `metres`, ... (`tries` of them) along it, beyond
 /// `yaw_node` (the node the yaw came from; a bearing no farther says nothing new).
@@ -823,6 +846,48 @@ mod tests {
             })
             .starts_with("subgoal.bearing_tries:")
         );
+    }
+
+    #[test]
+    fn the_bearing_pulls_toward_the_first_place_ahead_or_nowhere_while_held_off() {
+        let yaw = Yaw {
+            alpha: 0.1,
+            bearing: Some(0.6),
+            matches: 50,
+            inliers: 40,
+            status: YawStatus::Ok,
+        };
+        let cfg = |lookahead: f64| SubgoalConfig {
+            bearing_gain: 0.7,
+            bearing_lookahead_m: lookahead,
+            ..SubgoalConfig::default()
+        };
+        let ahead = || vec![10, 16, 22];
+        let known = |n: u32| (n != 10).then_some(n as f64 / 100.0);
+        assert_eq!(
+            bearing_pull(&cfg(1.5), &yaw, 6, true, ahead, known),
+            Some((16, 0.16)),
+            "node 10 did not match"
+        );
+        assert_eq!(
+            bearing_pull(&cfg(1.5), &yaw, 6, false, ahead, known),
+            None,
+            "held off: not the yaw node's own place either"
+        );
+        assert_eq!(
+            bearing_pull(&cfg(1.5), &yaw, 6, true, ahead, |_| None),
+            None
+        );
+        assert_eq!(
+            bearing_pull(&cfg(0.0), &yaw, 6, true, ahead, known),
+            Some((6, 0.6)),
+            "no lookahead: the yaw node's own place"
+        );
+        let failed = Yaw {
+            status: YawStatus::TooFewInliers,
+            ..yaw
+        };
+        assert_eq!(bearing_pull(&cfg(0.0), &failed, 6, true, ahead, known), None);
     }
 
     #[test]

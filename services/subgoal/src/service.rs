@@ -14,7 +14,7 @@ use pixelnav_types::{
 };
 
 use crate::{
-    BearingHold, Features, FloorView, Side, SubgoalConfig, YawStatus, bearing_nodes, choose_pixel,
+    BearingHold, Features, bearing_pull, FloorView, Side, SubgoalConfig, YawStatus, bearing_nodes, choose_pixel,
     detour_side, relative_yaw,
 };
 
@@ -183,36 +183,29 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
                         }
                     }
                     let mut yaw = yaw.expect("at least the subgoal node was tried");
-                    // The place whose bearing pulls the yaw: none while held off after a
-                    // detour; with a lookahead, the first node farther along the route that
-                    // matches and lies ahead; without, the yaw node's own place.
-                    let pull = if yaw.status != YawStatus::Ok
-                        || cfg.bearing_gain == 0.0
-                        || !bearing_hold.allows(&cfg, position)
-                    {
-                        None
-                    } else if cfg.bearing_lookahead_m > 0.0 {
-                        shortest_path(&graph, s.localized_node as usize, s.goal_node as usize)
-                            .map(|path| {
-                                bearing_nodes(
-                                    &graph,
-                                    &path,
-                                    node,
-                                    cfg.bearing_lookahead_m,
-                                    cfg.bearing_tries,
-                                )
-                            })
-                            .unwrap_or_default()
-                            .into_iter()
-                            .find_map(|a| {
-                                let y = yaw_to(a);
-                                y.bearing
-                                    .filter(|_| y.status == YawStatus::Ok)
-                                    .map(|b| (a, b))
-                            })
-                    } else {
-                        yaw.bearing.map(|b| (node, b))
-                    };
+                    let pull = bearing_pull(
+                        &cfg,
+                        &yaw,
+                        node,
+                        bearing_hold.allows(&cfg, position),
+                        || {
+                            shortest_path(&graph, s.localized_node as usize, s.goal_node as usize)
+                                .map(|path| {
+                                    bearing_nodes(
+                                        &graph,
+                                        &path,
+                                        node,
+                                        cfg.bearing_lookahead_m,
+                                        cfg.bearing_tries,
+                                    )
+                                })
+                                .unwrap_or_default()
+                        },
+                        |a| {
+                            let y = yaw_to(a);
+                            y.bearing.filter(|_| y.status == YawStatus::Ok)
+                        },
+                    );
                     yaw.bearing = pull.map(|(_, b)| b);
                     if let Some((a, b)) = pull {
                         (out.bearing_node, out.bearing) = (a, b as f32);
