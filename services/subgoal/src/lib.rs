@@ -227,7 +227,9 @@ pub fn bearing_pull(
     }
     if cfg.bearing_lookahead_m > 0.0 {
         let mut bearing_of = bearing_of;
-        ahead().into_iter().find_map(|n| bearing_of(n).map(|b| (n, b)))
+        ahead()
+            .into_iter()
+            .find_map(|n| bearing_of(n).map(|b| (n, b)))
     } else {
         yaw.bearing.map(|b| (yaw_node, b))
     }
@@ -887,7 +889,10 @@ mod tests {
             status: YawStatus::TooFewInliers,
             ..yaw
         };
-        assert_eq!(bearing_pull(&cfg(0.0), &failed, 6, true, ahead, known), None);
+        assert_eq!(
+            bearing_pull(&cfg(0.0), &failed, 6, true, ahead, known),
+            None
+        );
     }
 
     #[test]

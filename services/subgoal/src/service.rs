@@ -14,8 +14,8 @@ use pixelnav_types::{
 };
 
 use crate::{
-    BearingHold, Features, bearing_pull, FloorView, Side, SubgoalConfig, YawStatus, bearing_nodes, choose_pixel,
-    detour_side, relative_yaw,
+    BearingHold, Features, FloorView, Side, SubgoalConfig, YawStatus, bearing_nodes, bearing_pull,
+    choose_pixel, detour_side, relative_yaw,
 };
 
 #[derive(clap::Args, Debug, Clone)]
