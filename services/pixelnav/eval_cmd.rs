@@ -651,7 +651,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
             METHODS.join(", ")
         );
     }
-    if let Some(bad) = scenarios.iter().find(|m| !SCENARIOS.contains(&m.as_str())) {
+    if let Some(bad) = scenarios.iter().find(|s| !SCENARIOS.contains(&s.as_str())) {
         bail!(
             "--scenarios: unknown scenario {bad:?}; scenarios: {}",
             SCENARIOS.join(", ")

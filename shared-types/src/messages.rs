@@ -169,7 +169,7 @@ pub mod subgoal_pixel_status {
 
 /// The pixel of the current frame the controller steers to (paper section 3.4).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("pixelnav.SubgoalPixel.v2")]
 pub struct SubgoalPixel {
     pub trace: Trace,
@@ -192,6 +192,41 @@ pub struct SubgoalPixel {
     pub valid: bool,
     pub goal_reached: bool,
     pub _reserved: [u8; 6],
+}
+
+impl Default for SubgoalPixel {
+    /// No pixel: no node, no steering angle, no bearing (the "none" markers, not zeros).
+    fn default() -> Self {
+        SubgoalPixel {
+            trace: Trace::default(),
+            u: 0.0,
+            v: 0.0,
+            alpha: 0.0,
+            steer: f32::NAN,
+            bearing: f32::NAN,
+            bearing_node: u32::MAX,
+            inliers: 0,
+            matches: 0,
+            subgoal_node: u32::MAX,
+            status: 0,
+            valid: false,
+            goal_reached: false,
+            _reserved: [0; 6],
+        }
+    }
+}
+
+impl SubgoalPixel {
+    /// The angle the ray was drawn for, if one was.
+    pub fn steer_rad(&self) -> Option<f32> {
+        Some(self.steer).filter(|a| a.is_finite())
+    }
+
+    /// The node whose place's bearing pulled the yaw, with that bearing, if one did.
+    pub fn bearing_pull(&self) -> Option<(u32, f32)> {
+        (self.bearing_node != u32::MAX && self.bearing.is_finite())
+            .then_some((self.bearing_node, self.bearing))
+    }
 }
 
 /// A velocity command for a unicycle base.

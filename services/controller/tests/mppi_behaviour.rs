@@ -143,6 +143,8 @@ fn avoids_or_stops_before_an_obstacle_in_the_way() {
     // A 1 m wide obstacle across the way at 2.5 m, the target behind it.
     let wall: Vec<(f64, f64)> = (0..=20).map(|i| (2.5, -0.5 + i as f64 * 0.05)).collect();
     let r = closed_loop(shipped_mppi(), (6.0, 0.0), &wall, 100);
+    // Printed for the README's number (`-- --nocapture`).
+    eprintln!("closest approach to the wall: {:.2} m", r.min_clearance);
     assert!(
         r.min_clearance > 0.3,
         "the 0.3 m footprint touched the obstacle: clearance {:.2}",

@@ -411,9 +411,9 @@ fn navigation_sample(
         confidence: subgoal.map(|s| s.confidence),
         pixel_status: pixel.map(|p| pixelnav_types::subgoal_pixel_status::name(p.status).into()),
         alpha: pixel.map(|p| p.alpha),
-        steer: pixel.map(|p| p.steer).filter(|a| a.is_finite()),
-        bearing: pixel.map(|p| p.bearing).filter(|b| b.is_finite()),
-        bearing_node: pixel.map(|p| p.bearing_node).filter(|&n| n != u32::MAX),
+        steer: pixel.and_then(|p| p.steer_rad()),
+        bearing: pixel.and_then(|p| p.bearing_pull()).map(|(_, b)| b),
+        bearing_node: pixel.and_then(|p| p.bearing_pull()).map(|(n, _)| n),
         pixel: pixel.filter(|p| p.valid).map(|p| [p.u, p.v]),
     }
 }

@@ -220,13 +220,12 @@ pub fn bearing_pull(
     yaw_node: u32,
     allowed: bool,
     ahead: impl FnOnce() -> Vec<u32>,
-    bearing_of: impl FnMut(u32) -> Option<f64>,
+    mut bearing_of: impl FnMut(u32) -> Option<f64>,
 ) -> Option<(u32, f64)> {
     if yaw.status != YawStatus::Ok || cfg.bearing_gain == 0.0 || !allowed {
         return None;
     }
     if cfg.bearing_lookahead_m > 0.0 {
-        let mut bearing_of = bearing_of;
         ahead()
             .into_iter()
             .find_map(|n| bearing_of(n).map(|b| (n, b)))

@@ -98,13 +98,7 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
             };
             let received = monotonic_ns();
             let fh = *f.user_header();
-            let mut out = SubgoalPixel {
-                subgoal_node: u32::MAX,
-                steer: f32::NAN,
-                bearing: f32::NAN,
-                bearing_node: u32::MAX,
-                ..SubgoalPixel::default()
-            };
+            let mut out = SubgoalPixel::default();
             match (&last_subgoal, &last_mask) {
                 (None, _) => out.status = subgoal_pixel_status::NO_SUBGOAL,
                 (Some(s), _) if s.goal_reached => {
