@@ -118,3 +118,47 @@ fn opening_a_topic_with_the_wrong_type_fails_with_a_clear_error() {
         String::from_utf8_lossy(&ok.stderr)
     );
 }
+
+/// `pixelnav bench ipc` end to end on few frames: every case's peers are separate processes and
+/// check each frame's id; the by-reference relay must find the named frame at every hop.
+#[test]
+fn the_ipc_benchmark_delivers_every_30hz_frame_intact_in_every_case() {
+    let out = pixelnav()
+        .args([
+            "bench",
+            "ipc",
+            "--json",
+            "--frames",
+            "200",
+            "--frames-30hz",
+            "30",
+        ])
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report = json(String::from_utf8_lossy(&out.stdout).trim());
+    let cases = [
+        "iceoryx2_max_rate",
+        "unix_socket_max_rate",
+        "iceoryx2_30hz",
+        "unix_socket_30hz",
+        "relay_30hz_end_to_end",
+        "pipeline_shaped_30hz_end_to_end",
+        "relay_by_reference_30hz_end_to_end",
+        "relay_max_rate_end_to_end",
+    ];
+    for case in cases {
+        let c = &report[case];
+        assert_eq!(c["corrupt"], 0, "{case}: {c}");
+        assert!(c["received"].as_u64().unwrap() > 0, "{case}: {c}");
+        if case.contains("30hz") {
+            // Latest-wins drops frames only when a reader falls 8 frames behind (260 ms).
+            assert_eq!(c["received"], c["sent"], "{case}: {c}");
+        }
+    }
+    assert_eq!(report["relay_hops"], 4);
+}

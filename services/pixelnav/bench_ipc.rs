@@ -59,12 +59,18 @@ pub struct PeerArgs {
     /// Bytes a relay publishes per frame; 0 forwards a copy of the whole frame.
     #[arg(long, default_value_t = 0)]
     out_bytes: usize,
+    /// The topic that holds the frame itself: the input names it by reference and this peer
+    /// reads it from there (zero-copy forwarding).
+    #[arg(long, default_value = "")]
+    frame_topic: String,
 }
 
 /// What a receiving peer reports on its last stdout line.
 #[derive(Serialize, Deserialize, Debug)]
 struct PeerReport {
     received: u64,
+    /// Messages whose payload did not start with their frame id, or whose frame (by reference)
+    /// was gone or another.
     corrupt: u64,
     latency: LatencySummary,
 }
@@ -89,6 +95,9 @@ struct Report {
     relay_30hz_end_to_end: CaseResult,
     /// The first hop carries the frame, later hops a 1 KiB derived message, as stages do.
     pipeline_shaped_30hz_end_to_end: CaseResult,
+    /// Every hop reads the frame, which nobody copies: relays pass on its frame id and the next
+    /// process takes the frame from the camera topic's shared memory.
+    relay_by_reference_30hz_end_to_end: CaseResult,
     relay_max_rate_end_to_end: CaseResult,
     /// Unix socket p50 / iceoryx2 p50, as fast as possible.
     ratio_p50_max_rate: f64,
@@ -104,6 +113,7 @@ struct CappedCases {
     iceoryx2_30hz: CaseResult,
     relay_30hz_end_to_end: CaseResult,
     pipeline_shaped_30hz_end_to_end: CaseResult,
+    relay_by_reference_30hz_end_to_end: CaseResult,
 }
 
 #[derive(Clone, Copy)]
@@ -114,6 +124,23 @@ enum Pace {
 
 /// What a relay forwards in the pipeline-shaped case: about a mask header or a command.
 const SHAPED_BYTES: usize = 1024;
+
+/// What a relay passes on after the first hop in the by-reference case: the frame id.
+const REFERENCE_BYTES: usize = 8;
+
+/// Frames a by-reference reader keeps; the one named is the newest unless a hop fell behind.
+const REFERENCE_WINDOW: usize = 3;
+
+/// What each relay publishes for the frame it received.
+#[derive(Clone, Copy)]
+enum Forward {
+    /// A copy of the whole frame.
+    Frame,
+    /// A message of this many bytes derived from it (the frame only on the first hop).
+    Result(usize),
+    /// The frame id; the next process reads the frame where it was first published.
+    Reference,
+}
 
 fn topic(name: &str) -> Topic<FrameHeader, [u8]> {
     // Benchmark topics are made at run time; a leaked name per topic is fine for one process.
@@ -131,27 +158,28 @@ pub fn run(args: IpcArgs) -> Result<()> {
         }
     };
     progress("iceoryx2, as fast as possible");
-    let iox_max = iceoryx2_case(&args, 1, 0, args.frames, Pace::Max)?;
+    let iox_max = iceoryx2_case(&args, 1, Forward::Frame, args.frames, Pace::Max)?;
     progress("unix socket, as fast as possible");
     let uds_max = uds_case(&args, args.frames, Pace::Max)?;
-    let (iox_30, relay_30, shaped_30) = cases_30hz(&args, &progress, "")?;
+    let (iox_30, relay_30, shaped_30, by_reference_30) = cases_30hz(&args, &progress, "")?;
     progress("unix socket, 30 Hz");
     let uds_30 = uds_case(&args, args.frames_30hz, Pace::Hz(30.0))?;
     progress(&format!(
         "iceoryx2, {} hops, frame copied at each hop, max rate",
         args.hops
     ));
-    let relay_max = iceoryx2_case(&args, args.hops, 0, args.frames, Pace::Max)?;
+    let relay_max = iceoryx2_case(&args, args.hops, Forward::Frame, args.frames, Pace::Max)?;
     let capped = match args.cpu_wakeup_latency_us {
         Some(us) => {
             let _held = pixelnav_host_tuning::CpuWakeupLatency::hold(us)
                 .map_err(|e| anyhow!("--cpu-wakeup-latency-us: {e}"))?;
-            let (a, b, c) = cases_30hz(&args, &progress, &format!(", wake-up <= {us} us"))?;
+            let (a, b, c, d) = cases_30hz(&args, &progress, &format!(", wake-up <= {us} us"))?;
             Some(CappedCases {
                 max_us: us,
                 iceoryx2_30hz: a,
                 relay_30hz_end_to_end: b,
                 pipeline_shaped_30hz_end_to_end: c,
+                relay_by_reference_30hz_end_to_end: d,
             })
         }
         None => None,
@@ -168,6 +196,7 @@ pub fn run(args: IpcArgs) -> Result<()> {
         relay_hops: args.hops,
         relay_30hz_end_to_end: relay_30,
         pipeline_shaped_30hz_end_to_end: shaped_30,
+        relay_by_reference_30hz_end_to_end: by_reference_30,
         relay_max_rate_end_to_end: relay_max,
         capped_wakeup_latency: capped,
     };
@@ -179,32 +208,31 @@ pub fn run(args: IpcArgs) -> Result<()> {
     Ok(())
 }
 
-/// The iceoryx2 cases at 30 Hz: one hop, the frame relayed through every hop, and the frame
-/// then 1 KiB (the pipeline's shape).
+/// The iceoryx2 cases at 30 Hz: one hop, the frame relayed through every hop (copied; by
+/// reference), and the frame then 1 KiB (the pipeline's shape).
 fn cases_30hz(
     args: &IpcArgs,
     progress: &dyn Fn(&str),
     note: &str,
-) -> Result<(CaseResult, CaseResult, CaseResult)> {
+) -> Result<(CaseResult, CaseResult, CaseResult, CaseResult)> {
+    let hz = Pace::Hz(30.0);
+    let n = args.frames_30hz;
     progress(&format!("iceoryx2, 30 Hz{note}"));
-    let one = iceoryx2_case(args, 1, 0, args.frames_30hz, Pace::Hz(30.0))?;
+    let one = iceoryx2_case(args, 1, Forward::Frame, n, hz)?;
+    let hops = args.hops;
     progress(&format!(
-        "iceoryx2, {} hops, frame copied at each hop, 30 Hz{note}",
-        args.hops
+        "iceoryx2, {hops} hops, frame copied at each hop, 30 Hz{note}"
     ));
-    let relay = iceoryx2_case(args, args.hops, 0, args.frames_30hz, Pace::Hz(30.0))?;
+    let relay = iceoryx2_case(args, hops, Forward::Frame, n, hz)?;
     progress(&format!(
-        "iceoryx2, {} hops, frame then 1 KiB, 30 Hz{note}",
-        args.hops
+        "iceoryx2, {hops} hops, frame then 1 KiB, 30 Hz{note}"
     ));
-    let shaped = iceoryx2_case(
-        args,
-        args.hops,
-        SHAPED_BYTES,
-        args.frames_30hz,
-        Pace::Hz(30.0),
-    )?;
-    Ok((one, relay, shaped))
+    let shaped = iceoryx2_case(args, hops, Forward::Result(SHAPED_BYTES), n, hz)?;
+    progress(&format!(
+        "iceoryx2, {hops} hops, frame by reference, 30 Hz{note}"
+    ));
+    let by_reference = iceoryx2_case(args, hops, Forward::Reference, n, hz)?;
+    Ok((one, relay, shaped, by_reference))
 }
 
 fn print_table(r: &Report, w: u32, h: u32) {
@@ -233,6 +261,10 @@ fn print_table(r: &Report, w: u32, h: u32) {
         &r.pipeline_shaped_30hz_end_to_end,
     );
     row(
+        &format!("iceoryx2, {} hops e2e, 30 Hz, by ref", r.relay_hops),
+        &r.relay_by_reference_30hz_end_to_end,
+    );
+    row(
         &format!("iceoryx2, {} hops e2e, max rate", r.relay_hops),
         &r.relay_max_rate_end_to_end,
     );
@@ -246,6 +278,10 @@ fn print_table(r: &Report, w: u32, h: u32) {
         row(
             &format!("  wake-up <= {us} us: {} hops, 1 KiB", r.relay_hops),
             &c.pipeline_shaped_30hz_end_to_end,
+        );
+        row(
+            &format!("  wake-up <= {us} us: {} hops, by ref", r.relay_hops),
+            &c.relay_by_reference_30hz_end_to_end,
         );
     }
     println!(
@@ -318,14 +354,27 @@ fn pace_wait(pace: Pace, start: Instant, i: u64) {
 fn iceoryx2_case(
     args: &IpcArgs,
     hops: u32,
-    relay_out_bytes: usize,
+    forward: Forward,
     frames: u64,
     pace: Pace,
 ) -> Result<CaseResult> {
+    let (out_bytes, by_reference) = match forward {
+        Forward::Frame => (0, false),
+        Forward::Result(n) => (n, false),
+        Forward::Reference => (REFERENCE_BYTES, true),
+    };
     let pipeline = PipelineName::new(&format!(
-        "bench-{}-{hops}-{relay_out_bytes}",
+        "bench-{}-{hops}-{out_bytes}-{by_reference}",
         std::process::id()
     ))?;
+    // After the first hop a by-reference reader finds the frame on the first hop's topic.
+    let frame_topic = |hop: u32| {
+        if by_reference && hop > 0 {
+            "hop0".to_string()
+        } else {
+            String::new()
+        }
+    };
     let bus = Bus::open(&pipeline, "bench-source")?;
     let len = args.width as usize * args.height as usize * 3;
     let publisher = bus.slice_publisher(&topic("hop0"), len)?;
@@ -344,7 +393,9 @@ fn iceoryx2_case(
             "--frames".into(),
             frames_s.clone(),
             "--out-bytes".into(),
-            relay_out_bytes.to_string(),
+            out_bytes.to_string(),
+            "--frame-topic".into(),
+            frame_topic(i - 1),
         ])?;
         p.expect_ready()?;
         relays.push(p);
@@ -358,6 +409,8 @@ fn iceoryx2_case(
         format!("hop{}", hops - 1),
         "--frames".into(),
         frames_s,
+        "--frame-topic".into(),
+        frame_topic(hops - 1),
     ])?;
     sink.expect_ready()?;
     std::thread::sleep(Duration::from_millis(200));
@@ -441,6 +494,12 @@ fn iceoryx2_peer(args: &PeerArgs) -> Result<()> {
     } else {
         None
     };
+    let mut frames = if args.frame_topic.is_empty() {
+        None
+    } else {
+        let key = |h: &FrameHeader| h.trace.frame_id;
+        Some(bus.slice_window(&topic(&args.frame_topic), REFERENCE_WINDOW, key)?)
+    };
     println!("ready");
     std::io::stdout().flush()?;
 
@@ -457,11 +516,18 @@ fn iceoryx2_peer(args: &PeerArgs) -> Result<()> {
                 return Ok(Flow::Stop);
             }
             while let Some(sample) = input.receive()? {
-                let now = monotonic_ns();
                 let header = *sample.user_header();
                 let payload = sample.payload();
-                let id = u64::from_le_bytes(payload[..8].try_into().unwrap_or_default());
-                if id != header.trace.frame_id {
+                let frame_id = header.trace.frame_id;
+                let mut intact = leading_id(payload) == frame_id;
+                if let Some(window) = frames.as_mut() {
+                    // The frame the message names, read where its first publisher wrote it.
+                    intact &= window
+                        .find(frame_id)?
+                        .is_some_and(|frame| leading_id(frame.payload()) == frame_id);
+                }
+                let now = monotonic_ns();
+                if !intact {
                     corrupt += 1;
                 }
                 received += 1;
@@ -500,6 +566,14 @@ fn iceoryx2_peer(args: &PeerArgs) -> Result<()> {
     };
     println!("{}", serde_json::to_string(&report)?);
     Ok(())
+}
+
+/// The frame id a benchmark payload starts with (0 for a payload too short to hold one).
+fn leading_id(payload: &[u8]) -> u64 {
+    payload
+        .get(..8)
+        .and_then(|b| b.try_into().ok())
+        .map_or(0, u64::from_le_bytes)
 }
 
 fn uds_peer(args: &PeerArgs) -> Result<()> {

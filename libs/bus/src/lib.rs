@@ -11,6 +11,7 @@ mod heartbeat;
 mod nodes;
 mod port;
 mod shutdown;
+mod window;
 
 use iceoryx2::prelude::*;
 use pixelnav_types::PipelineName;
@@ -21,6 +22,7 @@ pub use heartbeat::HeartbeatPublisher;
 pub use nodes::{cleanup_dead_nodes, pipeline_services};
 pub use port::{Publisher, Received, Subscriber};
 pub use shutdown::{request_shutdown, shutdown_requested};
+pub use window::SampleWindow;
 
 /// iceoryx2 reports every failed open at warning level, and we turn failures into our own errors
 /// that name the service; `IOX2_LOG_LEVEL` still overrides this for debugging.

@@ -22,6 +22,8 @@ use crate::{Bus, BusError};
 /// Room for every process of a pipeline to listen to or notify any topic.
 const MAX_EVENT_PORTS: usize = 64;
 const OPEN_ATTEMPTS: u32 = 50;
+/// Samples one subscriber may hold at once (a [`crate::SampleWindow`] holds one less).
+pub(crate) const MAX_BORROWED_SAMPLES: usize = 4;
 
 pub struct Publisher<H: Debug + ZeroCopySend, P: IceoryxSend + Debug + ?Sized + 'static> {
     port: IoxPublisher<ipc::Service, P, H>,
@@ -47,8 +49,30 @@ fn configure<P: IceoryxSend + Debug + ?Sized + 'static, H: Debug + ZeroCopySend>
         .max_subscribers(topic.max_subscribers)
         .subscriber_max_buffer_size(topic.buffer)
         .history_size(1)
-        .subscriber_max_borrowed_samples(4)
+        .subscriber_max_borrowed_samples(MAX_BORROWED_SAMPLES)
         .enable_safe_overflow(topic.latest_wins)
+}
+
+/// Chunks a slice publisher writes once when it is created. A fresh shared-memory chunk costs
+/// a page fault per 4 KiB on first touch (a VGA frame: 225 faults, 3-5 ms on a 2-core VM, seen
+/// as the first frames' latency in `pixelnav bench ipc`). The pool hands out the chunk returned
+/// last first, so a publisher at a steady rate cycles through a few chunks: these.
+const PREFAULTED_CHUNKS: usize = 4;
+
+fn prefault<
+    H: Debug + ZeroCopySend + Default,
+    T: Debug + ZeroCopySend + Default + Copy + 'static,
+>(
+    port: &IoxPublisher<ipc::Service, [T], H>,
+    len: usize,
+) {
+    // Loaned and dropped unsent: the chunks go back to the pool, now mapped. A loan that fails
+    // only leaves a chunk cold, so it is not an error.
+    let loans: Vec<_> = (0..PREFAULTED_CHUNKS)
+        .map_while(|_| port.loan_slice_uninit(len).ok())
+        .map(|sample| sample.write_from_fn(|_| T::default()))
+        .collect();
+    drop(loans);
 }
 
 /// Opening races with another process creating the same service; those states pass in
@@ -175,7 +199,10 @@ impl Bus {
 
     /// A publisher of a header plus a runtime-sized slice. `initial_len` sizes the shared
     /// memory; longer slices grow it (power of two), costing a fraction of a millisecond once.
-    pub fn slice_publisher<H: Debug + ZeroCopySend, T: Debug + ZeroCopySend + 'static>(
+    pub fn slice_publisher<
+        H: Debug + ZeroCopySend + Default,
+        T: Debug + ZeroCopySend + Copy + Default + 'static,
+    >(
         &self,
         topic: &Topic<H, [T]>,
         initial_len: usize,
@@ -196,8 +223,10 @@ impl Bus {
             .publisher_builder()
             .initial_max_slice_len(initial_len.max(1))
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .max_loaned_samples(PREFAULTED_CHUNKS)
             .create()
             .map_err(|e| BusError::new(&service, format!("cannot create publisher: {e:?}")))?;
+        prefault(&port, initial_len);
         Publisher::with_port(self, service, port)
     }
 
@@ -233,8 +262,25 @@ impl Bus {
         topic: &Topic<H, [T]>,
     ) -> Result<Subscriber<H, [T]>, BusError> {
         let service = self.service_name(topic.name);
-        let name = service_name(&service)?;
         let listener = listener(self, &service)?;
+        let port = self.slice_subscriber_port(topic)?;
+        Ok(Subscriber {
+            port,
+            listener,
+            service,
+        })
+    }
+
+    /// The pub/sub half of a slice subscriber, for readers that never wait on the topic.
+    pub(crate) fn slice_subscriber_port<
+        H: Debug + ZeroCopySend,
+        T: Debug + ZeroCopySend + 'static,
+    >(
+        &self,
+        topic: &Topic<H, [T]>,
+    ) -> Result<IoxSubscriber<ipc::Service, [T], H>, BusError> {
+        let service = self.service_name(topic.name);
+        let name = service_name(&service)?;
         let factory = open_with_retry(&service, || {
             configure(
                 self.node()
@@ -245,15 +291,10 @@ impl Bus {
             )
             .open_or_create()
         })?;
-        let port = factory
+        factory
             .subscriber_builder()
             .create()
-            .map_err(|e| BusError::new(&service, format!("cannot create subscriber: {e:?}")))?;
-        Ok(Subscriber {
-            port,
-            listener,
-            service,
-        })
+            .map_err(|e| BusError::new(&service, format!("cannot create subscriber: {e:?}")))
     }
 }
 
