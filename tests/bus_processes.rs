@@ -133,6 +133,8 @@ fn the_ipc_benchmark_delivers_every_30hz_frame_intact_in_every_case() {
             "--frames-30hz",
             "30",
         ])
+        // Pinned, as a pipeline service's `cpus` does: the peers inherit it.
+        .args(["--cpus", "0"])
         .output()
         .expect("runs");
     assert!(
@@ -161,4 +163,5 @@ fn the_ipc_benchmark_delivers_every_30hz_frame_intact_in_every_case() {
         }
     }
     assert_eq!(report["relay_hops"], 4);
+    assert_eq!(report["cpus"], serde_json::json!([0]));
 }

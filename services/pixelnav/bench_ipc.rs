@@ -40,6 +40,10 @@ pub struct IpcArgs {
     /// /dev/cpu_dma_latency).
     #[arg(long)]
     cpu_wakeup_latency_us: Option<u32>,
+    /// Run the benchmark and all its peer processes on these CPUs (e.g. 1, or 0-1), as a
+    /// service's `cpus` in the pipeline config does.
+    #[arg(long)]
+    cpus: Option<String>,
 }
 
 #[derive(clap::Args)]
@@ -86,6 +90,8 @@ struct CaseResult {
 #[derive(Serialize, Debug)]
 struct Report {
     frame_bytes: usize,
+    /// The CPUs every process ran on (`--cpus`), if pinned.
+    cpus: Option<Vec<usize>>,
     iceoryx2_max_rate: CaseResult,
     unix_socket_max_rate: CaseResult,
     iceoryx2_30hz: CaseResult,
@@ -151,6 +157,21 @@ pub fn run(args: IpcArgs) -> Result<()> {
     if args.hops == 0 {
         bail!("--hops must be at least 1");
     }
+    let cpus = match &args.cpus {
+        Some(list) => {
+            let cpus = pixelnav_host_tuning::parse_cpus_arg(list)
+                .and_then(|cpus| pixelnav_host_tuning::CpuSet::new(&cpus).map(|set| (cpus, set)))
+                .and_then(|(cpus, set)| {
+                    // Peers inherit the affinity.
+                    set.apply_to_current_process()
+                        .map(|()| cpus)
+                        .map_err(|e| e.to_string())
+                })
+                .map_err(|e| anyhow!("--cpus: {e}"))?;
+            Some(cpus)
+        }
+        None => None,
+    };
     let len = args.width as usize * args.height as usize * 3;
     let progress = |what: &str| {
         if !args.json {
@@ -187,6 +208,7 @@ pub fn run(args: IpcArgs) -> Result<()> {
 
     let report = Report {
         frame_bytes: len,
+        cpus,
         ratio_p50_max_rate: uds_max.latency.p50_us / iox_max.latency.p50_us.max(1e-3),
         ratio_p99_30hz: uds_30.latency.p99_us / iox_30.latency.p99_us.max(1e-3),
         iceoryx2_max_rate: iox_max,
@@ -240,6 +262,9 @@ fn print_table(r: &Report, w: u32, h: u32) {
         "one-way latency of a {w}x{h} RGB frame ({} bytes), blocking receivers",
         r.frame_bytes
     );
+    if let Some(cpus) = &r.cpus {
+        println!("every process pinned to CPUs {cpus:?}");
+    }
     println!("{:<34} {} {:>9}", "case", LatencySummary::header(), "lost");
     let row = |name: &str, c: &CaseResult| {
         println!(

@@ -64,14 +64,21 @@ impl ChildProcess {
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped());
+        let cpus = match def.cpus.as_slice() {
+            [] => None,
+            cpus => Some(pixelnav_host_tuning::CpuSet::new(cpus).map_err(std::io::Error::other)?),
+        };
         // SAFETY: only async-signal-safe calls between fork and exec.
         unsafe {
-            cmd.pre_exec(|| {
+            cmd.pre_exec(move || {
                 // Die with the supervisor, and keep terminal signals (Ctrl-C) away from the
                 // children: the supervisor stops them itself, in order.
                 libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
                 libc::setpgid(0, 0);
-                Ok(())
+                match &cpus {
+                    Some(set) => set.apply_to_current_process(),
+                    None => Ok(()),
+                }
             });
         }
         let mut child = cmd.spawn()?;

@@ -96,6 +96,10 @@ pub struct ServiceDef {
     pub critical: bool,
     #[serde(default)]
     pub on_exit: OnExit,
+    /// CPUs the service runs on (e.g. [1]: a chain of light stages on one CPU wakes each other
+    /// sooner); empty: wherever the kernel puts it.
+    #[serde(default)]
+    pub cpus: Vec<usize>,
 }
 
 fn default_restart() -> RestartPolicy {
@@ -222,6 +226,9 @@ impl PipelineConfig {
                     "{f}.intensity: restarts and window_s must be positive"
                 ));
             }
+            if !s.cpus.is_empty() {
+                pixelnav_host_tuning::CpuSet::new(&s.cpus).map_err(|e| format!("{f}.cpus: {e}"))?;
+            }
             if s.ready_timeout_s <= 0.0 || s.liveness_timeout_s < 0.0 {
                 return Err(format!(
                     "{f}: ready_timeout_s must be positive, liveness_timeout_s >= 0"
@@ -259,6 +266,28 @@ args = ["service", "sim", "--pipeline", "{pipeline}", "--world", "{world}"]
         let e = bad.resolve().unwrap_err();
         assert!(
             e.contains("service[0] (sim).args") && e.contains("{nope}"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_service_pinned_to_a_cpu_that_is_not_online_is_refused_by_field() {
+        let text = r#"
+pipeline = "p1"
+[[service]]
+name = "relay"
+command = "sleep"
+cpus = [CPUS]
+"#;
+        let mut ok: PipelineConfig =
+            pixelnav_config::parse("p.toml", &text.replace("CPUS", "0")).unwrap();
+        ok.resolve().unwrap();
+        assert_eq!(ok.services[0].cpus, vec![0]);
+        let mut bad: PipelineConfig =
+            pixelnav_config::parse("p.toml", &text.replace("CPUS", "4096")).unwrap();
+        let e = bad.resolve().unwrap_err();
+        assert!(
+            e.contains("service[0] (relay).cpus") && e.contains("CPU 4096 is not online"),
             "{e}"
         );
     }

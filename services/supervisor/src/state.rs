@@ -266,6 +266,7 @@ mod tests {
             liveness_timeout_s: 1.0,
             critical: true,
             on_exit: OnExit::Continue,
+            cpus: vec![],
         }
     }
 
