@@ -157,21 +157,12 @@ pub fn run(args: IpcArgs) -> Result<()> {
     if args.hops == 0 {
         bail!("--hops must be at least 1");
     }
-    let cpus = match &args.cpus {
-        Some(list) => {
-            let cpus = pixelnav_host_tuning::parse_cpus_arg(list)
-                .and_then(|cpus| pixelnav_host_tuning::CpuSet::new(&cpus).map(|set| (cpus, set)))
-                .and_then(|(cpus, set)| {
-                    // Peers inherit the affinity.
-                    set.apply_to_current_process()
-                        .map(|()| cpus)
-                        .map_err(|e| e.to_string())
-                })
-                .map_err(|e| anyhow!("--cpus: {e}"))?;
-            Some(cpus)
-        }
-        None => None,
-    };
+    let cpus = args
+        .cpus
+        .as_deref()
+        .map(pin_to)
+        .transpose()
+        .map_err(|e| anyhow!("--cpus: {e}"))?;
     let len = args.width as usize * args.height as usize * 3;
     let progress = |what: &str| {
         if !args.json {
@@ -228,6 +219,15 @@ pub fn run(args: IpcArgs) -> Result<()> {
         print_table(&report, args.width, args.height);
     }
     Ok(())
+}
+
+/// Pins this process, and so the peers it spawns, to the CPUs of `list` ("1", "0-1").
+fn pin_to(list: &str) -> Result<Vec<usize>, String> {
+    let cpus = pixelnav_host_tuning::parse_cpus_arg(list)?;
+    pixelnav_host_tuning::CpuSet::new(&cpus)?
+        .apply_to_current_process()
+        .map_err(|e| e.to_string())?;
+    Ok(cpus)
 }
 
 /// The iceoryx2 cases at 30 Hz: one hop, the frame relayed through every hop (copied; by
@@ -621,7 +621,7 @@ fn uds_peer(args: &PeerArgs) -> Result<()> {
         payload.resize(len, 0);
         stream.read_exact(&mut payload)?;
         rec.record_ns(monotonic_ns().saturating_sub(stamp));
-        if u64::from_le_bytes(payload[..8].try_into()?) != id {
+        if leading_id(&payload) != id {
             corrupt += 1;
         }
         received += 1;
