@@ -54,8 +54,8 @@ fn configure<P: IceoryxSend + Debug + ?Sized + 'static, H: Debug + ZeroCopySend>
 }
 
 /// Chunks a slice publisher writes once when it is created. A fresh shared-memory chunk costs
-/// a page fault per 4 KiB on first touch (a VGA frame: 225 faults, 3-5 ms on a 2-core VM, seen
-/// as the first frames' latency in `pixelnav bench ipc`). The pool hands out the chunk returned
+/// a page fault per 4 KiB on first touch (a VGA frame: 225 faults; frames 0 and 1 of `bench
+/// ipc`'s copying relay took 3-7 ms before this, read off per-frame stamps, not a bench row). The pool hands out the chunk returned
 /// last first, so a publisher at a steady rate cycles through a few chunks: these.
 const PREFAULTED_CHUNKS: usize = 4;
 
