@@ -104,13 +104,48 @@ pub fn load_section<T: DeserializeOwned + Default>(
     }
 }
 
+/// A value a section cannot work with: the key (as written in the file, `section.key`) and why.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{field}: {reason}")]
+pub struct FieldError {
+    pub field: String,
+    pub reason: String,
+}
+
 /// Checks a value and names the field when it is out of range.
-pub fn check(ok: bool, field: &str, reason: impl fmt::Display) -> Result<(), String> {
+pub fn check(ok: bool, field: &str, reason: impl fmt::Display) -> Result<(), FieldError> {
     if ok {
         Ok(())
     } else {
-        Err(format!("{field}: {reason}"))
+        Err(FieldError {
+            field: field.to_string(),
+            reason: reason.to_string(),
+        })
     }
+}
+
+/// One top-level table of a method file, owned by the crate that uses it: its name, its defaults
+/// (the paper's values) and the values it refuses. [`load_validated`] is the one way a service
+/// reads its section, so no section is used unchecked.
+pub trait Section: DeserializeOwned + Default {
+    /// The table's name: `[NAME]`.
+    const NAME: &'static str;
+
+    /// Values the stage cannot work with, each named by its key (`NAME.key`).
+    fn validate(&self) -> Result<(), FieldError> {
+        Ok(())
+    }
+}
+
+/// Reads section `T` of `path` (with its `base`, see [`load_table`]) and validates it; the error
+/// names the file, the key and the reason.
+pub fn load_validated<T: Section>(path: impl AsRef<Path>) -> Result<T, ConfigError> {
+    let path = path.as_ref();
+    let section: T = load_section(path, T::NAME)?;
+    section
+        .validate()
+        .map_err(|e| ConfigError::new(path, e.to_string()))?;
+    Ok(section)
 }
 
 /// Velocity and acceleration limits of a unicycle base.
@@ -189,7 +224,8 @@ impl RobotConfig {
         let cfg: RobotConfig = toml::Value::Table(table)
             .try_into()
             .map_err(|e: toml::de::Error| ConfigError::new(path, e.to_string().trim_end()))?;
-        cfg.validate().map_err(|r| ConfigError::new(path, r))?;
+        cfg.validate()
+            .map_err(|e| ConfigError::new(path, e.to_string()))?;
         Ok(cfg)
     }
 
@@ -203,11 +239,14 @@ impl RobotConfig {
         std::time::Duration::from_secs_f64(s)
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         self.camera
             .intrinsics
             .validate()
-            .map_err(|r| format!("camera.intrinsics: {r}"))?;
+            .map_err(|reason| FieldError {
+                field: "camera.intrinsics".into(),
+                reason,
+            })?;
         let c = &self.camera;
         check(
             c.height_m.is_finite() && c.height_m > 0.0,
@@ -347,7 +386,7 @@ mod tests {
     fn validation_names_the_field() {
         let mut r = RobotConfig::default();
         r.camera.height_m = -1.0;
-        assert!(r.validate().unwrap_err().contains("camera.height_m"));
+        assert_eq!(r.validate().unwrap_err().field, "camera.height_m");
         assert!(RobotConfig::default().validate().is_ok());
     }
 

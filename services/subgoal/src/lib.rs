@@ -120,9 +120,11 @@ impl Default for SubgoalConfig {
     }
 }
 
-impl SubgoalConfig {
+impl pixelnav_config::Section for SubgoalConfig {
+    const NAME: &'static str = "subgoal";
+
     /// Values the selection cannot work with, named by their key in `[subgoal]`.
-    pub fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), pixelnav_config::FieldError> {
         use pixelnav_config::check;
         check(
             (0.0..=1.0).contains(&self.fraction),
@@ -825,6 +827,7 @@ mod tests {
 
     #[test]
     fn validation_names_the_key_and_the_shipped_values_pass() {
+        use pixelnav_config::Section;
         assert_eq!(SubgoalConfig::default().validate(), Ok(()));
         let shipped =
             std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../config/method.toml");
@@ -834,7 +837,7 @@ mod tests {
         let bad = |f: fn(&mut SubgoalConfig)| {
             let mut c = SubgoalConfig::default();
             f(&mut c);
-            c.validate().unwrap_err()
+            c.validate().unwrap_err().to_string()
         };
         assert!(bad(|c| c.bearing_gain = 1.5).starts_with("subgoal.bearing_gain:"));
         assert!(bad(|c| c.bearing_lookahead_m = -1.0).starts_with("subgoal.bearing_lookahead_m:"));

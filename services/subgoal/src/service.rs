@@ -31,10 +31,7 @@ pub struct SubgoalArgs {
 }
 
 pub fn load_config(path: &PathBuf) -> Result<SubgoalConfig> {
-    let cfg: SubgoalConfig = pixelnav_config::load_section(path, "subgoal")?;
-    cfg.validate()
-        .map_err(|reason| anyhow::anyhow!("{}: {reason}", path.display()))?;
-    Ok(cfg)
+    Ok(pixelnav_config::load_validated(path)?)
 }
 
 pub fn run(args: SubgoalArgs) -> Result<()> {
