@@ -8,7 +8,7 @@ use std::net::UdpSocket;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use common::{Proc, pixelnav, unique_pipeline};
+use common::{Proc, pixelnav, run_err, unique_pipeline};
 use pixelnav_base::wire::SetPoint;
 use pixelnav_bus::Bus;
 use pixelnav_types::{Command, PipelineName, Trace, monotonic_ns, topics};
@@ -159,41 +159,24 @@ fn the_base_executes_fresh_commands_within_limits_and_stops_on_watchdog_and_sigt
 #[test]
 fn a_base_that_cannot_reach_its_driver_exits_naming_the_target() {
     let name = unique_pipeline("base-bad");
-    let out = pixelnav()
-        .args([
+    let robot = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/robot.toml");
+    let robot = robot.to_str().expect("a UTF-8 path");
+    let base = |driver: &str, target: &str| {
+        run_err(&[
             "service",
             "base",
             "--pipeline",
             &name,
             "--robot",
-            &Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("config/robot.toml")
-                .display()
-                .to_string(),
+            robot,
             "--driver",
-            "agilex",
+            driver,
             "--target",
-            "nocan7",
+            target,
         ])
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
+    };
+    let err = base("agilex", "nocan7");
     assert!(err.contains("--target nocan7"), "{err}");
-    let out = pixelnav()
-        .args([
-            "service",
-            "base",
-            "--pipeline",
-            &name,
-            "--driver",
-            "udp",
-            "--target",
-            "nowhere",
-        ])
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = base("udp", "nowhere");
     assert!(err.contains("nowhere"), "{err}");
 }

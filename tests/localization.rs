@@ -5,7 +5,6 @@
 mod common;
 
 use pixelnav_config::RobotConfig;
-use pixelnav_features::{Extractor, FeaturesConfig};
 use pixelnav_graph::file::RunInput;
 use pixelnav_graph::{BuildParams, Graph, NodeFeatures};
 use pixelnav_localizer::{Localizer, LocalizerConfig};
@@ -14,22 +13,14 @@ use pixelnav_sim::render::{Pose, Renderer};
 use pixelnav_sim::teach::{TeachOptions, read_truth, teach};
 use pixelnav_sim::world::World;
 
-fn repo(p: &str) -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
+use common::{repo, shipped_extractor};
 
 #[test]
 fn filtered_localization_on_a_perturbed_repeat_run() {
-    pixelnav_inference::runtime::ensure(None).expect("ONNX Runtime");
     let robot = RobotConfig::load(repo("config/robot.toml")).unwrap();
     let world = World::load(repo("config/worlds/space1.toml")).unwrap();
     let method = repo("config/method.toml");
-    let fcfg: FeaturesConfig = pixelnav_config::load_section(&method, "features").unwrap();
-    let mut ex = Extractor::new(FeaturesConfig {
-        model: repo("models/aliked-n16-240x320.onnx"),
-        ..fcfg
-    })
-    .unwrap();
+    let mut ex = shipped_extractor();
     let params: BuildParams = pixelnav_config::load_section(&method, "graph").unwrap();
 
     // Teach: frames and true poses.

@@ -10,7 +10,7 @@ use std::net::UdpSocket;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use common::{Proc, json, pixelnav, unique_pipeline};
+use common::{Proc, json, pixelnav, run_ok, unique_pipeline};
 use pixelnav_base::wire::SetPoint;
 use pixelnav_bus::Bus;
 use pixelnav_types::{PipelineName, topics};
@@ -237,15 +237,7 @@ fn a_replayed_run_drives_the_whole_pipeline_and_the_base_stops_when_it_ends() {
         }
     }
 
-    let out = pixelnav()
-        .args(["down", "--pipeline", &name])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_ok(&["down", "--pipeline", &name]);
     let (_, st) = supervisor.finish(Duration::from_secs(30));
     assert!(st.success(), "supervisor exit {st}");
 

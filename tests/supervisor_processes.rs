@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use common::{Proc, json, pixelnav, unique_pipeline};
+use common::{Proc, json, pixelnav, run_ok, scratch, unique_pipeline};
 
 /// The tests in this file share the two cores; one pipeline at a time keeps timing honest.
 static SERIAL: Mutex<()> = Mutex::new(());
@@ -39,8 +39,7 @@ fn straight_path(dir: &Path) -> String {
 
 fn start(tag: &str, extra_services: &str, liveness_s: f64) -> Pipeline {
     let name = unique_pipeline(tag);
-    let dir = std::env::temp_dir().join(format!("pixelnav-sup-{name}"));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch(&format!("pixelnav-sup-{name}"));
     let settings = dir.join("sim.toml");
     std::fs::write(
         &settings,
@@ -162,21 +161,10 @@ impl Pipeline {
 
     /// `pixelnav down`, then: nothing of the pipeline is left in shared memory.
     fn down(mut self) {
-        let out = pixelnav()
-            .args(["down", "--pipeline", &self.name])
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        run_ok(&["down", "--pipeline", &self.name]);
         let (_, status) = self.supervisor.finish(Duration::from_secs(30));
         assert!(status.success(), "the supervisor exits 0 after down");
-        let left = pixelnav()
-            .args(["bus", "services", "--pipeline", &self.name])
-            .output()
-            .unwrap();
+        let left = run_ok(&["bus", "services", "--pipeline", &self.name]);
         let left = String::from_utf8_lossy(&left.stdout);
         assert!(left.trim().is_empty(), "stale services after down: {left}");
         let _ = std::fs::remove_dir_all(&self.dir);
@@ -257,8 +245,7 @@ fn sigkill_of_any_service_restarts_it_and_consumers_resume() {
 fn a_service_that_crashes_at_start_backs_off_fails_for_good_and_safe_stops() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let name = unique_pipeline("crash");
-    let dir = std::env::temp_dir().join(format!("pixelnav-sup-{name}"));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch(&format!("pixelnav-sup-{name}"));
     let exe = env!("CARGO_BIN_EXE_pixelnav");
     let cfg = dir.join("pipeline.toml");
     std::fs::write(
@@ -400,8 +387,7 @@ fn the_supervisor_speaks_the_systemd_notify_protocol() {
     use std::os::unix::net::UnixDatagram;
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let name = unique_pipeline("notify");
-    let dir = std::env::temp_dir().join(format!("pixelnav-sup-{name}"));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch(&format!("pixelnav-sup-{name}"));
     let sock = dir.join("notify.sock");
     let systemd = UnixDatagram::bind(&sock).unwrap();
     systemd
@@ -438,11 +424,7 @@ fn the_supervisor_speaks_the_systemd_notify_protocol() {
     );
     let pings = (0..3).map(|_| recv()).filter(|m| m == "WATCHDOG=1").count();
     assert_eq!(pings, 3, "watchdog pings keep coming");
-    let out = pixelnav()
-        .args(["down", "--pipeline", &name])
-        .output()
-        .unwrap();
-    assert!(out.status.success());
+    run_ok(&["down", "--pipeline", &name]);
     while !recv().starts_with("STOPPING=1") {}
     let (_, status) = supervisor.finish(Duration::from_secs(30));
     assert!(status.success());

@@ -12,6 +12,51 @@ pub fn pixelnav() -> Command {
     c
 }
 
+/// A path in this repository.
+pub fn repo(p: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
+}
+
+/// The features stage as shipped: `[features]` of config/method.toml with the shipped model.
+pub fn shipped_extractor() -> pixelnav_features::Extractor {
+    pixelnav_inference::runtime::ensure(None).expect("ONNX Runtime");
+    let method = repo("config/method.toml");
+    let cfg: pixelnav_features::FeaturesConfig =
+        pixelnav_config::load_section(&method, "features").expect("[features]");
+    pixelnav_features::Extractor::new(pixelnav_features::FeaturesConfig {
+        model: repo("models/aliked-n16-240x320.onnx"),
+        ..cfg
+    })
+    .expect("the shipped features model loads")
+}
+
+/// Runs `pixelnav ARGS` to its end; panics with its stderr unless it exited 0.
+pub fn run_ok(args: &[&str]) -> std::process::Output {
+    let out = pixelnav().args(args).output().expect("run pixelnav");
+    assert!(
+        out.status.success(),
+        "pixelnav {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// Runs `pixelnav ARGS`, which must fail; returns what it said on stderr.
+pub fn run_err(args: &[&str]) -> String {
+    let out = pixelnav().args(args).output().expect("run pixelnav");
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!out.status.success(), "pixelnav {args:?} succeeded: {err}");
+    err
+}
+
+/// A fresh scratch folder for one test (under the system's temp folder).
+pub fn scratch(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("create a scratch folder");
+    dir
+}
+
 /// A unique pipeline name per test and process, so tests running in parallel never cross.
 pub fn unique_pipeline(tag: &str) -> String {
     use std::sync::atomic::{AtomicU32, Ordering};
