@@ -325,32 +325,23 @@ fn swapping_traversability_while_frames_stream_misses_at_most_one_mask() {
     masks.wait_for(Duration::from_secs(10), |l| l.starts_with("mask"));
     let old = p.running_pid("traversability");
     let exe = env!("CARGO_BIN_EXE_pixelnav");
-    let out = pixelnav()
-        .args([
-            "swap",
-            "traversability",
-            "--pipeline",
-            &p.name,
-            "--",
-            exe,
-            "service",
-            "traversability",
-        ])
-        .args([
-            "--pipeline",
-            &p.name,
-            "--method",
-            &repo("config/method.toml"),
-            "--name",
-            "traversability-2",
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let method = repo("config/method.toml");
+    run_ok(&[
+        "swap",
+        "traversability",
+        "--pipeline",
+        &p.name,
+        "--",
+        exe,
+        "service",
+        "traversability",
+        "--pipeline",
+        &p.name,
+        "--method",
+        &method,
+        "--name",
+        "traversability-2",
+    ]);
     let new = p.running_pid("traversability");
     assert_ne!(new, old);
     // Two more seconds of masks from the new publisher, then count the frames nobody covered.
