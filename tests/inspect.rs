@@ -293,26 +293,33 @@ fn an_out_of_range_method_value_names_the_file_and_the_key() {
     let d = Dir::new("badcfg");
     let (frame, _) = render(&d, "v", "space1", "0,0,0", &[]);
     let method = d.p("method.toml");
-    std::fs::write(
-        &method,
-        format!(
-            "base = {:?}\n[subgoal]\nbearing_gain = 2.0\n",
-            repo("config/method.toml")
-        ),
-    )
-    .unwrap();
-    let out = pixelnav()
-        .args(["inspect", "subgoal", &frame, &frame, "--method", &method])
-        .args(["--robot", &repo("config/robot.toml")])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
+    let refused = |subgoal: &str| {
+        std::fs::write(
+            &method,
+            format!("base = {:?}\n{subgoal}", repo("config/method.toml")),
+        )
         .unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
+        let out = pixelnav()
+            .args(["inspect", "subgoal", &frame, &frame, "--method", &method])
+            .args(["--robot", &repo("config/robot.toml")])
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let err = refused("[subgoal.bearing]\ngain = 2.0\n");
     assert!(
         err.contains("method.toml")
-            && err.contains("subgoal.bearing_gain")
+            && err.contains("subgoal.bearing.gain")
             && err.contains("[0, 1]"),
+        "{err}"
+    );
+    // A key of the flat [subgoal] of before says where it went.
+    let err = refused("[subgoal]\nbearing_gain = 0.5\n");
+    assert!(
+        err.contains("method.toml")
+            && err.contains("subgoal.bearing_gain moved to [subgoal.bearing] gain"),
         "{err}"
     );
 }

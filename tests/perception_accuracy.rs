@@ -9,7 +9,7 @@ use pixelnav_sim::appearance::{Appearance, SplitMix64};
 use pixelnav_sim::geometry::Vec2;
 use pixelnav_sim::render::{Pose, Renderer};
 use pixelnav_sim::world::World;
-use pixelnav_subgoal::{Features, SubgoalConfig, YawStatus, relative_yaw};
+use pixelnav_subgoal::{Features, YawStatus, relative_yaw};
 use pixelnav_traversability::{
     NearestObstacleErrors, Segmenter, TraversabilityConfig, iou, nearest_obstacle_errors,
 };
@@ -39,7 +39,7 @@ fn yaw_of_rendered_pairs_with_known_relative_yaw() {
         ..fcfg
     })
     .unwrap();
-    let scfg: SubgoalConfig = pixelnav_config::load_section(&method, "subgoal").unwrap();
+    let scfg = pixelnav_subgoal::load_config(&method).unwrap();
     let r = Renderer::new(robot.camera).unwrap();
     let k = robot.camera.intrinsics;
     let mut rng = SplitMix64(42);
@@ -93,7 +93,7 @@ fn yaw_of_rendered_pairs_with_known_relative_yaw() {
                     descriptors: &fb.descriptors,
                     dim: fb.dim,
                 },
-                &scfg,
+                &scfg.paper,
             );
             if est.status != YawStatus::Ok {
                 failed += 1;

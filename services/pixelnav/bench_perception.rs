@@ -15,7 +15,10 @@ use pixelnav_latency::{LatencyRecorder, LatencySummary};
 use pixelnav_localizer::Localizer;
 use pixelnav_sim::render::{Pose, Renderer};
 use pixelnav_sim::world::World;
+use pixelnav_subgoal::detour::{self, DetourConfig};
+use pixelnav_subgoal::{Features, FloorView, Frame, SubgoalConfig, SubgoalStage};
 use pixelnav_traversability::Segmenter;
+use pixelnav_types::{Odometry, Subgoal};
 use serde_json::json;
 
 #[derive(clap::Args)]
@@ -51,20 +54,21 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
     let r = Renderer::new(robot.camera).map_err(anyhow::Error::msg)?;
     let k = robot.camera.intrinsics;
     let (w, h) = (k.width as usize, k.height as usize);
-    let frames: Vec<Vec<u8>> = (0..a.frames)
+    let poses: Vec<Pose> = (0..a.frames)
         .map(|i| {
             let (p, hd) = world
                 .route
                 .at(world.route.length() * i as f64 / a.frames as f64);
-            r.render(&world, Pose::new(p.x, p.y, hd)).rgb
+            Pose::new(p.x, p.y, hd)
         })
         .collect();
+    let frames: Vec<Vec<u8>> = poses.iter().map(|p| r.render(&world, *p).rgb).collect();
 
     let tcfg = pixelnav_traversability::service::load_config(&a.method)?;
     let mut seg = Segmenter::new(tcfg.clone())?;
     let fcfg = pixelnav_features::service::load_config(&a.method)?;
     let mut ex = Extractor::new(fcfg.clone())?;
-    let scfg = pixelnav_subgoal::service::load_config(&a.method)?;
+    let scfg = pixelnav_subgoal::load_config(&a.method)?;
     let lcfg = pixelnav_localizer::service::load_config(&a.method)?;
 
     let (mut t_trav, mut t_feat, mut t_sub, mut t_loc) = Default::default();
@@ -74,59 +78,78 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
         masks.push(time(&mut t_trav, || Ok(seg.mask(f, w, h)?))?);
         feats.push(time(&mut t_feat, || Ok(ex.extract(f, w, h)?))?);
     }
-    // Subgoal: each frame against the frame a few views ahead (a subgoal image), then the ray.
-    for i in 0..frames.len() {
-        let j = (i + 3).min(frames.len() - 1);
-        let (fa, fb) = (&feats[i], &feats[j]);
-        let pa: Vec<(f64, f64)> = fa
-            .keypoints
+    // Subgoal: the stage the service runs, on a graph of these frames (the node three views
+    // ahead the subgoal of each), the true poses as odometry; once as shipped, once the
+    // paper's steps alone.
+    let taught = RunInput {
+        features: feats
             .iter()
-            .map(|k| (k.x as f64, k.y as f64))
-            .collect();
-        let pb: Vec<(f64, f64)> = fb
-            .keypoints
-            .iter()
-            .map(|k| (k.x as f64, k.y as f64))
-            .collect();
-        time(&mut t_sub, || {
-            let y = pixelnav_subgoal::relative_yaw(
-                &k,
-                &pixelnav_subgoal::Features {
-                    points: &pa,
-                    descriptors: &fa.descriptors,
-                    dim: fa.dim,
+            .map(|f| {
+                NodeFeatures::from_f32(
+                    f.keypoints.iter().map(|k| [k.x, k.y, k.score]).collect(),
+                    &f.descriptors,
+                )
+            })
+            .collect(),
+        globals: feats.iter().map(|f| f.global.clone()).collect(),
+        ..RunInput::of_poses("bench", poses.iter().map(|p| [p.x, p.y]).collect())
+    };
+    let route = Graph::build(
+        vec![taught],
+        pixelnav_graph::BuildParams::default(),
+        Some(k),
+        "",
+    )
+    .map_err(anyhow::Error::msg)?;
+    let subgoal_stage = |cfg: SubgoalConfig, rec: &mut LatencyRecorder| -> Result<()> {
+        let mut stage = SubgoalStage::new(cfg, route.clone(), robot.camera);
+        let last = frames.len() as u32 - 1;
+        for (i, (f, p)) in feats.iter().zip(&poses).enumerate() {
+            stage.on_subgoal(Subgoal {
+                localized_node: i as u32,
+                subgoal_node: (i as u32 + 3).min(last),
+                goal_node: last,
+                ..Subgoal::default()
+            });
+            stage.on_odometry(Odometry {
+                x: p.x as f32,
+                y: p.y as f32,
+                theta: p.theta as f32,
+                ..Odometry::default()
+            });
+            stage.on_mask(w as u32, h as u32, &masks[i])?;
+            let points: Vec<(f64, f64)> = f
+                .keypoints
+                .iter()
+                .map(|k| (k.x as f64, k.y as f64))
+                .collect();
+            let frame = Frame {
+                features: Features {
+                    points: &points,
+                    descriptors: &f.descriptors,
+                    dim: f.dim,
                 },
-                &pixelnav_subgoal::Features {
-                    points: &pb,
-                    descriptors: &fb.descriptors,
-                    dim: fb.dim,
-                },
-                &scfg,
-            );
-            Ok(pixelnav_subgoal::choose_pixel(
-                &pixelnav_subgoal::FloorView {
-                    mask: &masks[i],
-                    width: w,
-                    height: h,
-                    k: &k,
-                    camera_height_m: robot.camera.height_m,
-                },
-                y.steering(&scfg),
-                None,
-                &scfg,
-            ))
-        })?;
-    }
+                width: w as u32,
+                height: h as u32,
+                capture_ns: (i as u64) * 100_000_000,
+            };
+            time(rec, || Ok(stage.select(&frame)))?;
+        }
+        Ok(())
+    };
+    subgoal_stage(scfg, &mut t_sub)?;
+    let mut t_sub_paper = LatencyRecorder::default();
+    subgoal_stage(scfg.paper_only(), &mut t_sub_paper)?;
     // The ray search's worst case: every frame searches all detour rays (no ray reaches an
     // infinite depth), on the same masks.
-    let worst = pixelnav_subgoal::SubgoalConfig {
-        detour_min_depth_m: f64::INFINITY,
-        ..scfg
+    let worst = DetourConfig {
+        min_depth_m: f64::INFINITY,
+        ..scfg.detour
     };
     let mut t_detour = LatencyRecorder::default();
     let mut t_detour_per_ray = LatencyRecorder::default();
     for m in &masks {
-        let view = pixelnav_subgoal::FloorView {
+        let view = FloorView {
             mask: m,
             width: w,
             height: h,
@@ -134,23 +157,16 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
             camera_height_m: robot.camera.height_m,
         };
         time(&mut t_detour, || {
-            Ok(pixelnav_subgoal::choose_pixel(&view, 0.0, None, &worst))
+            Ok(detour::choose_pixel(&view, 0.0, None, &scfg.paper, &worst))
         })?;
         // Reference: the same rays, each finding the mask's obstacle edges anew (the search
         // before the edges were shared).
-        let steps = (worst.detour_deg / worst.detour_step_deg.max(0.5) + 1e-9).floor() as i32;
+        let steps = (worst.max_deg / worst.step_deg.max(0.5) + 1e-9).floor() as i32;
         time(&mut t_detour_per_ray, || {
             Ok((-steps..=steps)
                 .filter_map(|i| {
-                    pixelnav_subgoal::select_pixel(
-                        m,
-                        w,
-                        h,
-                        &k,
-                        robot.camera.height_m,
-                        (i as f64 * worst.detour_step_deg).to_radians(),
-                        &worst,
-                    )
+                    let alpha = (i as f64 * worst.step_deg).to_radians();
+                    detour::ray_pixel(&view, alpha, &scfg.paper, &worst)
                 })
                 .count())
         })?;
@@ -251,6 +267,11 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
         (
             "subgoal (match, essential, ray)",
             t_sub.summary(),
+            serde_json::Value::Null,
+        ),
+        (
+            "  the same, the paper's steps alone",
+            t_sub_paper.summary(),
             serde_json::Value::Null,
         ),
         (

@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use clap::Subcommand;
 use pixelnav_camera::GroundCamera;
 use pixelnav_config::RobotConfig;
@@ -326,33 +326,38 @@ pub fn extractor(method: &Path) -> Result<pixelnav_features::Extractor> {
     Ok(pixelnav_features::Extractor::new(cfg)?)
 }
 
-/// Matches, pose and yaw between two feature sets.
+/// Keypoint positions of one image, as the subgoal stage takes them.
+fn points_of(f: &pixelnav_features::FrameFeatures) -> Vec<(f64, f64)> {
+    f.keypoints
+        .iter()
+        .map(|k| (k.x as f64, k.y as f64))
+        .collect()
+}
+
+/// Matches and pose between two feature sets: the subgoal stage's own (the paper's) two-view
+/// step, with the method's `[subgoal]` settings.
 pub fn two_view(
     k: &pixelnav_camera::Intrinsics,
     fa: &pixelnav_features::FrameFeatures,
     fb: &pixelnav_features::FrameFeatures,
     method: &Path,
-) -> Result<(
-    Vec<pixelnav_twoview::matching::Match>,
-    Option<pixelnav_twoview::RelativePose>,
-)> {
-    let cfg = pixelnav_subgoal::service::load_config(&method.to_path_buf())?;
-    let m = pixelnav_twoview::matching::mutual_nearest(
-        &fa.descriptors,
-        &fb.descriptors,
-        fa.dim,
-        &cfg.matching,
-    );
-    let p1: Vec<(f64, f64)> = m
-        .iter()
-        .map(|m| (fa.keypoints[m.a].x as f64, fa.keypoints[m.a].y as f64))
-        .collect();
-    let p2: Vec<(f64, f64)> = m
-        .iter()
-        .map(|m| (fb.keypoints[m.b].x as f64, fb.keypoints[m.b].y as f64))
-        .collect();
-    let pose = pixelnav_twoview::estimate_relative_pose(k, &p1, &p2, &cfg.two_view);
-    Ok((m, pose))
+) -> Result<pixelnav_subgoal::paper::TwoView> {
+    let cfg = pixelnav_subgoal::load_config(method)?;
+    let (pa, pb) = (points_of(fa), points_of(fb));
+    Ok(pixelnav_subgoal::paper::two_view(
+        k,
+        &pixelnav_subgoal::Features {
+            points: &pa,
+            descriptors: &fa.descriptors,
+            dim: fa.dim,
+        },
+        &pixelnav_subgoal::Features {
+            points: &pb,
+            descriptors: &fb.descriptors,
+            dim: fb.dim,
+        },
+        &cfg.paper,
+    ))
 }
 
 fn match_cmd(a: MatchArgs) -> Result<()> {
@@ -374,7 +379,8 @@ fn match_cmd(a: MatchArgs) -> Result<()> {
     let mut ex = extractor(&a.common.method)?;
     let fa = ex.extract(&ia.rgb, ia.width as usize, ia.height as usize)?;
     let fb = ex.extract(&ib.rgb, ib.width as usize, ib.height as usize)?;
-    let (matches, pose) = two_view(&k, &fa, &fb, &a.common.method)?;
+    let pixelnav_subgoal::paper::TwoView { matches, pose } =
+        two_view(&k, &fa, &fb, &a.common.method)?;
     let inlier = |i: usize| pose.as_ref().is_some_and(|p| p.inliers[i]);
 
     let mut pic = Canvas::hstack(&[&ia, &ib], 0);
@@ -458,50 +464,38 @@ fn subgoal_cmd(a: SubgoalArgs) -> Result<()> {
     let mut ex = extractor(&a.common.method)?;
     let fa = ex.extract(&img.rgb, img.width as usize, img.height as usize)?;
     let fb = ex.extract(&sub.rgb, sub.width as usize, sub.height as usize)?;
-    let cfg = pixelnav_subgoal::service::load_config(&a.common.method)?;
-    let pa: Vec<(f64, f64)> = fa
-        .keypoints
-        .iter()
-        .map(|k| (k.x as f64, k.y as f64))
-        .collect();
-    let pb: Vec<(f64, f64)> = fb
-        .keypoints
-        .iter()
-        .map(|k| (k.x as f64, k.y as f64))
-        .collect();
-    let yaw = pixelnav_subgoal::relative_yaw(
-        &k,
-        &pixelnav_subgoal::Features {
+    let cfg = pixelnav_subgoal::load_config(&a.common.method)?;
+    // The stage the service runs, with the subgoal image as its one node and no odometry.
+    let route = pixelnav_subgoal::OneImage {
+        image: pixelnav_subgoal::NodeImage {
+            points: points_of(&fb),
+            descriptors: fb.descriptors.clone(),
+        },
+        dim: fb.dim,
+    };
+    let camera = GroundCamera {
+        intrinsics: k,
+        ..robot.camera
+    };
+    let mut stage = pixelnav_subgoal::SubgoalStage::new(cfg, route, camera);
+    stage.on_subgoal(pixelnav_types::Subgoal::default());
+    stage.on_mask(img.width, img.height, &mask)?;
+    let pa = points_of(&fa);
+    let selection = stage.select(&pixelnav_subgoal::Frame {
+        features: pixelnav_subgoal::Features {
             points: &pa,
             descriptors: &fa.descriptors,
             dim: fa.dim,
         },
-        &pixelnav_subgoal::Features {
-            points: &pb,
-            descriptors: &fb.descriptors,
-            dim: fb.dim,
-        },
-        &cfg,
-    );
-    let ok = yaw.status == pixelnav_subgoal::YawStatus::Ok;
-    let chosen = if ok {
-        pixelnav_subgoal::choose_pixel(
-            &pixelnav_subgoal::FloorView {
-                mask: &mask,
-                width: img.width as usize,
-                height: img.height as usize,
-                k: &k,
-                camera_height_m: robot.camera.height_m,
-            },
-            yaw.steering(&cfg),
-            None,
-            &cfg,
-        )
-    } else {
-        None
-    };
-    let ray_alpha = chosen.as_ref().map(|c| c.1);
-    let choice = chosen.map(|c| c.0);
+        width: img.width,
+        height: img.height,
+        capture_ns: 0,
+    });
+    let yaw = selection
+        .yaw
+        .context("the stage matched no node (it had a subgoal and a mask)")?;
+    let ray_alpha = selection.ray.map(|r| r.1);
+    let choice = selection.ray.map(|r| r.0);
     let mut pic = img.clone();
     pic.overlay_mask(&mask, pixelnav_draw::GREEN, 0.35);
     if let Some(c) = &choice {
@@ -549,6 +543,7 @@ fn subgoal_cmd(a: SubgoalArgs) -> Result<()> {
         "matches": yaw.matches,
         "inliers": yaw.inliers,
         "pixel": choice.as_ref().map(|c| [c.u, c.v]),
+        "steer_deg": Some(selection.message.steer).filter(|s| s.is_finite()).map(|s| (s as f64).to_degrees()),
         "ray_alpha_deg": ray_alpha.map(f64::to_degrees),
         "segment": choice.as_ref().and_then(|c| c.segment).map(|(s, e)| [[s.0, s.1], [e.0, e.1]]),
         "traversable_fraction": mask.iter().filter(|m| **m != 0).count() as f64 / mask.len() as f64,

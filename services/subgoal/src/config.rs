@@ -1,0 +1,253 @@
+//! `[subgoal]`: the paper's keys at the top level, each extension in its own table with an
+//! `enabled` flag (`[subgoal.fallback]`, `[subgoal.bearing]`, `[subgoal.hold]`,
+//! `[subgoal.detour]`). All off, the stage is the paper's.
+
+use std::path::Path;
+
+use serde::de::{DeserializeOwned, Error as _};
+use serde::{Deserialize, Deserializer, Serialize};
+
+use crate::SubgoalError;
+use crate::bearing::BearingConfig;
+use crate::detour::DetourConfig;
+use crate::fallback::FallbackConfig;
+use crate::hold::HoldConfig;
+use crate::paper::PaperConfig;
+
+/// The `[subgoal]` section.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct SubgoalConfig {
+    #[serde(flatten)]
+    pub paper: PaperConfig,
+    pub fallback: FallbackConfig,
+    pub bearing: BearingConfig,
+    pub hold: HoldConfig,
+    pub detour: DetourConfig,
+}
+
+impl SubgoalConfig {
+    /// The same settings with every extension off: the paper's stage.
+    pub fn paper_only(&self) -> SubgoalConfig {
+        SubgoalConfig {
+            paper: self.paper,
+            fallback: FallbackConfig {
+                enabled: false,
+                ..self.fallback
+            },
+            bearing: BearingConfig {
+                enabled: false,
+                ..self.bearing
+            },
+            hold: HoldConfig {
+                enabled: false,
+                ..self.hold
+            },
+            detour: DetourConfig {
+                enabled: false,
+                ..self.detour
+            },
+        }
+    }
+}
+
+/// Keys of the flat `[subgoal]` of before, and where each went: (old key, table, new key).
+const MOVED: [(&str, &str, &str); 12] = [
+    ("fallback_nodes", "fallback", "nodes"),
+    ("bearing_gain", "bearing", "gain"),
+    ("bearing_lookahead_m", "bearing", "lookahead_m"),
+    ("bearing_tries", "bearing", "tries"),
+    ("bearing_after_detour_m", "bearing", "after_detour_m"),
+    ("hold_alpha_s", "hold", "max_age_s"),
+    ("detour_deg", "detour", "max_deg"),
+    ("detour_step_deg", "detour", "step_deg"),
+    ("detour_min_depth_m", "detour", "min_depth_m"),
+    ("detour_keep_side", "detour", "keep_side"),
+    ("detour_past_m", "detour", "past_m"),
+    ("ray_clearance_m", "detour", "ray_clearance_m"),
+];
+
+impl<'de> Deserialize<'de> for SubgoalConfig {
+    /// The paper's keys from the top level of the table, each extension from its own table; an
+    /// old flat key is refused with where it moved.
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let mut table = toml::Table::deserialize(d)?;
+        if let Some((old, section, key)) = MOVED.iter().find(|m| table.contains_key(m.0)) {
+            return Err(D::Error::custom(format!(
+                "subgoal.{old} moved to [subgoal.{section}] {key} (with enabled = true)"
+            )));
+        }
+        Ok(SubgoalConfig {
+            fallback: extension(&mut table, "fallback").map_err(D::Error::custom)?,
+            bearing: extension(&mut table, "bearing").map_err(D::Error::custom)?,
+            hold: extension(&mut table, "hold").map_err(D::Error::custom)?,
+            detour: extension(&mut table, "detour").map_err(D::Error::custom)?,
+            paper: PaperConfig::deserialize(toml::Value::Table(table))
+                .map_err(|e| D::Error::custom(e.message()))?,
+        })
+    }
+}
+
+/// Takes `[subgoal.<name>]` out of `table` (its defaults when absent).
+fn extension<T: DeserializeOwned + Default>(
+    table: &mut toml::Table,
+    name: &str,
+) -> Result<T, String> {
+    match table.remove(name) {
+        None => Ok(T::default()),
+        Some(v) => T::deserialize(v).map_err(|e| format!("[subgoal.{name}]: {}", e.message())),
+    }
+}
+
+impl pixelnav_config::Section for SubgoalConfig {
+    const NAME: &'static str = "subgoal";
+
+    /// Values the selection cannot work with, named by their key (`subgoal.bearing.gain`).
+    fn validate(&self) -> Result<(), pixelnav_config::FieldError> {
+        self.paper.validate()?;
+        self.bearing.validate()?;
+        self.hold.validate()?;
+        self.detour.validate()
+    }
+}
+
+/// `[subgoal]` of a method file (with its `base`), validated.
+pub fn load_config(path: impl AsRef<Path>) -> Result<SubgoalConfig, SubgoalError> {
+    Ok(pixelnav_config::load_validated(path)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pixelnav_config::Section;
+
+    fn shipped(name: &str) -> std::path::PathBuf {
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../../config")
+            .join(name)
+    }
+
+    /// A method file of `text` in a fresh temporary folder, and its `[subgoal]` as loaded.
+    fn load_text(tag: &str, text: &str) -> Result<SubgoalConfig, SubgoalError> {
+        let dir =
+            std::env::temp_dir().join(format!("pixelnav-subgoal-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("method.toml");
+        std::fs::write(&file, text).unwrap();
+        let out = load_config(&file);
+        let _ = std::fs::remove_dir_all(&dir);
+        out
+    }
+
+    #[test]
+    fn validation_names_the_key_and_the_shipped_values_pass() {
+        assert_eq!(SubgoalConfig::default().validate(), Ok(()));
+        assert!(load_config(shipped("method.toml")).is_ok());
+        assert!(load_config(shipped("method-tight-gaps.toml")).is_ok());
+        let bad = |f: fn(&mut SubgoalConfig)| {
+            let mut c = SubgoalConfig::default();
+            f(&mut c);
+            c.validate().unwrap_err().to_string()
+        };
+        assert!(bad(|c| c.bearing.gain = 1.5).starts_with("subgoal.bearing.gain:"));
+        assert!(bad(|c| c.bearing.lookahead_m = -1.0).starts_with("subgoal.bearing.lookahead_m:"));
+        assert!(bad(|c| c.paper.fraction = f64::NAN).starts_with("subgoal.fraction:"));
+        assert!(bad(|c| c.paper.max_alpha_deg = 90.0).starts_with("subgoal.max_alpha_deg:"));
+        assert!(bad(|c| c.hold.max_age_s = -1.0).starts_with("subgoal.hold.max_age_s:"));
+        assert!(bad(|c| c.detour.step_deg = 0.0).starts_with("subgoal.detour.step_deg:"));
+        assert!(
+            bad(|c| {
+                c.bearing.lookahead_m = 1.5;
+                c.bearing.tries = 0;
+            })
+            .starts_with("subgoal.bearing.tries:")
+        );
+    }
+
+    #[test]
+    fn the_shipped_files_keep_their_values_in_the_new_tables() {
+        let m = load_config(shipped("method.toml")).unwrap();
+        assert!(m.fallback.enabled && m.bearing.enabled && m.hold.enabled && m.detour.enabled);
+        assert_eq!(m.fallback.nodes, 2);
+        assert_eq!(
+            (
+                m.bearing.gain,
+                m.bearing.lookahead_m,
+                m.bearing.tries,
+                m.bearing.after_detour_m
+            ),
+            (0.7, 1.5, 3, 1.0)
+        );
+        assert_eq!(m.hold.max_age_s, 3.0);
+        let d = m.detour;
+        assert_eq!(
+            (
+                d.max_deg,
+                d.step_deg,
+                d.min_depth_m,
+                d.keep_side,
+                d.past_m,
+                d.ray_clearance_m
+            ),
+            (35.0, 5.0, 1.2, false, 0.0, 0.38)
+        );
+        assert_eq!((m.paper.min_matches, m.paper.max_alpha_deg), (20, 60.0));
+        let t = load_config(shipped("method-tight-gaps.toml")).unwrap();
+        let expect = SubgoalConfig {
+            detour: DetourConfig {
+                ray_clearance_m: 0.35,
+                keep_side: true,
+                past_m: 1.0,
+                ..m.detour
+            },
+            ..m
+        };
+        assert_eq!(t, expect, "the variant changes the detour alone");
+    }
+
+    #[test]
+    fn an_old_flat_key_says_where_it_moved_and_unknown_keys_are_refused() {
+        let err = load_text("moved", "[subgoal]\nbearing_gain = 0.7\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("method.toml")
+                && err.contains("subgoal.bearing_gain moved to [subgoal.bearing] gain"),
+            "{err}"
+        );
+        let err = load_text("moved2", "[subgoal]\nray_clearance_m = 0.3\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("moved to [subgoal.detour] ray_clearance_m"),
+            "{err}"
+        );
+        let err = load_text("unknown", "[subgoal.hold]\nenabled = true\nmax_age = 3.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("[subgoal.hold]") && err.contains("max_age"),
+            "{err}"
+        );
+        let err = load_text("top", "[subgoal]\nfractoin = 0.5\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("fractoin"), "{err}");
+        let err = load_text("range", "[subgoal.bearing]\nenabled = true\ngain = 2.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("subgoal.bearing.gain") && err.contains("[0, 1]"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn every_extension_is_off_by_default_and_paper_only_turns_them_off() {
+        let d = SubgoalConfig::default();
+        assert!(!d.fallback.enabled && !d.bearing.enabled && !d.hold.enabled && !d.detour.enabled);
+        let m = load_config(shipped("method.toml")).unwrap();
+        let p = m.paper_only();
+        assert!(!p.fallback.enabled && !p.bearing.enabled && !p.hold.enabled && !p.detour.enabled);
+        assert_eq!((p.paper, p.bearing.gain), (m.paper, m.bearing.gain));
+    }
+}

@@ -1,0 +1,252 @@
+//! The subgoal stage: the paper's steps ([`crate::paper`]) joined with the extensions that are
+//! switched on, and the state they keep from frame to frame. The service, `pixelnav inspect
+//! subgoal` and `pixelnav bench perception` all run [`SubgoalStage::select`].
+
+use pixelnav_camera::GroundCamera;
+use pixelnav_types::{Odometry, Subgoal, SubgoalPixel, subgoal_pixel_status};
+
+use crate::bearing::{BearingHold, bearing_nodes, bearing_pull, steering};
+use crate::detour::{Side, choose_pixel, detour_side};
+use crate::floor::FloorView;
+use crate::hold::AlphaHold;
+use crate::nodes::{NodeCache, TaughtRoute};
+use crate::paper::{Features, PixelChoice, Yaw, YawStatus, relative_yaw};
+use crate::{SubgoalConfig, SubgoalError, fallback};
+
+/// The current frame's features.
+#[derive(Debug, Clone, Copy)]
+pub struct Frame<'a> {
+    pub features: Features<'a>,
+    /// The size of the image the keypoints are in.
+    pub width: u32,
+    pub height: u32,
+    pub capture_ns: u64,
+}
+
+/// What [`SubgoalStage::select`] found.
+#[derive(Debug, Clone, Copy)]
+pub struct Selection {
+    /// The message the service publishes (its trace left to the caller); the pixel in the
+    /// camera's resolution.
+    pub message: SubgoalPixel,
+    /// The yaw of the node matched (`message.subgoal_node`), with the bearing that pulled it;
+    /// `None` when no node was matched (no subgoal, goal reached, no mask).
+    pub yaw: Option<Yaw>,
+    /// The ray the pixel was taken on, in mask pixels, and the angle it was drawn for.
+    pub ray: Option<(PixelChoice, f64)>,
+}
+
+/// The newest traversability mask.
+#[derive(Debug, Clone, Default)]
+struct Mask {
+    width: u32,
+    height: u32,
+    data: Vec<u8>,
+}
+
+/// The per-run state of the subgoal stage and the inputs it last received.
+pub struct SubgoalStage<R: TaughtRoute> {
+    cfg: SubgoalConfig,
+    route: R,
+    /// The camera at its own resolution: the features and the mask may come at others.
+    camera: GroundCamera,
+    nodes: NodeCache,
+    hold: AlphaHold,
+    bearing_hold: BearingHold,
+    /// The side of the detour in progress, kept until the way along alpha is open again.
+    detour: Option<Side>,
+    /// How often the robot was placed by hand (the odometry's count). To become the bus's
+    /// shared placed-by-hand type.
+    placed: u32,
+    subgoal: Option<Subgoal>,
+    mask: Option<Mask>,
+    odometry: Option<Odometry>,
+}
+
+impl<R: TaughtRoute> SubgoalStage<R> {
+    pub fn new(cfg: SubgoalConfig, route: R, camera: GroundCamera) -> SubgoalStage<R> {
+        SubgoalStage {
+            cfg,
+            route,
+            camera,
+            nodes: NodeCache::default(),
+            hold: AlphaHold::default(),
+            bearing_hold: BearingHold::default(),
+            detour: None,
+            placed: 0,
+            subgoal: None,
+            mask: None,
+            odometry: None,
+        }
+    }
+
+    /// The localizer's newest subgoal.
+    pub fn on_subgoal(&mut self, subgoal: Subgoal) {
+        self.subgoal = Some(subgoal);
+    }
+
+    /// The newest traversability mask, `width x height`, 1 = traversable.
+    pub fn on_mask(&mut self, width: u32, height: u32, mask: &[u8]) -> Result<(), SubgoalError> {
+        if mask.len() != width as usize * height as usize {
+            return Err(SubgoalError::MaskSize {
+                width,
+                height,
+                len: mask.len(),
+            });
+        }
+        let m = self.mask.get_or_insert_with(Mask::default);
+        (m.width, m.height) = (width, height);
+        m.data.clear();
+        m.data.extend_from_slice(mask);
+        Ok(())
+    }
+
+    /// The base's newest odometry: the heading turns a held angle, the position times the
+    /// bearing's hold-off; a new placed-by-hand count resets both.
+    pub fn on_odometry(&mut self, odometry: Odometry) {
+        self.placed_by_hand(odometry.placed);
+        self.odometry = Some(odometry);
+    }
+
+    /// Placed by hand: a held angle and a detour's hold-off belong to the old place.
+    fn placed_by_hand(&mut self, count: u32) {
+        if count != self.placed {
+            self.placed = count;
+            self.hold.reset();
+            self.bearing_hold = BearingHold::default();
+        }
+    }
+
+    /// The subgoal pixel for the current frame, with the newest subgoal, mask and odometry.
+    pub fn select(&mut self, frame: &Frame) -> Selection {
+        let mut sel = Selection {
+            message: SubgoalPixel::default(),
+            yaw: None,
+            ray: None,
+        };
+        let out = &mut sel.message;
+        match (self.subgoal, self.mask.is_some()) {
+            (None, _) => out.status = subgoal_pixel_status::NO_SUBGOAL,
+            (Some(s), _) if s.goal_reached => {
+                out.status = subgoal_pixel_status::GOAL_REACHED;
+                out.goal_reached = true;
+            }
+            (Some(s), _) if s.subgoal_node as usize >= self.route.node_count() => {
+                out.status = subgoal_pixel_status::NO_SUBGOAL
+            }
+            (Some(_), false) => out.status = subgoal_pixel_status::EMPTY_MASK,
+            (Some(s), true) => {
+                let (node, yaw, pull) = self.match_node(&s, frame);
+                if let Some((n, b)) = pull {
+                    (out.bearing_node, out.bearing) = (n, b as f32);
+                }
+                out.subgoal_node = node;
+                out.matches = yaw.matches as u32;
+                out.inliers = yaw.inliers as u32;
+                out.alpha = yaw.alpha as f32;
+                out.status = match yaw.status {
+                    YawStatus::Ok => subgoal_pixel_status::OK,
+                    YawStatus::TooFewMatches => subgoal_pixel_status::TOO_FEW_MATCHES,
+                    YawStatus::TooFewInliers => subgoal_pixel_status::TOO_FEW_INLIERS,
+                };
+                sel.yaw = Some(yaw);
+                if let Some(alpha) = self.steer(&yaw, frame.capture_ns) {
+                    out.steer = alpha as f32;
+                    sel.ray = self.place(out, alpha);
+                }
+            }
+        }
+        sel
+    }
+
+    /// The node matched (the subgoal node or a fallback), its yaw with the bearing that pulls
+    /// it, and that bearing as (node, bearing).
+    fn match_node(&mut self, s: &Subgoal, frame: &Frame) -> (u32, Yaw, Option<(u32, f64)>) {
+        let Self {
+            cfg,
+            route,
+            camera,
+            nodes,
+            bearing_hold,
+            odometry,
+            ..
+        } = self;
+        let k = camera.intrinsics.scaled(frame.width, frame.height);
+        let dim = route.descriptor_dim();
+        let mut yaw_to = |n: u32| {
+            let image = nodes.get(&*route, n);
+            relative_yaw(&k, &frame.features, &image.features(dim), &cfg.paper)
+        };
+        let fallbacks = fallback::fallbacks(&cfg.fallback, &*route, s);
+        let (node, mut yaw) = fallback::first_matched(s.subgoal_node, &fallbacks, &mut yaw_to);
+        let position = odometry.map(|o| (o.x as f64, o.y as f64));
+        let pull = bearing_pull(
+            &cfg.bearing,
+            &yaw,
+            node,
+            bearing_hold.allows(&cfg.bearing, position),
+            || {
+                route
+                    .path(s.localized_node, s.goal_node)
+                    .map(|path| {
+                        bearing_nodes(
+                            &*route,
+                            &path,
+                            node,
+                            cfg.bearing.lookahead_m,
+                            cfg.bearing.tries,
+                        )
+                    })
+                    .unwrap_or_default()
+            },
+            |n| {
+                let y = yaw_to(n);
+                y.bearing.filter(|_| y.status == YawStatus::Ok)
+            },
+        );
+        yaw.bearing = pull.map(|(_, b)| b);
+        nodes.trim();
+        (node, yaw, pull)
+    }
+
+    /// The heading change to draw the ray for: the (pulled) yaw, or without one a held angle.
+    fn steer(&mut self, yaw: &Yaw, capture_ns: u64) -> Option<f64> {
+        let heading = self.odometry.map(|o| o.theta as f64);
+        if yaw.status == YawStatus::Ok {
+            let steer = steering(&self.cfg.bearing, yaw);
+            self.hold.remember(steer, capture_ns, heading);
+            Some(steer)
+        } else {
+            self.hold.recall(&self.cfg.hold, capture_ns, heading)
+        }
+    }
+
+    /// The pixel on the newest mask for heading change `alpha` (with a detour when on), into
+    /// `out` in the camera's resolution; the ray and its angle.
+    fn place(&mut self, out: &mut SubgoalPixel, alpha: f64) -> Option<(PixelChoice, f64)> {
+        let mask = self.mask.as_ref()?;
+        let k = self.camera.intrinsics.scaled(mask.width, mask.height);
+        let view = FloorView {
+            mask: &mask.data,
+            width: mask.width as usize,
+            height: mask.height as usize,
+            k: &k,
+            camera_height_m: self.camera.height_m,
+        };
+        let Some((c, chosen)) =
+            choose_pixel(&view, alpha, self.detour, &self.cfg.paper, &self.cfg.detour)
+        else {
+            out.status = subgoal_pixel_status::EMPTY_MASK;
+            return None;
+        };
+        self.detour = detour_side(alpha, chosen);
+        let position = self.odometry.map(|o| (o.x as f64, o.y as f64));
+        self.bearing_hold.record(self.detour.is_some(), position);
+        let sx = self.camera.intrinsics.width as f64 / mask.width as f64;
+        let sy = self.camera.intrinsics.height as f64 / mask.height as f64;
+        out.u = (c.u * sx) as f32;
+        out.v = (c.v * sy) as f32;
+        out.valid = true;
+        Some((c, chosen))
+    }
+}
