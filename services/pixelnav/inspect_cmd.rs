@@ -27,7 +27,8 @@ pub enum InspectCommand {
     /// translation follow OpenCV: x_B = R x_A + t, camera axes x right, y down, z forward.
     Match(MatchArgs),
     /// The mask, the ray at the relative yaw alpha, the traced segment and the chosen subgoal
-    /// pixel (the paper's Fig. 3).
+    /// pixel (the paper's Fig. 3): the service's subgoal stage, with the subgoal image as its
+    /// only node (no route ahead for the bearing, no fallback nodes, no odometry).
     Subgoal(SubgoalArgs),
 }
 

@@ -7,23 +7,14 @@ use serde::{Deserialize, Serialize};
 use crate::nodes::TaughtRoute;
 use crate::paper::{Yaw, YawStatus};
 
-/// `[subgoal.fallback]`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// `[subgoal.fallback]`. Off by default (the paper).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FallbackConfig {
     /// Off: the subgoal node alone, as in the paper.
     pub enabled: bool,
     /// How many nodes back toward the robot to try.
     pub nodes: usize,
-}
-
-impl Default for FallbackConfig {
-    fn default() -> Self {
-        FallbackConfig {
-            enabled: false,
-            nodes: 0,
-        }
-    }
 }
 
 /// The nodes to try after the subgoal node, in order (none when off): up to `nodes` of the path

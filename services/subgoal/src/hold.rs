@@ -7,23 +7,14 @@ use serde::{Deserialize, Serialize};
 
 use crate::wrap;
 
-/// `[subgoal.hold]`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// `[subgoal.hold]`. Off by default (the paper).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct HoldConfig {
     /// Off: no pixel without a yaw, as in the paper.
     pub enabled: bool,
     /// How old (seconds of capture time) the last angle may be.
     pub max_age_s: f64,
-}
-
-impl Default for HoldConfig {
-    fn default() -> Self {
-        HoldConfig {
-            enabled: false,
-            max_age_s: 0.0,
-        }
-    }
 }
 
 impl HoldConfig {
