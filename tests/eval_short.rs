@@ -6,6 +6,7 @@ mod common;
 use std::time::Duration;
 
 use common::{Proc, pixelnav};
+use pixelnav_eval::Method;
 
 #[test]
 fn short_suite_runs_and_pixelnav_hits_the_target_no_more_than_the_blind_baseline() {
@@ -16,41 +17,28 @@ fn short_suite_runs_and_pixelnav_hits_the_target_no_more_than_the_blind_baseline
     let mut p = Proc::spawn(c);
     let (_, status) = p.finish(Duration::from_secs(1200));
     assert!(status.success(), "eval failed: {:?}", p.seen);
-    let results: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
-    let rows = results["space1"].as_array().unwrap();
-    let get = |label: &str| {
-        rows.iter()
-            .find(|r| r["method"].as_str().unwrap().starts_with(label))
-            .unwrap()["metrics"]
-            .clone()
-    };
-    let pixelnav = get("PixelNav");
-    let blind = get("Blind");
-    assert_eq!(pixelnav["runs"], 1);
-    assert_eq!(blind["runs"], 1);
+    let results = pixelnav_eval::Results::load(&out.join("results.json")).unwrap();
+    let get = |method: Method| results.row("space1", method).unwrap().metrics.clone();
+    let pixelnav = get(Method::PixelNav);
+    let blind = get(Method::Blind);
+    assert_eq!(pixelnav.runs, 1);
+    assert_eq!(blind.runs, 1);
     assert!(
-        pixelnav["tdcr"].as_f64().unwrap() <= blind["tdcr"].as_f64().unwrap(),
-        "pixelnav {pixelnav} blind {blind}"
+        pixelnav.tdcr <= blind.tdcr,
+        "pixelnav {pixelnav:?} blind {blind:?}"
     );
-    for run in results["runs"].as_array().unwrap() {
-        assert!(
-            std::path::Path::new(run["picture"].as_str().unwrap()).is_file(),
-            "{run}"
-        );
+    for run in &results.runs {
+        assert!(run.picture.is_file(), "{run:?}");
         // Every freeze is put down to a cause; PixelNav's from its navigation record.
-        let causes = run["freeze_causes"].as_array().unwrap();
-        assert_eq!(
-            causes.len() as u64,
-            run["freezes"].as_u64().unwrap(),
-            "{run}"
-        );
-        if run["method"] == "pixelnav" {
-            assert!(causes.iter().all(|c| c != "no record"), "{run}");
+        assert_eq!(run.freeze_causes.len() as u32, run.freezes, "{run:?}");
+        if run.method == Method::PixelNav {
+            assert!(
+                run.freeze_causes.iter().all(|c| c != "no record"),
+                "{run:?}"
+            );
             // The navigation record says where the ray was drawn and what pulled it.
-            let picture = std::path::Path::new(run["picture"].as_str().unwrap());
             let episode: serde_json::Value = serde_json::from_str(
-                &std::fs::read_to_string(picture.with_file_name("episode.json")).unwrap(),
+                &std::fs::read_to_string(run.picture.with_file_name("episode.json")).unwrap(),
             )
             .unwrap();
             let samples = episode["navigation"].as_array().unwrap();
@@ -61,9 +49,9 @@ fn short_suite_runs_and_pixelnav_hits_the_target_no_more_than_the_blind_baseline
                 );
             }
             // The localizer's lag is read off the navigation record; the blind baseline has none.
-            assert!(run["localizer_lag_p90_m"].as_f64().is_some(), "{run}");
+            assert!(run.localizer_lag_p90_m.is_some(), "{run:?}");
         } else {
-            assert!(run["localizer_lag_p90_m"].is_null(), "{run}");
+            assert!(run.localizer_lag_p90_m.is_none(), "{run:?}");
         }
     }
     let md = std::fs::read_to_string(out.join("results.md")).unwrap();

@@ -10,8 +10,8 @@ mod eval_cmd;
 mod frame_pattern;
 mod graph_cmd;
 mod inspect_cmd;
-mod localizer_lag;
 mod pipeline_cmd;
+mod pipeline_inputs;
 mod progress;
 mod service_cmd;
 mod sim_cmd;
@@ -40,7 +40,7 @@ enum Command {
     /// The main job: the full pipeline as processes on the simulator (Space 1, a target obstacle),
     /// then the metrics, the latency table and the trajectory picture. Sets itself up.
     Demo {
-        #[arg(long, default_value = ".cache/demo")]
+        #[arg(long, default_value = pixelnav_eval::DEMO_OUT)]
         out: std::path::PathBuf,
         #[arg(long)]
         quiet: bool,

@@ -33,8 +33,12 @@ pub struct SwapArgs {
     command: Vec<String>,
 }
 
+/// Checks the files the services need before starting any: a missing graph is one line saying
+/// what to run first, not a localizer restarting until the pipeline safe-stops.
 pub fn up(args: pixelnav_supervisor::SupervisorArgs) -> Result<()> {
-    let code = pixelnav_supervisor::run(args)?;
+    let cfg = pixelnav_supervisor::load_config(&args)?;
+    crate::pipeline_inputs::check(&args.config, &cfg)?;
+    let code = pixelnav_supervisor::run_config(&args.config, cfg)?;
     if code != 0 {
         std::process::exit(code);
     }

@@ -14,7 +14,7 @@ use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader, Write};
 use std::os::fd::AsRawFd;
 use std::os::unix::net::{UnixListener, UnixStream};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow, bail};
@@ -87,10 +87,19 @@ fn exit_info(status: i32) -> ExitInfo {
     }
 }
 
+/// The pipeline `args` describe: the file with its variables substituted.
+pub fn load_config(args: &SupervisorArgs) -> Result<PipelineConfig> {
+    Ok(PipelineConfig::load(&args.config, &parse_vars(&args.set)?)?)
+}
+
 /// Runs the supervisor until the pipeline ends; returns the process exit code.
 pub fn run(args: SupervisorArgs) -> Result<i32> {
-    let vars = parse_vars(&args.set)?;
-    let cfg = PipelineConfig::load(&args.config, &vars)?;
+    let cfg = load_config(&args)?;
+    run_config(&args.config, cfg)
+}
+
+/// Runs the pipeline `cfg`, read from `config`, until it ends; returns the process exit code.
+pub fn run_config(config: &Path, cfg: PipelineConfig) -> Result<i32> {
     let pipeline = PipelineName::new(&cfg.pipeline)?;
     // Held until the supervisor exits; the kernel drops the request with the file.
     let _wakeup_latency = cfg
@@ -100,7 +109,7 @@ pub fn run(args: SupervisorArgs) -> Result<i32> {
             pixelnav_host_tuning::CpuWakeupLatency::hold(us).map_err(|e| {
                 anyhow!(
                     "{}: [supervisor] cpu_wakeup_latency_us: {e}",
-                    args.config.display()
+                    config.display()
                 )
             })
         })

@@ -5,6 +5,39 @@
 use pixelnav_sim::episode::EpisodeResult;
 use pixelnav_sim::render::Pose;
 
+use crate::{EvalError, PreparedSpace};
+
+/// What a space's runs are measured against: the graph's node frames and the taught path.
+#[derive(Debug, Clone)]
+pub struct LagReference {
+    node_frames: Vec<u32>,
+    taught: Vec<Pose>,
+}
+
+impl LagReference {
+    pub fn of(space: &PreparedSpace) -> Result<LagReference, EvalError> {
+        let node_frames = pixelnav_graph::Graph::load(&space.graph)?
+            .nodes
+            .iter()
+            .map(|n| n.frame)
+            .collect();
+        let truth = space.teach.join("truth.csv");
+        let taught = pixelnav_sim::teach::read_truth(&truth).map_err(|reason| EvalError::Data {
+            path: truth,
+            reason,
+        })?;
+        Ok(LagReference {
+            node_frames,
+            taught,
+        })
+    }
+
+    /// The run's lag, 90th percentile; none without localized samples.
+    pub fn p90_m(&self, r: &EpisodeResult) -> Option<f64> {
+        quantile(&lag_m(r, &self.node_frames, &self.taught), 0.9)
+    }
+}
+
 /// For each navigation sample with a localized node: the distance along the taught path from
 /// that node's frame to the taught frame nearest the robot's true position then, metres
 /// (positive: the estimate is behind). `node_frames[i]` is node i's frame in `taught`.

@@ -1,0 +1,150 @@
+//! One episode as a supervised multi-process pipeline: its files written, `pixelnav up` started
+//! on them, the simulator's ground truth followed for progress, the scored result read back.
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use pixelnav_sim::episode::EpisodeResult;
+use pixelnav_sim::world::World;
+
+use crate::run_files::{
+    ConfigDir, PipelineInputs, absolute, method_table, pipeline_config, write_toml,
+};
+use crate::sim_settings::TrialConditions;
+use crate::{EvalError, PreparedSpace, RunSpec};
+
+/// Generous: the simulator ends the episode by its own time limit first.
+const RUN_DEADLINE: Duration = Duration::from_secs(1800);
+
+/// Every run of this process uses one pipeline name; runs are sequential.
+pub fn pipeline_name() -> String {
+    format!("eval-{}", std::process::id())
+}
+
+/// What every run of an evaluation shares.
+#[derive(Debug, Clone)]
+pub struct RunContext {
+    pub robot: std::path::PathBuf,
+    /// The method file the ablations change (`--method`).
+    pub method: std::path::PathBuf,
+    pub seed: u64,
+    pub config: ConfigDir,
+}
+
+/// Runs one episode; `progress` hears the fraction of the route done (from the simulator's
+/// ground truth) while it runs. Writes sim.toml, method.toml, pipeline.toml, supervisor.log,
+/// episode.json, latency.json and run.png into the run's folder.
+pub fn run_one(
+    spec: &RunSpec,
+    space: &PreparedSpace,
+    ctx: &RunContext,
+    progress: &mut dyn FnMut(f64, &str),
+) -> Result<EpisodeResult, EvalError> {
+    std::fs::create_dir_all(&spec.dir).map_err(EvalError::io(&spec.dir))?;
+    let dir = absolute(&spec.dir);
+    let sim_settings = dir.join("sim.toml");
+    write_toml(
+        &sim_settings,
+        &TrialConditions::for_trial(spec.trial, ctx.seed, spec.method)
+            .settings_table(&ctx.config.sim_settings())?,
+    )?;
+    let method = dir.join("method.toml");
+    write_toml(
+        &method,
+        &method_table(spec.method, &ctx.method, &ctx.config)?,
+    )?;
+    let episode = dir.join("episode.json");
+    let inputs = PipelineInputs {
+        world: space.world.clone(),
+        scenario: spec.scenario,
+        robot: ctx.robot.clone(),
+        method,
+        graph: space.graph.clone(),
+        teach_odometry: space.teach.join("odometry.tum"),
+        sim_settings,
+        episode_out: episode.clone(),
+        latency_out: dir.join("latency.json"),
+    };
+    let pipe = dir.join("pipeline.toml");
+    write_toml(
+        &pipe,
+        &pipeline_config(
+            &ctx.config.eval_pipeline(),
+            &pipeline_name(),
+            spec.method,
+            &inputs,
+        )?,
+    )?;
+    let _ = std::fs::remove_file(&episode);
+    let log_path = dir.join("supervisor.log");
+    let log = std::fs::File::create(&log_path).map_err(EvalError::io(&log_path))?;
+    let log_err = log.try_clone().map_err(EvalError::io(&log_path))?;
+    let mut child = Command::new(pixelnav_supervisor::child::own_executable())
+        .args(["up", "--config"])
+        .arg(&pipe)
+        .stdout(log)
+        .stderr(log_err)
+        .stdin(Stdio::null())
+        .spawn()
+        .map_err(EvalError::Supervisor)?;
+    let world = World::load(&space.world)?;
+    let status = follow(&mut child, &world, progress)?;
+    if !episode.is_file() {
+        return Err(EvalError::NoEpisode {
+            dir,
+            status: status.to_string(),
+        });
+    }
+    let text = std::fs::read_to_string(&episode).map_err(EvalError::io(&episode))?;
+    let r: EpisodeResult = serde_json::from_str(&text).map_err(|source| EvalError::Json {
+        path: episode.clone(),
+        source,
+    })?;
+    crate::plot::plot_run(&world, &r, &dir.join("run.png"), &spec.title())?;
+    Ok(r)
+}
+
+/// Waits for the supervisor, reporting progress along the route; stops it on Ctrl-C or past the
+/// deadline.
+fn follow(
+    child: &mut std::process::Child,
+    world: &World,
+    progress: &mut dyn FnMut(f64, &str),
+) -> Result<std::process::ExitStatus, EvalError> {
+    let waited = |e| EvalError::Supervisor(e);
+    let deadline = Instant::now() + RUN_DEADLINE;
+    let bus = pixelnav_bus::Bus::open(
+        &pixelnav_types::PipelineName::new(&pipeline_name())?,
+        "eval",
+    )?;
+    let truth = bus.subscriber(&pixelnav_types::topics::SIM_TRUTH)?;
+    loop {
+        if let Some(s) = child.try_wait().map_err(waited)? {
+            return Ok(s);
+        }
+        if let Some((t, _)) = truth.latest()? {
+            let t = t.payload();
+            let along = world
+                .route
+                .project(pixelnav_sim::geometry::Vec2::new(t.x as f64, t.y as f64))
+                .s;
+            progress(
+                along / world.route.length(),
+                &format!(
+                    "{:.0} s simulated, {} contact(s)",
+                    t.sim_time_s, t.collisions
+                ),
+            );
+        }
+        if pixelnav_bus::shutdown_requested() || Instant::now() > deadline {
+            // SAFETY: a signal to our own child.
+            unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+            let s = child.wait().map_err(waited)?;
+            if pixelnav_bus::shutdown_requested() {
+                return Err(EvalError::Interrupted);
+            }
+            return Ok(s);
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}

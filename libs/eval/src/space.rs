@@ -1,0 +1,77 @@
+//! A space made ready for its runs: the expert route taught once, and the graph built from it.
+
+use std::path::{Path, PathBuf};
+
+use pixelnav_config::RobotConfig;
+use pixelnav_sim::world::World;
+
+use crate::{EvalError, GraphBuilder, Observer};
+
+/// What the runs of a space read.
+#[derive(Debug, Clone)]
+pub struct PreparedSpace {
+    pub world: PathBuf,
+    /// The taught run (frames, odometry.tum, truth.csv).
+    pub teach: PathBuf,
+    pub graph: PathBuf,
+}
+
+impl PreparedSpace {
+    /// `dir/teach` and [`graph_file`] for the world file `world`.
+    pub fn in_dir(world: &Path, dir: &Path) -> PreparedSpace {
+        PreparedSpace {
+            world: world.to_path_buf(),
+            teach: dir.join("teach"),
+            graph: graph_file(dir),
+        }
+    }
+}
+
+/// The graph of the space prepared in `dir`.
+pub fn graph_file(dir: &Path) -> PathBuf {
+    dir.join("graph.pnvg")
+}
+
+/// Teaches the route of `world` and builds its graph under `dir`, unless both are there from the
+/// same world file and method file.
+pub fn prepare_space(
+    world: &Path,
+    dir: &Path,
+    robot: &Path,
+    method: &Path,
+    build_graph: GraphBuilder,
+    observer: &mut dyn Observer,
+) -> Result<PreparedSpace, EvalError> {
+    let space = PreparedSpace::in_dir(world, dir);
+    let stamp = dir.join("prepared.stamp");
+    let read = |p: &Path| std::fs::read_to_string(p).map_err(EvalError::io(p));
+    let want = format!("{}\n{}\n", read(world)?, read(method)?);
+    if space.graph.is_file() && std::fs::read_to_string(&stamp).ok().as_deref() == Some(&want) {
+        return Ok(space);
+    }
+    let robot_cfg = RobotConfig::load(robot)?;
+    let w = World::load(world)?;
+    let opts = pixelnav_sim::teach::TeachOptions {
+        vo: pixelnav_sim::teach::OdometryModel {
+            scale: 1.7,
+            drift_m: 0.005,
+            yaw_drift_rad: 0.002,
+            seed: 1,
+        },
+        ..Default::default()
+    };
+    pixelnav_sim::teach::teach(&w, &robot_cfg, &space.teach, &opts, &mut |f| {
+        observer.teaching(&w.name, f)
+    })
+    .map_err(|reason| EvalError::Teach {
+        world: w.name.clone(),
+        reason,
+    })?;
+    observer.taught(&w.name);
+    build_graph(&space.teach, &space.graph, method, robot).map_err(|source| EvalError::Graph {
+        graph: space.graph.clone(),
+        source,
+    })?;
+    pixelnav_files::write_atomically(&stamp, want.as_bytes())?;
+    Ok(space)
+}
