@@ -22,15 +22,6 @@ fn repo(p: &str) -> String {
         .to_string()
 }
 
-fn run_ok(args: &[&str]) {
-    let out = pixelnav().args(args).output().unwrap();
-    assert!(
-        out.status.success(),
-        "pixelnav {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
 fn service(name: &str, args: &[&str]) -> String {
     let exe = env!("CARGO_BIN_EXE_pixelnav");
     let quoted: Vec<String> = args.iter().map(|a| format!("{a:?}")).collect();
