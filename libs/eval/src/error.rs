@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-/// An error of the build-in graph builder the command passes in (see [`crate::GraphBuilder`]).
+/// An error of the graph builder the command passes in (see [`crate::GraphBuilder`]).
 pub type BoxError = Box<dyn std::error::Error + Send + Sync>;
 
 #[derive(Debug, thiserror::Error)]
