@@ -66,7 +66,7 @@ pub fn run(args: MppiArgs) -> Result<()> {
         .map_err(anyhow::Error::msg)?
         .render(&world, Pose::new(p.x, p.y, h));
     let (w, hgt) = (view.width as usize, view.height as usize);
-    let planner = Planner::new(shipped, robot.camera, robot.limits).map_err(anyhow::Error::msg)?;
+    let planner = Planner::for_robot(shipped, &robot)?;
     let points = sample_obstacle_points(&view.mask, w, hgt, &robot.camera, &shipped.obstacles, 1);
     let subgoal = (200.0f32, 140.0f32);
     let threads = std::thread::available_parallelism()
@@ -87,22 +87,19 @@ pub fn run(args: MppiArgs) -> Result<()> {
         let grid = {
             let mut c = shipped;
             c.mppi = base;
-            Planner::new(c, robot.camera, robot.limits)
-                .map_err(anyhow::Error::msg)?
-                .obstacle_grid(&points)
+            Planner::for_robot(c, &robot)?.obstacle_grid(&points)
         };
         let mut per_thread = Vec::new();
         for th in [1, threads] {
             let mut mppi = Mppi::new(MppiConfig {
                 threads: th,
                 ..base
-            })
-            .map_err(anyhow::Error::msg)?;
+            })?;
             let problem = Problem {
                 camera: &robot.camera,
                 subgoal_px: Some(subgoal),
                 obstacles: &grid,
-                weights: &shipped.cost,
+                critics: &shipped.cost,
                 limits: &robot.limits,
                 v0: 0.0,
                 w0: 0.0,
@@ -231,8 +228,9 @@ fn reference(
                    "h": robot.camera.height_m, "offset": robot.camera.forward_offset_m},
         "limits": {"v_min": robot.limits.v_min, "v_max": robot.limits.v_max, "w_max": robot.limits.w_max,
                    "a_max": robot.limits.a_max, "alpha_max": robot.limits.alpha_max},
-        "weights": {"w_sg": cfg.cost.w_sg, "q_v": cfg.cost.q_ctrl[0], "q_w": cfg.cost.q_ctrl[1],
-                    "min_depth": cfg.cost.min_depth_m},
+        "weights": {"w_sg": cfg.cost.subgoal.effective_weight(),
+                    "q_v": cfg.cost.control.effective_q()[0], "q_w": cfg.cost.control.effective_q()[1],
+                    "min_depth": cfg.cost.subgoal.min_depth_m},
         "subgoal": [subgoal.0, subgoal.1],
         "grid": {"x0": grid.x0, "y0": grid.y0, "cell": grid.cell, "nx": grid.nx, "ny": grid.ny},
     });

@@ -112,6 +112,23 @@ pub struct FieldError {
     pub reason: String,
 }
 
+impl FieldError {
+    pub fn new(field: impl Into<String>, reason: impl Into<String>) -> FieldError {
+        FieldError {
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+
+    /// The same error for a field inside `prefix` (a table or array element): `prefix.field`.
+    pub fn within(self, prefix: &str) -> FieldError {
+        FieldError {
+            field: format!("{prefix}.{}", self.field),
+            reason: self.reason,
+        }
+    }
+}
+
 /// Checks a value and names the field when it is out of range.
 pub fn check(ok: bool, field: &str, reason: impl fmt::Display) -> Result<(), FieldError> {
     if ok {
@@ -183,6 +200,11 @@ pub struct RobotConfig {
     pub camera: GroundCamera,
     /// Radius of the disk that covers the base, metres.
     pub radius_m: f64,
+    /// Ground kept clear beyond the footprint, metres: with `radius_m`, the clearance that the
+    /// controller's collision critic and the subgoal's rays keep from obstacles
+    /// ([`RobotConfig::clearance_m`]).
+    #[serde(default = "default_safety_margin_m")]
+    pub safety_margin_m: f64,
     #[serde(default)]
     pub limits: Limits,
     /// Period of the control loop, seconds.
@@ -201,6 +223,7 @@ impl Default for RobotConfig {
                 forward_offset_m: 0.0,
             },
             radius_m: 0.3,
+            safety_margin_m: default_safety_margin_m(),
             limits: Limits::default(),
             control_period_s: 0.1,
             command_timeout_s: 0.0,
@@ -208,7 +231,20 @@ impl Default for RobotConfig {
     }
 }
 
+/// 8 cm: at 0.45 m of clearance both gaps beside Space 1's crate (0.82 m and 0.9 m) were closed
+/// to the controller while the detour ray still aimed into one, and the robot froze there.
+fn default_safety_margin_m() -> f64 {
+    0.08
+}
+
 impl RobotConfig {
+    /// How far obstacles are kept from the base's rotation centre (the origin of the robot frame,
+    /// where ground points from the camera model are measured from): the footprint's radius plus
+    /// the safety margin.
+    pub fn clearance_m(&self) -> f64 {
+        self.radius_m + self.safety_margin_m
+    }
+
     /// Reads a robot file. Instead of `[camera.intrinsics]`, `[camera]` may name a calibration
     /// file (`calibration = "camera.yaml"`, ROS camera_info or OpenCV YAML, relative to the robot
     /// file) and the resolution the pipeline processes (`processing_size = [320, 240]`; the
@@ -257,6 +293,11 @@ impl RobotConfig {
             self.radius_m.is_finite() && self.radius_m > 0.0,
             "radius_m",
             "must be positive",
+        )?;
+        check(
+            self.safety_margin_m.is_finite() && self.safety_margin_m >= 0.0,
+            "safety_margin_m",
+            format!("must be >= 0, got {}", self.safety_margin_m),
         )?;
         let l = &self.limits;
         check(
@@ -380,6 +421,25 @@ mod tests {
         let err = load_table(dir.join("loop.toml")).unwrap_err().to_string();
         assert!(err.contains("loop.toml") && err.contains("base"), "{err}");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn the_shipped_robot_keeps_0_38_m_clear_of_its_centre() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/robot.toml");
+        let robot = RobotConfig::load(path).unwrap();
+        assert_eq!((robot.radius_m, robot.safety_margin_m), (0.3, 0.08));
+        assert!((robot.clearance_m() - 0.38).abs() < 1e-12);
+        assert_eq!(
+            robot.clearance_m() as f32,
+            0.38f32,
+            "the collision critic's radius"
+        );
+        assert_eq!(RobotConfig::default().clearance_m(), robot.clearance_m());
+        let r = RobotConfig {
+            safety_margin_m: -0.1,
+            ..RobotConfig::default()
+        };
+        assert_eq!(r.validate().unwrap_err().field, "safety_margin_m");
     }
 
     #[test]

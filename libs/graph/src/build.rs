@@ -1,5 +1,7 @@
 //! Edges by the paper's criteria, in near-linear time with a uniform grid of cell rho * mu.
 
+use pixelnav_config::{FieldError, check};
+use pixelnav_geometry::wrap_angle;
 use serde::{Deserialize, Serialize};
 
 /// The `[graph]` section.
@@ -33,31 +35,37 @@ impl Default for BuildParams {
 }
 
 impl BuildParams {
-    pub fn validate(&self) -> Result<(), String> {
-        if !(self.rho.is_finite() && self.rho > 0.0) {
-            return Err(format!("graph.rho: must be positive, got {}", self.rho));
-        }
-        if !(self.phi_max_deg > 0.0 && self.phi_max_deg <= 180.0) {
-            return Err(format!(
-                "graph.phi_max_deg: must be in (0, 180], got {}",
-                self.phi_max_deg
-            ));
-        }
-        if self.downsample == 0 {
-            return Err("graph.downsample: must be at least 1".into());
-        }
-        Ok(())
+    /// Values a graph cannot be built with, named by their key in `[graph]`.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        check(
+            self.rho.is_finite() && self.rho > 0.0,
+            "graph.rho",
+            format!("must be positive, got {}", self.rho),
+        )?;
+        check(
+            self.phi_max_deg > 0.0 && self.phi_max_deg <= 180.0,
+            "graph.phi_max_deg",
+            format!("must be in (0, 180], got {}", self.phi_max_deg),
+        )?;
+        check(
+            self.downsample > 0,
+            "graph.downsample",
+            "must be at least 1",
+        )
     }
 }
 
-/// Wraps an angle difference to [-pi, pi].
-pub fn wrap(a: f64) -> f64 {
-    let mut a = (a + std::f64::consts::PI) % std::f64::consts::TAU;
-    if a < 0.0 {
-        a += std::f64::consts::TAU;
+impl pixelnav_config::Section for BuildParams {
+    const NAME: &'static str = "graph";
+
+    fn validate(&self) -> Result<(), FieldError> {
+        BuildParams::validate(self)
     }
-    a - std::f64::consts::PI
 }
+
+/// The angular criterion's angle difference, wrapped: [`pixelnav_geometry::wrap_angle`] (this
+/// name stays for `bench graph`'s import).
+pub use pixelnav_geometry::wrap_angle as wrap;
 
 /// phi[i] = atan2(z[i+1] - z[i]); a zero step keeps the previous direction, the last node takes
 /// the one before it.
@@ -124,7 +132,7 @@ pub fn build_edges(z: &[[f64; 2]], phi: &[f64], radius: f64, phi_max: f64) -> Ve
                         continue;
                     }
                     let d2 = (z[j][0] - p[0]).powi(2) + (z[j][1] - p[1]).powi(2);
-                    if d2 < r2 && wrap(phi[i] - phi[j]).abs() < phi_max {
+                    if d2 < r2 && wrap_angle(phi[i] - phi[j]).abs() < phi_max {
                         edges.push((i as u32, j as u32, d2.sqrt()));
                     }
                 }
@@ -199,7 +207,7 @@ mod tests {
         for i in 0..z.len() {
             for j in i + 1..z.len() {
                 let d = ((z[i][0] - z[j][0]).powi(2) + (z[i][1] - z[j][1]).powi(2)).sqrt();
-                if d < 1.3 && wrap(phi[i] - phi[j]).abs() < 0.7 {
+                if d < 1.3 && wrap_angle(phi[i] - phi[j]).abs() < 0.7 {
                     brute.push((i as u32, j as u32));
                 }
             }

@@ -16,7 +16,9 @@ use crate::build::{BuildParams, build_edges, mean_step, node_directions};
 pub const MAGIC: &[u8; 8] = b"PIXNAVGR";
 pub const VERSION: u32 = 1;
 
-#[derive(Debug, Clone, PartialEq)]
+/// A graph file that cannot be read or written: the file and why.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}: {reason}", file.display())]
 pub struct GraphError {
     pub file: PathBuf,
     pub reason: String,
@@ -31,13 +33,38 @@ impl GraphError {
     }
 }
 
-impl std::fmt::Display for GraphError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}: {}", self.file.display(), self.reason)
-    }
+/// Runs a graph cannot be built from, or parameters it cannot be built with.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BuildError {
+    #[error(transparent)]
+    Params(#[from] pixelnav_config::FieldError),
+    #[error("run {run:?}: {nodes} node(s); a graph needs at least 2")]
+    TooFewNodes { run: String, nodes: usize },
+    #[error("run {run:?}: {images} images for {poses} poses")]
+    ImagesPerPose {
+        run: String,
+        images: usize,
+        poses: usize,
+    },
+    #[error("run {run:?}: every pose is the same; no motion to build a graph from")]
+    NoMotion { run: String },
+    #[error("run {run:?}: features for {features} of {nodes} nodes")]
+    FeaturesPerNode {
+        run: String,
+        features: usize,
+        nodes: usize,
+    },
+    #[error("either every run or none must carry features")]
+    MixedFeatures,
 }
 
-impl std::error::Error for GraphError {}
+/// The payload ended before a field it announces.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("truncated: needed {needed} bytes at offset {offset}")]
+struct Truncated {
+    needed: usize,
+    offset: usize,
+}
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Node {
@@ -164,7 +191,7 @@ impl Graph {
         params: BuildParams,
         intrinsics: Option<Intrinsics>,
         feature_model: &str,
-    ) -> Result<Graph, String> {
+    ) -> Result<Graph, BuildError> {
         params.validate()?;
         let mut nodes = Vec::new();
         let mut edges = Vec::new();
@@ -176,24 +203,21 @@ impl Graph {
         for (r, run) in runs.into_iter().enumerate() {
             let n = run.poses.len();
             if n < 2 {
-                return Err(format!(
-                    "run {:?}: {n} node(s); a graph needs at least 2",
-                    run.name
-                ));
+                return Err(BuildError::TooFewNodes {
+                    run: run.name,
+                    nodes: n,
+                });
             }
             if run.images.len() != n || run.frames.len() != n {
-                return Err(format!(
-                    "run {:?}: {} images for {n} poses",
-                    run.name,
-                    run.images.len()
-                ));
+                return Err(BuildError::ImagesPerPose {
+                    images: run.images.len(),
+                    run: run.name,
+                    poses: n,
+                });
             }
-            let mu = mean_step(&run.poses).ok_or_else(|| {
-                format!(
-                    "run {:?}: every pose is the same; no motion to build a graph from",
-                    run.name
-                )
-            })?;
+            let Some(mu) = mean_step(&run.poses) else {
+                return Err(BuildError::NoMotion { run: run.name });
+            };
             let z: Vec<[f64; 2]> = run.poses.iter().map(|p| [p[0] / mu, p[1] / mu]).collect();
             let phi = node_directions(&z);
             let base = nodes.len() as u32;
@@ -227,11 +251,11 @@ impl Graph {
             }
             if !run.features.is_empty() {
                 if run.features.len() != n || run.globals.len() != n {
-                    return Err(format!(
-                        "run {:?}: features for {} of {n} nodes",
-                        run.name,
-                        run.features.len()
-                    ));
+                    return Err(BuildError::FeaturesPerNode {
+                        features: run.features.len(),
+                        run: run.name,
+                        nodes: n,
+                    });
                 }
                 for (f, g) in run.features.into_iter().zip(run.globals) {
                     if let Some(k) = f.keypoints.len().checked_sub(0).filter(|k| *k > 0) {
@@ -249,7 +273,7 @@ impl Graph {
             });
         }
         if !features.is_empty() && features.len() != nodes.len() {
-            return Err("either every run or none must carry features".into());
+            return Err(BuildError::MixedFeatures);
         }
         let mut g = Graph {
             meta: GraphMeta {
@@ -442,6 +466,7 @@ impl Graph {
         let bytes =
             std::fs::read(path).map_err(|e| GraphError::new(path, format!("cannot read: {e}")))?;
         let err = |r: String| GraphError::new(path, r);
+        let short = |t: Truncated| err(t.to_string());
         if bytes.len() < 52 || &bytes[..8] != MAGIC {
             return Err(err("not a PixelNav graph file (bad magic)".into()));
         }
@@ -470,16 +495,16 @@ impl Graph {
             edges: usize,
             features: bool,
         }
-        let header: Header = serde_json::from_slice(r.bytes().map_err(&err)?)
+        let header: Header = serde_json::from_slice(r.bytes().map_err(short)?)
             .map_err(|e| err(format!("bad header: {e}")))?;
         let mut nodes = Vec::with_capacity(header.nodes);
         for _ in 0..header.nodes {
-            let run = r.u32().map_err(&err)?;
-            let frame = r.u32().map_err(&err)?;
-            let x = r.f64().map_err(&err)?;
-            let y = r.f64().map_err(&err)?;
-            let phi = r.f64().map_err(&err)?;
-            let image = String::from_utf8(r.bytes().map_err(&err)?.to_vec())
+            let run = r.u32().map_err(short)?;
+            let frame = r.u32().map_err(short)?;
+            let x = r.f64().map_err(short)?;
+            let y = r.f64().map_err(short)?;
+            let phi = r.f64().map_err(short)?;
+            let image = String::from_utf8(r.bytes().map_err(short)?.to_vec())
                 .map_err(|_| err("image path is not UTF-8".into()))?;
             nodes.push(Node {
                 run,
@@ -491,10 +516,10 @@ impl Graph {
         }
         let mut edges = Vec::with_capacity(header.edges);
         for _ in 0..header.edges {
-            let a = r.u32().map_err(&err)?;
-            let b = r.u32().map_err(&err)?;
-            let weight = f32::from_bits(r.u32().map_err(&err)?);
-            let kind = if r.u32().map_err(&err)? == 1 {
+            let a = r.u32().map_err(short)?;
+            let b = r.u32().map_err(short)?;
+            let weight = f32::from_bits(r.u32().map_err(short)?);
+            let kind = if r.u32().map_err(short)? == 1 {
                 EdgeKind::LoopClosure
             } else {
                 EdgeKind::Criteria
@@ -511,16 +536,16 @@ impl Graph {
         let mut features = Vec::new();
         if header.features {
             for _ in 0..nodes.len() {
-                let k = r.u32().map_err(&err)? as usize;
+                let k = r.u32().map_err(short)? as usize;
                 let mut keypoints = Vec::with_capacity(k);
                 for _ in 0..k {
                     keypoints.push([
-                        f32::from_bits(r.u32().map_err(&err)?),
-                        f32::from_bits(r.u32().map_err(&err)?),
-                        f32::from_bits(r.u32().map_err(&err)?),
+                        f32::from_bits(r.u32().map_err(short)?),
+                        f32::from_bits(r.u32().map_err(short)?),
+                        f32::from_bits(r.u32().map_err(short)?),
                     ]);
                 }
-                let d = r.take(k * dim).map_err(&err)?;
+                let d = r.take(k * dim).map_err(short)?;
                 features.push(NodeFeatures {
                     keypoints,
                     descriptors: d.iter().map(|v| *v as i8).collect(),
@@ -529,7 +554,7 @@ impl Graph {
         }
         let gdim = header.meta.global_dim;
         let gbytes = if header.features {
-            r.take(nodes.len() * gdim * 4).map_err(&err)?
+            r.take(nodes.len() * gdim * 4).map_err(short)?
         } else {
             &[][..]
         };
@@ -575,27 +600,30 @@ struct Reader<'a> {
 }
 
 impl<'a> Reader<'a> {
-    fn take(&mut self, n: usize) -> Result<&'a [u8], String> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8], Truncated> {
         let end = self
             .at
             .checked_add(n)
             .filter(|e| *e <= self.b.len())
-            .ok_or_else(|| format!("truncated: needed {n} bytes at offset {}", self.at))?;
+            .ok_or(Truncated {
+                needed: n,
+                offset: self.at,
+            })?;
         let s = &self.b[self.at..end];
         self.at = end;
         Ok(s)
     }
-    fn u32(&mut self) -> Result<u32, String> {
+    fn u32(&mut self) -> Result<u32, Truncated> {
         Ok(u32::from_le_bytes(
             self.take(4)?.try_into().expect("4 bytes"),
         ))
     }
-    fn f64(&mut self) -> Result<f64, String> {
+    fn f64(&mut self) -> Result<f64, Truncated> {
         Ok(f64::from_le_bytes(
             self.take(8)?.try_into().expect("8 bytes"),
         ))
     }
-    fn bytes(&mut self) -> Result<&'a [u8], String> {
+    fn bytes(&mut self) -> Result<&'a [u8], Truncated> {
         let n = self.u32()? as usize;
         self.take(n)
     }

@@ -155,7 +155,7 @@ pub fn mjpeg_to_rgb(jpeg: &[u8], out: &mut Vec<u8>) -> Result<(u32, u32), Decode
     Ok((w, h))
 }
 
-/// Bilinear resize of an RGB8 image (a no-op copy when the size already matches).
+/// Bilinear resize of an RGB8 image (a copy when the size already matches).
 pub fn resize_rgb(src: &[u8], sw: u32, sh: u32, dw: u32, dh: u32) -> Result<Vec<u8>, DecodeError> {
     if src.len() != sw as usize * sh as usize * 3 {
         return Err(DecodeError(format!(
@@ -163,12 +163,12 @@ pub fn resize_rgb(src: &[u8], sw: u32, sh: u32, dw: u32, dh: u32) -> Result<Vec<
             src.len()
         )));
     }
-    if (sw, sh) == (dw, dh) {
-        return Ok(src.to_vec());
-    }
-    let img = image::RgbImage::from_raw(sw, sh, src.to_vec())
-        .ok_or_else(|| DecodeError("RGB buffer size mismatch".into()))?;
-    Ok(image::imageops::resize(&img, dw, dh, image::imageops::FilterType::Triangle).into_raw())
+    let size = |w: u32, h: u32| (w as usize, h as usize);
+    Ok(pixelnav_geometry::resample::bilinear_rgb8(
+        src,
+        size(sw, sh),
+        size(dw, dh),
+    ))
 }
 
 #[cfg(test)]

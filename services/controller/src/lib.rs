@@ -1,11 +1,12 @@
 //! The low-level planner of the paper (section 3.5) and the `controller` service.
 //!
-//! The cost is split into terms the way nav2's MPPI splits its critics: the subgoal term and the
-//! control term are evaluated in the vectorised rollout ([`mppi`]), the obstacle term reads a grid
-//! precomputed from the mask ([`obstacles`]). [`Planner`] turns one mask and one subgoal pixel into
-//! one command.
+//! The cost is split into terms the way nav2's MPPI splits its critics ([`critics`]): the
+//! subgoal term and the control term are evaluated in the vectorised rollout ([`mppi`]), the
+//! obstacle terms read a grid precomputed from the mask ([`obstacles`]); [`Planner::breakdown`]
+//! shows each term's share. [`Planner`] turns one mask and one subgoal pixel into one command.
 
 pub mod contours;
+pub mod critics;
 pub mod fastmath;
 pub mod mppi;
 pub mod obstacles;
@@ -13,10 +14,11 @@ pub mod savgol;
 pub mod service;
 
 use pixelnav_camera::GroundCamera;
-use pixelnav_config::Limits;
+use pixelnav_config::{FieldError, Limits, RobotConfig, check};
 use serde::{Deserialize, Serialize};
 
-use crate::mppi::{CostWeights, Mppi, MppiConfig, Problem, Solution};
+use crate::critics::{CostBreakdown, Critics, Scene, breakdown};
+use crate::mppi::{Mppi, MppiConfig, Problem, Solution};
 use crate::obstacles::{ObstacleGrid, ObstaclePoints, ObstacleSampling, sample_obstacle_points};
 
 /// The `[controller]` section of the method configuration.
@@ -24,10 +26,59 @@ use crate::obstacles::{ObstacleGrid, ObstaclePoints, ObstacleSampling, sample_ob
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerConfig {
     pub mppi: MppiConfig,
-    pub cost: CostWeights,
+    /// One table per critic (`[controller.cost.subgoal]`, ...).
+    pub cost: Critics,
     pub obstacles: ObstacleSampling,
     pub grid: GridConfig,
     pub behaviour: Behaviour,
+}
+
+impl pixelnav_config::Section for ControllerConfig {
+    const NAME: &'static str = "controller";
+
+    /// Values the planner cannot work with, named by their key in `[controller]`.
+    fn validate(&self) -> Result<(), FieldError> {
+        self.mppi.validate()?;
+        self.cost.validate()?;
+        check(
+            self.grid.cell_m > 0.0 && self.grid.cell_m <= 0.5,
+            "controller.grid.cell_m",
+            format!("must be in (0, 0.5] metres, got {}", self.grid.cell_m),
+        )?;
+        let o = &self.obstacles;
+        check(
+            (0.0..=1.0).contains(&o.sample_fraction),
+            "controller.obstacles.sample_fraction",
+            format!("must be in [0, 1], got {}", o.sample_fraction),
+        )?;
+        check(
+            o.min_per_contour <= o.max_per_contour,
+            "controller.obstacles.min_per_contour",
+            "must not exceed max_per_contour",
+        )?;
+        for (field, v) in [
+            ("controller.obstacles.max_range_m", o.max_range_m),
+            (
+                "controller.behaviour.subgoal_max_age_s",
+                self.behaviour.subgoal_max_age_s,
+            ),
+            (
+                "controller.behaviour.obstacle_memory_s",
+                self.behaviour.obstacle_memory_s,
+            ),
+            (
+                "controller.behaviour.obstacle_memory_m",
+                self.behaviour.obstacle_memory_m,
+            ),
+        ] {
+            check(
+                v.is_finite() && v >= 0.0,
+                field,
+                format!("must be >= 0, got {v}"),
+            )?;
+        }
+        Ok(())
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -90,6 +141,8 @@ pub struct Plan {
     pub w: f32,
     pub idle: bool,
     pub obstacles: ObstaclePoints,
+    /// The subgoal pixel in the ideal (undistorted) image the critics score against.
+    pub subgoal_ideal: Option<(f32, f32)>,
     pub solution: Solution,
 }
 
@@ -99,6 +152,8 @@ pub struct Planner {
     ideal: GroundCamera,
     limits: Limits,
     mppi: Mppi,
+    /// The collision critic's radius: the robot's footprint plus margin.
+    clearance_m: f64,
     last_grid: Option<ObstacleGrid>,
     /// Remembered obstacle points in the current robot frame.
     memory: Vec<Remembered>,
@@ -115,20 +170,36 @@ struct Remembered {
 }
 
 impl Planner {
+    /// The planner for `robot`: its camera, limits and clearance (the collision critic's radius).
+    pub fn for_robot(cfg: ControllerConfig, robot: &RobotConfig) -> Result<Planner, FieldError> {
+        Planner::with_clearance(cfg, robot.camera, robot.limits, robot.clearance_m())
+    }
+
+    /// Transitional, for callers that do not pass the robot file yet (the controller service,
+    /// `inspect controller`): [`Planner::for_robot`] with the default robot's clearance, which is
+    /// config/robot.toml's (0.3 m radius + 0.08 m margin).
     pub fn new(
         cfg: ControllerConfig,
         camera: GroundCamera,
         limits: Limits,
-    ) -> Result<Planner, String> {
-        if !(cfg.cost.r_safe_m.is_finite() && cfg.cost.r_safe_m > 0.0) {
-            return Err(format!(
-                "controller.cost.r_safe_m: must be positive, got {}",
-                cfg.cost.r_safe_m
-            ));
-        }
-        if !(cfg.grid.cell_m > 0.0 && cfg.grid.cell_m <= 0.5) {
-            return Err("controller.grid.cell_m: must be in (0, 0.5] metres".into());
-        }
+    ) -> Result<Planner, FieldError> {
+        Planner::with_clearance(cfg, camera, limits, RobotConfig::default().clearance_m())
+    }
+
+    /// The planner for `camera` (at the masks' resolution) and `limits`, its collision critic
+    /// counting contour points within `clearance_m` of the base's centre.
+    pub fn with_clearance(
+        cfg: ControllerConfig,
+        camera: GroundCamera,
+        limits: Limits,
+        clearance_m: f64,
+    ) -> Result<Planner, FieldError> {
+        pixelnav_config::Section::validate(&cfg)?;
+        check(
+            clearance_m.is_finite() && clearance_m > 0.0,
+            "clearance_m",
+            format!("the robot's clearance must be positive, got {clearance_m}"),
+        )?;
         let mut ideal = camera;
         ideal.intrinsics.distortion = [0.0; 5];
         Ok(Planner {
@@ -137,9 +208,15 @@ impl Planner {
             camera,
             ideal,
             limits,
+            clearance_m,
             last_grid: None,
             memory: Vec::new(),
         })
+    }
+
+    /// The collision critic's radius, metres from the base's centre.
+    pub fn clearance_m(&self) -> f64 {
+        self.clearance_m
     }
 
     pub fn config(&self) -> &ControllerConfig {
@@ -157,35 +234,54 @@ impl Planner {
     /// How far a rollout can get: the grid must cover it.
     fn reach(&self) -> f32 {
         let m = &self.cfg.mppi;
-        ((self.limits.v_max * m.dt_s * m.horizon as f64) + self.cfg.cost.r_safe_m + 0.5).min(20.0)
-            as f32
+        ((self.limits.v_max * m.dt_s * m.horizon as f64) + self.cfg.cost.obstacles.r_safe_m + 0.5)
+            .min(20.0) as f32
     }
 
-    /// The weighted obstacle terms of the cost on a grid around the robot: the paper's count of
-    /// sampled points within r_safe, plus (if enabled) the count of all contour points within
-    /// r_collision.
-    pub fn obstacle_grid(&self, points: &ObstaclePoints) -> ObstacleGrid {
+    /// Each obstacle critic's weighted counts on a grid around the robot: the paper's count of
+    /// sampled points within r_safe, and (if enabled) the count of all contour points within the
+    /// clearance.
+    pub fn critic_grids(&self, points: &ObstaclePoints) -> (ObstacleGrid, Option<ObstacleGrid>) {
         let c = &self.cfg.cost;
         let (reach, cell) = (self.reach(), self.cfg.grid.cell_m as f32);
-        let mut grid = ObstacleGrid::build(
-            &points.ground,
-            &[(c.r_safe_m as f32, c.w_obst as f32)],
-            reach,
-            cell,
-        );
-        if c.w_collision != 0.0 {
-            let near = ObstacleGrid::build(
-                &points.dense_ground,
-                &[(c.r_collision_m as f32, c.w_collision as f32)],
-                reach,
-                cell,
-            );
+        let obstacles =
+            ObstacleGrid::build(&points.ground, &[c.obstacles.grid_term()], reach, cell);
+        let collision = c
+            .collision
+            .grid_term(self.clearance_m)
+            .map(|term| ObstacleGrid::build(&points.dense_ground, &[term], reach, cell));
+        (obstacles, collision)
+    }
+
+    /// The obstacle critics' grids summed: what the fused kernel reads, once per step.
+    pub fn obstacle_grid(&self, points: &ObstaclePoints) -> ObstacleGrid {
+        let (mut grid, collision) = self.critic_grids(points);
+        if let Some(near) = collision {
             grid.values
                 .iter_mut()
                 .zip(&near.values)
                 .for_each(|(a, b)| *a += b);
         }
         grid
+    }
+
+    /// Each critic's share of the cost of `controls` ([v, w] per step; the plan's chosen
+    /// sequence is `plan.solution.sequence`) against what `plan` saw: the scalar breakdown of
+    /// the kernel's total (`inspect controller`).
+    pub fn breakdown(&self, plan: &Plan, controls: &[[f32; 2]]) -> CostBreakdown {
+        let (obstacles, collision) = self.critic_grids(&plan.obstacles);
+        let scene = Scene {
+            camera: &self.ideal,
+            subgoal_px: plan.subgoal_ideal,
+            obstacles: &obstacles,
+            collision: collision.as_ref(),
+        };
+        breakdown(
+            &self.cfg.cost,
+            &scene,
+            &self.mppi.sampling(&plan.solution.sequence),
+            controls,
+        )
     }
 
     /// The robot was placed by hand: what it remembers of the surroundings and its warm start
@@ -285,7 +381,7 @@ impl Planner {
             camera: &self.ideal,
             subgoal_px: subgoal,
             obstacles: &grid,
-            weights: &self.cfg.cost,
+            critics: &self.cfg.cost,
             limits: &self.limits,
             v0: input.v0,
             w0: input.w0,
@@ -303,6 +399,7 @@ impl Planner {
             w,
             idle,
             obstacles,
+            subgoal_ideal: subgoal,
             solution,
         }
     }
@@ -318,7 +415,7 @@ mod tests {
 
     fn planner() -> Planner {
         let mut cfg = ControllerConfig::default();
-        cfg.cost.w_collision = 1000.0;
+        cfg.cost.collision.enabled = true;
         cfg.behaviour.obstacle_memory_s = 30.0;
         cfg.behaviour.obstacle_memory_m = 2.0;
         let camera = GroundCamera {

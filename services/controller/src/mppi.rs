@@ -7,6 +7,9 @@
 //! q_obst(x_k) = #{ obstacle points within r_safe of x_k }   (via ObstacleGrid, pre-weighted)
 //! ```
 //!
+//! Each term is a critic of [`crate::critics`] (with our collision term); the kernel here fuses
+//! them, [`crate::critics::breakdown`] is their scalar twin, pinned to it by the tests below.
+//!
 //! Each solve samples K control sequences around the nominal one, rolls them out T steps of
 //! Delta t, and moves the nominal sequence by the cost-weighted average of the noise
 //! (weights exp(-(S - min S) / lambda)). The sequence is shifted for the next solve (warm start).
@@ -18,8 +21,11 @@
 //! independent of the thread count.
 
 use pixelnav_camera::GroundCamera;
-use pixelnav_config::Limits;
+use pixelnav_config::{FieldError, Limits, check};
+use pixelnav_geometry::{Pose, Unicycle};
 use serde::{Deserialize, Serialize};
+
+use crate::critics::{Critics, Sampling};
 
 use crate::fastmath::{
     exp_neg, fclamp, fmax, fmin, gaussian_pair, sin_cos_small, to_index, xorshift32,
@@ -72,48 +78,38 @@ impl Default for MppiConfig {
     }
 }
 
-/// The paper's cost weights ("Deployment parameters" table).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct CostWeights {
-    pub w_obst: f64,
-    pub w_sg: f64,
-    /// Diagonal of Q_ctrl: weights of v^2 and w^2.
-    pub q_ctrl: [f64; 2],
-    /// Collision threshold distance, metres on the ground plane (IPM with h_cam in metres).
-    /// The paper's 2 is large because its IPM was imprecise; it acts as a repulsive field.
-    pub r_safe_m: f64,
-    /// Ground points nearer than this to the camera are projected as if at this depth.
-    pub min_depth_m: f64,
-    /// Not in the paper (0 = off): the same indicator count at a second, small radius around the
-    /// footprint, with its own weight. With r_safe = 2 m the paper's count saturates once an
-    /// obstacle is within 2 m of every rollout and stops telling near from far; this term does not.
-    pub w_collision: f64,
-    pub r_collision_m: f64,
-}
-
-impl Default for CostWeights {
-    fn default() -> Self {
-        CostWeights {
-            w_obst: 10.0,
-            w_sg: 10.0,
-            q_ctrl: [1.0, 100.0],
-            r_safe_m: 2.0,
-            min_depth_m: 0.05,
-            w_collision: 0.0,
-            r_collision_m: 0.45,
+impl MppiConfig {
+    /// Values the sampler cannot work with, named by their key in `[controller.mppi]`.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        check(
+            self.samples > 0 && self.horizon > 0,
+            "controller.mppi.samples",
+            "samples and horizon must be at least 1",
+        )?;
+        for (field, v) in [
+            ("controller.mppi.dt_s", self.dt_s),
+            ("controller.mppi.temperature", self.temperature),
+            ("controller.mppi.noise_v", self.noise_v),
+            ("controller.mppi.noise_w", self.noise_w),
+        ] {
+            check(
+                v.is_finite() && v > 0.0,
+                field,
+                format!("must be positive, got {v}"),
+            )?;
         }
-    }
-}
-
-impl CostWeights {
-    /// The (radius, weight) pairs of the obstacle terms, as `ObstacleGrid::build` takes them:
-    /// the paper's r_safe count and the near-field collision count.
-    pub fn obstacle_terms(&self) -> [(f32, f32); 2] {
-        [
-            (self.r_safe_m as f32, self.w_obst as f32),
-            (self.r_collision_m as f32, self.w_collision as f32),
-        ]
+        check(
+            self.iterations > 0,
+            "controller.mppi.iterations",
+            "must be at least 1",
+        )?;
+        check(
+            self.smoothing_window == 0
+                || (!self.smoothing_window.is_multiple_of(2)
+                    && self.smoothing_order < self.smoothing_window),
+            "controller.mppi.smoothing_window",
+            "must be 0 (off), or odd and larger than smoothing_order",
+        )
     }
 }
 
@@ -123,8 +119,9 @@ pub struct Problem<'a> {
     pub camera: &'a GroundCamera,
     /// Subgoal pixel in the ideal image; `None` removes the subgoal term.
     pub subgoal_px: Option<(f32, f32)>,
+    /// Every obstacle critic's weighted counts, summed (one read per step).
     pub obstacles: &'a ObstacleGrid,
-    pub weights: &'a CostWeights,
+    pub critics: &'a Critics,
     pub limits: &'a Limits,
     /// Current velocities of the base.
     pub v0: f32,
@@ -211,30 +208,10 @@ struct Kernel {
 }
 
 impl Mppi {
-    pub fn new(cfg: MppiConfig) -> Result<Mppi, String> {
+    pub fn new(cfg: MppiConfig) -> Result<Mppi, FieldError> {
+        cfg.validate()?;
         let c = &cfg;
-        if c.samples == 0 || c.horizon == 0 {
-            return Err("mppi: samples and horizon must be at least 1".into());
-        }
-        for (name, v) in [
-            ("dt_s", c.dt_s),
-            ("temperature", c.temperature),
-            ("noise_v", c.noise_v),
-            ("noise_w", c.noise_w),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("mppi.{name}: must be positive, got {v}"));
-            }
-        }
-        if c.iterations == 0 {
-            return Err("mppi.iterations: must be at least 1".into());
-        }
         let smoother = if c.smoothing_window > 0 {
-            if c.smoothing_window.is_multiple_of(2) || c.smoothing_order >= c.smoothing_window {
-                return Err(
-                    "mppi.smoothing_window must be odd and larger than smoothing_order".into(),
-                );
-            }
             Some(crate::savgol::edge_coefficients(
                 c.smoothing_window,
                 c.smoothing_order,
@@ -305,9 +282,10 @@ impl Mppi {
     fn kernel(&self, p: &Problem) -> Kernel {
         let k = p.camera.intrinsics;
         let (us, vs, w_sg) = match p.subgoal_px {
-            Some((u, v)) => (u, v, p.weights.w_sg as f32),
+            Some((u, v)) => (u, v, p.critics.subgoal.effective_weight() as f32),
             None => (0.0, 0.0, 0.0),
         };
+        let [q_v, q_w] = p.critics.control.effective_q();
         let dt = self.cfg.dt_s as f32;
         let sv = self.cfg.noise_v as f32;
         let sw = self.cfg.noise_w as f32;
@@ -331,12 +309,12 @@ impl Mppi {
             width: k.width as f32,
             height: k.height as f32,
             offset: p.camera.forward_offset_m as f32,
-            min_depth: p.weights.min_depth_m as f32,
+            min_depth: p.critics.subgoal.min_depth_m as f32,
             us,
             vs,
             w_sg,
-            q_v: p.weights.q_ctrl[0] as f32,
-            q_w: p.weights.q_ctrl[1] as f32,
+            q_v: q_v as f32,
+            q_w: q_w as f32,
             gamma_v: gamma / (sv * sv),
             gamma_w: gamma / (sw * sw),
             inv_lambda: 1.0 / self.cfg.temperature as f32,
@@ -432,43 +410,55 @@ impl Mppi {
     }
 
     /// The rollout of the current nominal sequence (for pictures): positions (x, y) per step.
-    pub fn nominal_path(&self, v0: f32, w0: f32) -> Vec<(f32, f32)> {
-        let _ = (v0, w0);
-        let dt = self.cfg.dt_s as f32;
-        let (mut x, mut y, mut th) = (0.0f32, 0.0f32, 0.0f32);
+    /// The arguments are not used (the sequence starts from rest at the origin either way);
+    /// they stay for `inspect controller`'s call until it calls [`Mppi::path`].
+    pub fn nominal_path(&self, _v0: f32, _w0: f32) -> Vec<(f32, f32)> {
+        self.path(&self.nominal)
+    }
+
+    /// Positions (x, y) of the robot frame driving `controls` from the origin, per step (the
+    /// origin first), by [`Unicycle::step`].
+    pub fn path(&self, controls: &[[f32; 2]]) -> Vec<(f32, f32)> {
+        let mut pose = Pose::default();
         let mut out = vec![(0.0, 0.0)];
-        for u in &self.nominal {
-            x += u[0] * th.cos() * dt;
-            y += u[0] * th.sin() * dt;
-            th += u[1] * dt;
-            out.push((x, y));
+        for u in controls {
+            pose = Unicycle::step(pose, u[0] as f64, u[1] as f64, self.cfg.dt_s);
+            out.push((pose.x as f32, pose.y as f32));
         }
         out
     }
 
-    /// Sampled rollouts of the last iteration (for pictures): `count` paths of (x, y).
-    pub fn sampled_paths(&self, count: usize) -> Vec<Vec<(f32, f32)>> {
-        let t = self.cfg.horizon;
-        let dt = self.cfg.dt_s as f32;
-        let k = self.cfg.samples;
-        (0..count.min(k))
-            .map(|n| {
-                let i = n * k / count.max(1);
-                let block = &self.blocks[i / BLOCK];
-                let (mut x, mut y, mut th) = (0.0f32, 0.0f32, 0.0f32);
-                let mut path = vec![(0.0, 0.0)];
-                for step in 0..t {
-                    let o = step * BLOCK + i % BLOCK;
-                    let v = self.nominal[step][0] + block.eps_v[o];
-                    let w = self.nominal[step][1] + block.eps_w[o];
-                    x += v * th.cos() * dt;
-                    y += v * th.sin() * dt;
-                    th += w * dt;
-                    path.push((x, y));
-                }
-                path
+    /// The controls of sample `i` of the last iteration: the nominal sequence it was drawn
+    /// around (before the update) plus its noise.
+    fn sample_controls(&self, around: &[[f32; 2]], i: usize) -> Vec<[f32; 2]> {
+        let block = &self.blocks[i / BLOCK];
+        around
+            .iter()
+            .enumerate()
+            .map(|(step, u)| {
+                let o = step * BLOCK + i % BLOCK;
+                [u[0] + block.eps_v[o], u[1] + block.eps_w[o]]
             })
             .collect()
+    }
+
+    /// Sampled rollouts of the last iteration (for pictures): `count` paths of (x, y).
+    pub fn sampled_paths(&self, count: usize) -> Vec<Vec<(f32, f32)>> {
+        let k = self.cfg.samples;
+        (0..count.min(k))
+            .map(|n| self.path(&self.sample_controls(&self.nominal, n * k / count.max(1))))
+            .collect()
+    }
+
+    /// How this sampler draws around `nominal`, for [`crate::critics::breakdown`].
+    pub fn sampling<'a>(&self, nominal: &'a [[f32; 2]]) -> Sampling<'a> {
+        let (sv, sw) = (self.cfg.noise_v as f32, self.cfg.noise_w as f32);
+        let gamma = self.cfg.gamma as f32;
+        Sampling {
+            dt_s: self.cfg.dt_s,
+            nominal,
+            gamma_over_var: [(gamma / (sv * sv)) as f64, (gamma / (sw * sw)) as f64],
+        }
     }
 }
 
@@ -618,7 +608,112 @@ fn rollout_block_impl(k: &Kernel, nominal: &[[f32; 2]], grid: &ObstacleGrid, blo
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::critics::{Scene, breakdown};
     use pixelnav_camera::Intrinsics;
+
+    /// The shipped robot's clearance (config/robot.toml: 0.3 m radius + 0.08 m margin).
+    const CLEARANCE: f64 = 0.38;
+
+    fn with_collision() -> Critics {
+        let mut c = Critics::default();
+        c.collision.enabled = true;
+        c
+    }
+
+    fn camera() -> GroundCamera {
+        GroundCamera {
+            intrinsics: Intrinsics::from_hfov(320, 240, 90.0),
+            height_m: 0.5,
+            forward_offset_m: 0.1,
+        }
+    }
+
+    /// Runs one iteration on `obstacles` and returns, per sample, the fused kernel's cost and
+    /// the scalar breakdown of the same controls (drawn around the nominal sequence before the
+    /// update, which a few warm-up solves made non-trivial).
+    fn kernel_and_breakdown(obstacles: &[(f32, f32)], gamma: f64) -> Vec<(f32, f64)> {
+        let camera = camera();
+        let critics = with_collision();
+        let [obst, coll] = critics.obstacle_terms(CLEARANCE);
+        let combined = ObstacleGrid::build(obstacles, &[obst, coll], 8.0, 0.05);
+        let alone = ObstacleGrid::build(obstacles, &[obst], 8.0, 0.05);
+        let near = ObstacleGrid::build(obstacles, &[coll], 8.0, 0.05);
+        let limits = Limits::default();
+        let problem = Problem {
+            camera: &camera,
+            subgoal_px: Some((210.0, 150.0)),
+            obstacles: &combined,
+            critics: &critics,
+            limits: &limits,
+            v0: 0.3,
+            w0: 0.1,
+        };
+        let mut mppi = Mppi::new(MppiConfig {
+            samples: 300,
+            gamma,
+            ..MppiConfig::default()
+        })
+        .unwrap();
+        for _ in 0..3 {
+            mppi.solve(&problem);
+            mppi.shift(0.1);
+        }
+        let before = mppi.nominal.clone();
+        mppi.iterate(&problem);
+        let scene = Scene {
+            camera: &camera,
+            subgoal_px: problem.subgoal_px,
+            obstacles: &alone,
+            collision: Some(&near),
+        };
+        let sampling = mppi.sampling(&before);
+        (0..mppi.cfg.samples)
+            .map(|i| {
+                let kernel = mppi.blocks[i / BLOCK].costs[i % BLOCK];
+                let controls = mppi.sample_controls(&before, i);
+                let scalar = breakdown(&critics, &scene, &sampling, &controls);
+                (kernel, scalar.total())
+            })
+            .collect()
+    }
+
+    fn agrees(kernel: f32, scalar: f64) -> bool {
+        (kernel as f64 - scalar).abs() <= 1e-4 * scalar.abs().max(1.0)
+    }
+
+    /// The kernel's inline unicycle step and fused critics give every sample the cost the
+    /// scalar breakdown computes over `Unicycle::step`: without obstacles (subgoal, control and
+    /// exploration terms: every position along every trajectory enters q_sg), exactly to float
+    /// tolerance.
+    #[test]
+    fn fused_kernel_follows_the_unicycle_step_and_the_critics() {
+        let pairs = kernel_and_breakdown(&[], 0.1);
+        for (i, (k, s)) in pairs.iter().enumerate() {
+            assert!(agrees(*k, *s), "sample {i}: kernel {k}, breakdown {s}");
+        }
+        assert!(
+            pairs.iter().any(|(k, _)| *k != pairs[0].0),
+            "samples differ"
+        );
+    }
+
+    /// With obstacles, the grid critics too. A position a rounding away from a cell border may
+    /// read the neighbouring cell (the kernel's f32 rollout against the scalar f64 one), so a few
+    /// samples may differ by a count; almost all must agree.
+    #[test]
+    fn fused_kernel_total_equals_the_sum_of_the_critics() {
+        let wall: Vec<(f32, f32)> = (0..40).map(|i| (1.2, -1.0 + i as f32 * 0.05)).collect();
+        let pairs = kernel_and_breakdown(&wall, 0.0);
+        let agreeing = pairs.iter().filter(|(k, s)| agrees(*k, *s)).count();
+        assert!(
+            agreeing * 100 >= pairs.len() * 99,
+            "{agreeing} of {} samples agree",
+            pairs.len()
+        );
+        // The wall is in reach: the obstacle critics contribute.
+        let free = kernel_and_breakdown(&[], 0.0);
+        assert!(pairs.iter().zip(&free).any(|(a, b)| a.1 > b.1 + 10.0));
+    }
 
     /// The block-wise, rescaled update equals the textbook one computed over all samples at once
     /// in f64 (weights exp(-(S - min S) / lambda), normalised), with K not a multiple of 64 so
@@ -626,22 +721,18 @@ mod tests {
     #[test]
     fn blockwise_update_equals_the_plain_weighted_average() {
         let camera = GroundCamera {
-            intrinsics: Intrinsics::from_hfov(320, 240, 90.0),
-            height_m: 0.5,
             forward_offset_m: 0.0,
+            ..camera()
         };
-        let weights = CostWeights {
-            w_collision: 1000.0,
-            ..CostWeights::default()
-        };
+        let critics = with_collision();
         let obstacles: Vec<(f32, f32)> = (0..20).map(|i| (2.0, -0.5 + i as f32 * 0.05)).collect();
-        let grid = ObstacleGrid::build(&obstacles, &weights.obstacle_terms(), 8.0, 0.05);
+        let grid = ObstacleGrid::build(&obstacles, &critics.obstacle_terms(CLEARANCE), 8.0, 0.05);
         let limits = Limits::default();
         let problem = Problem {
             camera: &camera,
             subgoal_px: Some((200.0, 140.0)),
             obstacles: &grid,
-            weights: &weights,
+            critics: &critics,
             limits: &limits,
             v0: 0.2,
             w0: 0.0,

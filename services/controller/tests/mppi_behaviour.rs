@@ -3,9 +3,11 @@
 //! obstacle in its way, respects the limits, and repeats itself for a seed.
 
 use pixelnav_camera::{GroundCamera, Intrinsics};
-use pixelnav_config::Limits;
-use pixelnav_controller::mppi::{CostWeights, Mppi, MppiConfig, Problem};
+use pixelnav_config::{Limits, RobotConfig};
+use pixelnav_controller::critics::Critics;
+use pixelnav_controller::mppi::{Mppi, MppiConfig, Problem};
 use pixelnav_controller::obstacles::ObstacleGrid;
+use pixelnav_geometry::{Pose, Unicycle};
 
 fn camera() -> GroundCamera {
     GroundCamera {
@@ -35,9 +37,17 @@ fn shipped() -> pixelnav_controller::ControllerConfig {
     pixelnav_controller::service::load_config(&path.into()).expect("config/method.toml")
 }
 
-/// The cost weights of the shipped config/method.toml.
-fn shipped_weights() -> CostWeights {
+/// The critics of the shipped config/method.toml.
+fn shipped_weights() -> Critics {
     shipped().cost
+}
+
+/// The shipped robot's clearance (config/robot.toml), the collision critic's radius.
+fn clearance_m() -> f64 {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/robot.toml");
+    RobotConfig::load(path)
+        .expect("config/robot.toml")
+        .clearance_m()
 }
 
 /// The MPPI settings of the shipped config/method.toml.
@@ -47,7 +57,7 @@ fn shipped_mppi() -> MppiConfig {
 
 fn closed_loop_with(
     cfg: MppiConfig,
-    weights: CostWeights,
+    weights: Critics,
     target: (f64, f64),
     obstacles: &[(f64, f64)],
     steps: usize,
@@ -64,6 +74,7 @@ fn closed_loop_with(
         min_clearance: f64::INFINITY,
     };
     let memory_m = shipped().behaviour.obstacle_memory_m;
+    let clearance = clearance_m();
     // For each obstacle point: the distance driven when the camera last saw it.
     let mut last_seen: Vec<Option<f64>> = vec![None; obstacles.len()];
     let mut driven = 0.0f64;
@@ -90,12 +101,12 @@ fn closed_loop_with(
                 local.push((a as f32, b as f32));
             }
         }
-        let grid = ObstacleGrid::build(&local, &weights.obstacle_terms(), 8.0, 0.05);
+        let grid = ObstacleGrid::build(&local, &weights.obstacle_terms(clearance), 8.0, 0.05);
         let sol = mppi.solve(&Problem {
             camera: &cam,
             subgoal_px: Some((u as f32, v as f32)),
             obstacles: &grid,
-            weights: &weights,
+            critics: &weights,
             limits: &limits,
             v0,
             w0,
@@ -103,9 +114,8 @@ fn closed_loop_with(
         run.commands.push((sol.v, sol.w));
         (v0, w0) = (sol.v, sol.w);
         // The base executes the command for one control period.
-        x += sol.v as f64 * th.cos() * period;
-        y += sol.v as f64 * th.sin() * period;
-        th += sol.w as f64 * period;
+        let pose = Unicycle::step(Pose::new(x, y, th), sol.v as f64, sol.w as f64, period);
+        (x, y, th) = (pose.x, pose.y, pose.theta);
         driven += (sol.v as f64 * period).abs();
         run.poses.push((x, y, th));
         for &(ox, oy) in obstacles {

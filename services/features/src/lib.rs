@@ -213,31 +213,5 @@ impl Extractor {
 
 /// Bilinear resize of RGB8 to a planar f32 tensor (C, H, W) in 0..1.
 pub fn resize_to_chw(rgb: &[u8], w: usize, h: usize, ow: usize, oh: usize, out: &mut Vec<f32>) {
-    out.resize(3 * ow * oh, 0.0);
-    let plane = ow * oh;
-    if w == ow && h == oh {
-        for (i, px) in rgb.chunks_exact(3).enumerate() {
-            for c in 0..3 {
-                out[c * plane + i] = px[c] as f32 / 255.0;
-            }
-        }
-        return;
-    }
-    let (sx, sy) = (w as f32 / ow as f32, h as f32 / oh as f32);
-    for y in 0..oh {
-        let fy = ((y as f32 + 0.5) * sy - 0.5).clamp(0.0, (h - 1) as f32);
-        let (y0, ty) = (fy.floor() as usize, fy.fract());
-        let y1 = (y0 + 1).min(h - 1);
-        for x in 0..ow {
-            let fx = ((x as f32 + 0.5) * sx - 0.5).clamp(0.0, (w - 1) as f32);
-            let (x0, tx) = (fx.floor() as usize, fx.fract());
-            let x1 = (x0 + 1).min(w - 1);
-            for c in 0..3 {
-                let p = |xx: usize, yy: usize| rgb[(yy * w + xx) * 3 + c] as f32;
-                let top = p(x0, y0) * (1.0 - tx) + p(x1, y0) * tx;
-                let bottom = p(x0, y1) * (1.0 - tx) + p(x1, y1) * tx;
-                out[c * plane + y * ow + x] = (top * (1.0 - ty) + bottom * ty) / 255.0;
-            }
-        }
-    }
+    pixelnav_geometry::resample::bilinear_planar(rgb, (w, h), (ow, oh), out, |_, v| v / 255.0);
 }

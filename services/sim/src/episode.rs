@@ -4,9 +4,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::geometry::Vec2;
-use crate::render::Pose;
 use crate::world::{ObjectKind, World};
+use pixelnav_geometry::Pose;
+use pixelnav_geometry::Vec2;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -3,9 +3,8 @@
 
 use pixelnav_config::Limits;
 
-use crate::geometry::wrap_angle;
-use crate::render::Pose;
 use crate::world::World;
+use pixelnav_geometry::{Pose, Unicycle};
 
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct BaseState {
@@ -34,23 +33,10 @@ pub fn limit(limits: &Limits, v: f64, w: f64, v_cmd: f64, w_cmd: f64, dt: f64) -
     (v + dv, w + dw)
 }
 
-/// Exact integration of constant (v, w) over dt.
+/// Exact integration of constant (v, w) over dt: [`Unicycle::arc`] (this name stays for the
+/// sim service's calls).
 pub fn integrate(p: Pose, v: f64, w: f64, dt: f64) -> Pose {
-    let (x, y, th) = if w.abs() < 1e-9 {
-        (
-            p.x + v * dt * p.theta.cos(),
-            p.y + v * dt * p.theta.sin(),
-            p.theta,
-        )
-    } else {
-        let th2 = p.theta + w * dt;
-        (
-            p.x + v / w * (th2.sin() - p.theta.sin()),
-            p.y - v / w * (th2.cos() - p.theta.cos()),
-            th2,
-        )
-    };
-    Pose::new(x, y, wrap_angle(th))
+    Unicycle::arc(p, v, w, dt)
 }
 
 pub struct Physics {
@@ -90,7 +76,7 @@ impl Physics {
         let h = dt / SUBSTEPS as f64;
         let mut contact = None;
         for _ in 0..SUBSTEPS {
-            let next = integrate(s.pose, v, w, h);
+            let next = Unicycle::arc(s.pose, v, w, h);
             if let Some(obj) = world.collides(next.position(), self.radius_m) {
                 // Turning in place while touching is allowed; moving into the surface is not.
                 let rotated = Pose::new(s.pose.x, s.pose.y, next.theta);
@@ -147,15 +133,6 @@ waypoints = [[0, 0], [10, 0]]
         assert!((v - l.v_max).abs() < 1e-12 && (w - l.w_max).abs() < 1e-12);
         let (v, _) = limit(&l, 0.0, 0.0, -1.0, 0.0, 0.1);
         assert_eq!(v, 0.0, "no reversing when v_min = 0");
-    }
-
-    #[test]
-    fn arc_integration_closes_a_circle() {
-        let mut p = Pose::default();
-        for _ in 0..100 {
-            p = integrate(p, 1.0, std::f64::consts::TAU / 10.0, 0.1);
-        }
-        assert!(p.x.abs() < 1e-9 && p.y.abs() < 1e-9);
     }
 
     #[test]

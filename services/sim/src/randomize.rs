@@ -8,10 +8,10 @@
 //! look, never the traversability mask, so the network has to learn that the floor goes on.
 
 use crate::appearance::SplitMix64;
-use crate::geometry::Vec2;
 use crate::texture::Texture;
 use crate::world::{Patch, World};
-use pixelnav_route::Pose;
+use pixelnav_geometry::Pose;
+use pixelnav_geometry::Vec2;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FloorPatches {

@@ -8,11 +8,11 @@
 
 use pixelnav_camera::GroundCamera;
 
-use crate::geometry::{Vec2, point_in_polygon, ray_circle, ray_segment};
 use crate::texture::{Rgb, Texture};
 use crate::world::World;
+use pixelnav_geometry::plane::{Vec2, point_in_polygon, ray_circle, ray_segment};
 
-pub use pixelnav_route::Pose;
+pub use pixelnav_geometry::Pose;
 
 /// One image with its ground truth.
 #[derive(Debug, Clone, Default)]
@@ -56,15 +56,26 @@ pub struct Renderer {
     camera: GroundCamera,
 }
 
+/// A camera the renderer cannot render for.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum RendererError {
+    #[error("camera.intrinsics: {0}")]
+    Intrinsics(String),
+    #[error(
+        "the simulator renders a distortion-free camera: set camera.intrinsics.distortion to zeros"
+    )]
+    Distortion,
+}
+
 impl Renderer {
     /// The simulator renders an ideal pinhole camera; distortion in the intrinsics is refused.
-    pub fn new(camera: GroundCamera) -> Result<Renderer, String> {
-        camera.intrinsics.validate()?;
+    pub fn new(camera: GroundCamera) -> Result<Renderer, RendererError> {
+        camera
+            .intrinsics
+            .validate()
+            .map_err(RendererError::Intrinsics)?;
         if camera.intrinsics.has_distortion() {
-            return Err(
-                "the simulator renders a distortion-free camera: set camera.intrinsics.distortion to zeros"
-                    .into(),
-            );
+            return Err(RendererError::Distortion);
         }
         Ok(Renderer { camera })
     }

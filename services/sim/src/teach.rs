@@ -1,15 +1,16 @@
 //! The teach run: drive the expert route, record what the camera saw and where the robot was, as
 //! a visual odometry would report it.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use pixelnav_graph::tum;
 
 use crate::appearance::SplitMix64;
-use crate::geometry::{Vec2, wrap_angle};
-use crate::render::Pose;
+use crate::render::RendererError;
+use pixelnav_geometry::Pose;
+use pixelnav_geometry::{Vec2, wrap_angle};
 
-pub use pixelnav_route::pure_pursuit;
+pub use pixelnav_geometry::pure_pursuit;
 
 /// How the written trajectory deviates from the truth, like a monocular visual odometry.
 #[derive(Debug, Clone, Copy)]
@@ -159,9 +160,48 @@ pub struct TeachFiles {
     pub truth: String,
 }
 
+/// What stopped a teach run or the reading of its files.
+#[derive(Debug, thiserror::Error)]
+pub enum TeachError {
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{} line {line}: {reason}", path.display())]
+    Truth {
+        path: PathBuf,
+        line: usize,
+        reason: String,
+    },
+    #[error(transparent)]
+    Renderer(#[from] RendererError),
+    #[error("{}: cannot write: {source}", path.display())]
+    Frame {
+        path: PathBuf,
+        source: image::ImageError,
+    },
+    #[error(
+        "the expert route touches {object:?} near ({x:.2}, {y:.2}): move the route away from it"
+    )]
+    RouteTouches { object: String, x: f64, y: f64 },
+    #[error(transparent)]
+    File(#[from] pixelnav_files::FileError),
+    #[error("teach.json: {0}")]
+    Record(#[from] serde_json::Error),
+}
+
 /// The true poses of a teach run's frames, from its `truth.csv` (row i: frame i).
-pub fn read_truth(path: &Path) -> Result<Vec<Pose>, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+pub fn read_truth(path: &Path) -> Result<Vec<Pose>, TeachError> {
+    let text = std::fs::read_to_string(path).map_err(|source| TeachError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let bad = |line: usize, reason: String| TeachError::Truth {
+        path: path.to_path_buf(),
+        line,
+        reason,
+    };
     text.lines()
         .enumerate()
         .skip(1)
@@ -171,14 +211,12 @@ pub fn read_truth(path: &Path) -> Result<Vec<Pose>, String> {
                 .split(',')
                 .map(|x| x.trim().parse::<f64>())
                 .collect::<Result<_, _>>()
-                .map_err(|e| format!("{} line {}: {e}", path.display(), i + 1))?;
+                .map_err(|e| bad(i + 1, e.to_string()))?;
             match v[..] {
                 [_, x, y, heading] => Ok(Pose::new(x, y, heading)),
-                _ => Err(format!(
-                    "{} line {}: expected t,x,y,heading, got {} fields",
-                    path.display(),
+                _ => Err(bad(
                     i + 1,
-                    v.len()
+                    format!("expected t,x,y,heading, got {} fields", v.len()),
                 )),
             }
         })
@@ -193,14 +231,16 @@ pub fn teach(
     out: &Path,
     opts: &TeachOptions,
     progress: &mut dyn FnMut(f64),
-) -> Result<TeachRecord, String> {
+) -> Result<TeachRecord, TeachError> {
     use crate::physics::{BaseState, Physics};
     use crate::render::Renderer;
 
     let renderer = Renderer::new(robot.camera)?;
     let frames_dir = out.join("frames");
-    std::fs::create_dir_all(&frames_dir)
-        .map_err(|e| format!("{}: cannot create: {e}", frames_dir.display()))?;
+    std::fs::create_dir_all(&frames_dir).map_err(|source| TeachError::Io {
+        path: frames_dir.clone(),
+        source,
+    })?;
     let (start, heading) = world.route.start();
     let mut state = BaseState {
         pose: Pose::new(start.x, start.y, heading),
@@ -228,7 +268,10 @@ pub fn teach(
                 img.height,
                 image::ExtendedColorType::Rgb8,
             )
-            .map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
+            .map_err(|source| TeachError::Frame {
+                path: path.clone(),
+                source,
+            })?;
             truth.push(state.pose);
             times.push(t);
             written += 1;
@@ -248,12 +291,13 @@ pub fn teach(
         );
         let o = physics.step(world, &mut state, v, w, dt);
         if let Some(obj) = o.contact {
-            return Err(format!(
-                "the expert route touches {:?} near ({:.2}, {:.2}): move the route away from it",
-                world.object(obj).map(|o| o.name.as_str()).unwrap_or("?"),
-                state.pose.x,
-                state.pose.y
-            ));
+            return Err(TeachError::RouteTouches {
+                object: world
+                    .object(obj)
+                    .map_or_else(|| "?".to_string(), |o| o.name.clone()),
+                x: state.pose.x,
+                y: state.pose.y,
+            });
         }
         t += dt;
     }
@@ -262,15 +306,15 @@ pub fn teach(
     let vo = odometry_poses(&truth, &opts.vo);
     let wheel = odometry_poses(&truth, &OdometryModel::default());
     let traj = out.join("trajectory.tum");
-    write_tum(&traj, &times, &vo, opts.vo.scale).map_err(|e| e.to_string())?;
+    write_tum(&traj, &times, &vo, opts.vo.scale)?;
     let odo = out.join("odometry.tum");
-    write_tum(&odo, &times, &wheel, 1.0).map_err(|e| e.to_string())?;
+    write_tum(&odo, &times, &wheel, 1.0)?;
     let truth_path = out.join("truth.csv");
     let mut csv = String::from("t,x,y,heading\n");
     for (t, p) in times.iter().zip(&truth) {
         csv.push_str(&format!("{t:.3},{:.5},{:.5},{:.6}\n", p.x, p.y, p.theta));
     }
-    write_atomically(&truth_path, csv.as_bytes()).map_err(|e| e.to_string())?;
+    write_atomically(&truth_path, csv.as_bytes())?;
     let record = TeachRecord {
         world: world.name.clone(),
         frames: written,
@@ -288,7 +332,7 @@ pub fn teach(
         },
     };
     let meta = out.join("teach.json");
-    let json = serde_json::to_vec_pretty(&record).map_err(|e| e.to_string())?;
-    write_atomically(&meta, &json).map_err(|e| e.to_string())?;
+    let json = serde_json::to_vec_pretty(&record)?;
+    write_atomically(&meta, &json)?;
     Ok(record)
 }

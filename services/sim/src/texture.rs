@@ -62,17 +62,27 @@ fn named_colour(name: &str) -> Option<Rgb> {
     })
 }
 
+/// A texture spec that names no known texture or colour.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum TextureError {
+    #[error("unknown colour {colour:?} in texture {spec:?} (use a name or #rrggbb)")]
+    UnknownColour { spec: String, colour: String },
+    #[error("unknown texture {spec:?}; known: {}", TEXTURE_NAMES)]
+    UnknownTexture { spec: String },
+}
+
 impl Texture {
     /// Parses `kind[:colour]`, colour being a name or `#rrggbb`.
-    pub fn parse(spec: &str) -> Result<Texture, String> {
+    pub fn parse(spec: &str) -> Result<Texture, TextureError> {
         let (kind, colour) = match spec.split_once(':') {
             Some((k, c)) => (k, Some(c)),
             None => (spec, None),
         };
-        let col = |default: &str| -> Result<Rgb, String> {
+        let col = |default: &str| -> Result<Rgb, TextureError> {
             let name = colour.unwrap_or(default);
-            named_colour(name).ok_or_else(|| {
-                format!("unknown colour {name:?} in texture {spec:?} (use a name or #rrggbb)")
+            named_colour(name).ok_or_else(|| TextureError::UnknownColour {
+                spec: spec.to_string(),
+                colour: name.to_string(),
             })
         };
         Ok(match kind {
@@ -88,7 +98,11 @@ impl Texture {
             "crate" => Texture::Crate,
             "ceiling" => Texture::Ceiling,
             "concrete" => Texture::Concrete,
-            _ => return Err(format!("unknown texture {spec:?}; known: {TEXTURE_NAMES}")),
+            _ => {
+                return Err(TextureError::UnknownTexture {
+                    spec: spec.to_string(),
+                });
+            }
         })
     }
 
@@ -410,7 +424,12 @@ mod tests {
                 "{spec}"
             );
         }
-        assert!(Texture::parse("marble").unwrap_err().contains("known:"));
+        assert!(
+            Texture::parse("marble")
+                .unwrap_err()
+                .to_string()
+                .contains("known:")
+        );
         assert!(Texture::parse("plain:nocolour").is_err());
     }
 

@@ -3,11 +3,11 @@
 
 use std::path::Path;
 
-use pixelnav_config::ConfigError;
+use pixelnav_config::{ConfigError, FieldError, check};
 use serde::Deserialize;
 
-use crate::geometry::{Vec2, point_in_polygon, point_segment_distance};
 use crate::texture::Texture;
+use pixelnav_geometry::plane::{Vec2, point_in_polygon, point_segment_distance};
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -200,7 +200,7 @@ impl Patch {
     }
 }
 
-pub use pixelnav_route::{Route, RouteProjection};
+pub use pixelnav_geometry::{Route, RouteProjection};
 
 #[derive(Debug, Clone)]
 pub struct Perturbation {
@@ -235,24 +235,40 @@ fn v(p: [f64; 2]) -> Vec2 {
     Vec2::new(p[0], p[1])
 }
 
+/// A perturbation a world does not have, or cannot add.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum PerturbationError {
+    #[error("world {world:?} has no perturbation {name:?} (it has {known:?})")]
+    Unknown {
+        world: String,
+        name: String,
+        known: Vec<String>,
+    },
+    #[error(transparent)]
+    Obstacle(#[from] FieldError),
+}
+
 impl World {
     pub fn load(path: impl AsRef<Path>) -> Result<World, ConfigError> {
         let path = path.as_ref();
         let file: WorldFile = pixelnav_config::load(path)?;
-        World::from_file(file).map_err(|r| ConfigError::new(path, r))
+        World::from_file(file).map_err(|e| ConfigError::new(path, e.to_string()))
     }
 
     pub fn parse(name_for_errors: &str, text: &str) -> Result<World, ConfigError> {
         let file: WorldFile = pixelnav_config::parse(name_for_errors, text)?;
-        World::from_file(file).map_err(|r| ConfigError::new(name_for_errors, r))
+        World::from_file(file).map_err(|e| ConfigError::new(name_for_errors, e.to_string()))
     }
 
-    fn from_file(f: WorldFile) -> Result<World, String> {
-        let tex =
-            |field: &str, spec: &str| Texture::parse(spec).map_err(|e| format!("{field}: {e}"));
-        if !positive(f.wall_height_m) {
-            return Err("wall_height_m: must be positive".into());
-        }
+    fn from_file(f: WorldFile) -> Result<World, FieldError> {
+        let tex = |field: &str, spec: &str| {
+            Texture::parse(spec).map_err(|e| FieldError::new(field, e.to_string()))
+        };
+        check(
+            positive(f.wall_height_m),
+            "wall_height_m",
+            "must be positive",
+        )?;
         let mut world = World {
             name: f.name,
             description: f.description,
@@ -270,9 +286,11 @@ impl World {
         };
         for (i, w) in f.walls.iter().enumerate() {
             let field = format!("walls[{i}]");
-            if w.points.len() < 2 {
-                return Err(format!("{field}.points: a wall needs at least 2 points"));
-            }
+            check(
+                w.points.len() >= 2,
+                &format!("{field}.points"),
+                "a wall needs at least 2 points",
+            )?;
             let texture = tex(&format!("{field}.texture"), &w.texture)?;
             let id = world.add_object(
                 w.name.clone().unwrap_or_else(|| format!("wall-{i}")),
@@ -288,14 +306,14 @@ impl World {
         for (i, o) in f.obstacles.iter().enumerate() {
             world
                 .add_obstacle(o, ObjectKind::Obstacle)
-                .map_err(|e| format!("obstacles[{i}] ({:?}): {e}", o.name))?;
+                .map_err(|e| e.within(&format!("obstacles[{i}] ({:?})", o.name)))?;
         }
         for (i, p) in f.floor_patches.iter().enumerate() {
-            if p.polygon.len() < 3 {
-                return Err(format!(
-                    "floor_patches[{i}].polygon: needs at least 3 points"
-                ));
-            }
+            check(
+                p.polygon.len() >= 3,
+                &format!("floor_patches[{i}].polygon"),
+                "needs at least 3 points",
+            )?;
             world.patches.push(Patch {
                 polygon: p.polygon.iter().copied().map(v).collect(),
                 texture: tex(&format!("floor_patches[{i}].texture"), &p.texture)?,
@@ -303,9 +321,11 @@ impl World {
                 texture_turn_rad: p.texture_turn_deg.to_radians(),
             });
         }
-        if f.route.waypoints.len() < 2 {
-            return Err("route.waypoints: a route needs at least 2 points".into());
-        }
+        check(
+            f.route.waypoints.len() >= 2,
+            "route.waypoints",
+            "a route needs at least 2 points",
+        )?;
         world.route = Route::new(
             f.route.waypoints.iter().copied().map(v).collect(),
             f.route.goal_radius_m,
@@ -315,7 +335,7 @@ impl World {
             let mut probe = world.clone();
             for (j, o) in p.obstacles.iter().enumerate() {
                 probe.add_obstacle(o, ObjectKind::Target).map_err(|e| {
-                    format!("perturbations[{i}].obstacles[{j}] ({:?}): {e}", o.name)
+                    e.within(&format!("perturbations[{i}].obstacles[{j}] ({:?})", o.name))
                 })?;
             }
             world.perturbations.push(Perturbation {
@@ -326,9 +346,12 @@ impl World {
         }
         let (start, _) = world.route.start();
         if let Some(o) = world.collides(start, 0.2) {
-            return Err(format!(
-                "route.waypoints[0]: the route starts inside {:?}",
-                world.objects[o as usize - 1].name
+            return Err(FieldError::new(
+                "route.waypoints[0]",
+                format!(
+                    "the route starts inside {:?}",
+                    world.objects[o as usize - 1].name
+                ),
             ));
         }
         Ok(world)
@@ -369,19 +392,23 @@ impl World {
         }
     }
 
-    fn add_obstacle(&mut self, o: &ObstacleSpec, kind: ObjectKind) -> Result<u32, String> {
-        let texture = Texture::parse(&o.texture).map_err(|e| format!("texture: {e}"))?;
-        if !positive(o.height_m) {
-            return Err("height_m: must be positive".into());
-        }
+    /// Adds one obstacle; errors name its fields (relative to the obstacle).
+    fn add_obstacle(&mut self, o: &ObstacleSpec, kind: ObjectKind) -> Result<u32, FieldError> {
+        let texture =
+            Texture::parse(&o.texture).map_err(|e| FieldError::new("texture", e.to_string()))?;
+        check(positive(o.height_m), "height_m", "must be positive")?;
+        let needs =
+            |field: &str| FieldError::new(field, format!("shape {:?} needs {field}", o.shape));
         let id = self.add_object(o.name.clone(), kind);
         match o.shape.as_str() {
             "box" => {
-                let c = v(o.center.ok_or("shape \"box\" needs center")?);
-                let [w, d] = o.size.ok_or("shape \"box\" needs size = [width, depth]")?;
-                if !(positive(w) && positive(d)) {
-                    return Err("size: must be positive".into());
-                }
+                let c = v(o.center.ok_or_else(|| needs("center"))?);
+                let [w, d] = o.size.ok_or_else(|| needs("size"))?;
+                check(
+                    positive(w) && positive(d),
+                    "size",
+                    "must be positive (= [width, depth])",
+                )?;
                 let yaw = o.yaw_deg.to_radians();
                 let corners: Vec<Vec2> = [
                     (-1.0, -1.0),
@@ -397,12 +424,10 @@ impl World {
                 self.solids.push((corners, id));
             }
             "cylinder" => {
-                let r = o.radius.ok_or("shape \"cylinder\" needs radius")?;
-                if !positive(r) {
-                    return Err("radius: must be positive".into());
-                }
+                let r = o.radius.ok_or_else(|| needs("radius"))?;
+                check(positive(r), "radius", "must be positive")?;
                 self.circles.push(Circle {
-                    center: v(o.center.ok_or("shape \"cylinder\" needs center")?),
+                    center: v(o.center.ok_or_else(|| needs("center"))?),
                     radius: r,
                     object: id,
                     height: o.height_m,
@@ -411,36 +436,38 @@ impl World {
                 });
             }
             "prism" => {
-                let pts = o.points.as_ref().ok_or("shape \"prism\" needs points")?;
-                if pts.len() < 3 {
-                    return Err("points: a prism needs at least 3 points".into());
-                }
+                let pts = o.points.as_ref().ok_or_else(|| needs("points"))?;
+                check(pts.len() >= 3, "points", "a prism needs at least 3 points")?;
                 let mut p: Vec<Vec2> = pts.iter().copied().map(v).collect();
                 p.push(p[0]);
                 self.add_polyline(&p, id, o.height_m, &texture, o.seed);
                 self.solids.push((p, id));
             }
-            other => return Err(format!("shape {other:?}: use box, cylinder or prism")),
+            other => {
+                return Err(FieldError::new(
+                    "shape",
+                    format!("{other:?}: use box, cylinder or prism"),
+                ));
+            }
         }
         Ok(id)
     }
 
     /// This world with a perturbation's obstacles added as target obstacles.
-    pub fn with_perturbation(&self, name: &str) -> Result<World, String> {
+    pub fn with_perturbation(&self, name: &str) -> Result<World, PerturbationError> {
         let p = self
             .perturbations
             .iter()
             .find(|p| p.name == name)
-            .ok_or_else(|| {
-                let known: Vec<_> = self.perturbations.iter().map(|p| p.name.as_str()).collect();
-                format!(
-                    "world {:?} has no perturbation {name:?} (it has {known:?})",
-                    self.name
-                )
+            .ok_or_else(|| PerturbationError::Unknown {
+                world: self.name.clone(),
+                name: name.to_string(),
+                known: self.perturbations.iter().map(|p| p.name.clone()).collect(),
             })?;
         let mut w = self.clone();
-        for o in &p.obstacles {
-            w.add_obstacle(o, ObjectKind::Target)?;
+        for (j, o) in p.obstacles.iter().enumerate() {
+            w.add_obstacle(o, ObjectKind::Target)
+                .map_err(|e| e.within(&format!("perturbation {name:?} obstacles[{j}]")))?;
         }
         Ok(w)
     }

@@ -9,8 +9,8 @@ use std::time::Duration;
 use anyhow::Result;
 use pixelnav_bus::{Bus, EventLoop, Flow, HeartbeatPublisher, Source};
 use pixelnav_config::RobotConfig;
+use pixelnav_geometry::{Pose, Route, Vec2, pure_pursuit};
 use pixelnav_graph::tum::{self, GroundPlane};
-use pixelnav_route::{Pose, Route, Vec2, pure_pursuit};
 use pixelnav_types::{Command, PipelineName, Stage, monotonic_ns, service_state, topics};
 
 #[derive(clap::Args, Debug, Clone)]

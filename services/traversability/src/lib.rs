@@ -271,25 +271,9 @@ fn resize_normalized(
     std: &[f32; 3],
     out: &mut Vec<f32>,
 ) {
-    out.resize(3 * ow * oh, 0.0);
-    let plane = ow * oh;
-    let (fx, fy) = (w as f32 / ow as f32, h as f32 / oh as f32);
-    for y in 0..oh {
-        let sy = ((y as f32 + 0.5) * fy - 0.5).clamp(0.0, (h - 1) as f32);
-        let (y0, ty) = (sy.floor() as usize, sy.fract());
-        let y1 = (y0 + 1).min(h - 1);
-        for x in 0..ow {
-            let sx = ((x as f32 + 0.5) * fx - 0.5).clamp(0.0, (w - 1) as f32);
-            let (x0, tx) = (sx.floor() as usize, sx.fract());
-            let x1 = (x0 + 1).min(w - 1);
-            for c in 0..3 {
-                let p = |xx: usize, yy: usize| rgb[(yy * w + xx) * 3 + c] as f32;
-                let v = (p(x0, y0) * (1.0 - tx) + p(x1, y0) * tx) * (1.0 - ty)
-                    + (p(x0, y1) * (1.0 - tx) + p(x1, y1) * tx) * ty;
-                out[c * plane + y * ow + x] = (v / 255.0 - mean[c]) / std[c];
-            }
-        }
-    }
+    pixelnav_geometry::resample::bilinear_planar(rgb, (w, h), (ow, oh), out, |c, v| {
+        (v / 255.0 - mean[c]) / std[c]
+    });
 }
 
 /// Intersection over union of two binary masks (non-zero = positive).

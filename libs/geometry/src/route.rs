@@ -1,79 +1,8 @@
-//! Plane geometry shared by the simulator and the route-following baseline: a 2-D vector, a
-//! pose, a polyline route with arc length, and pure pursuit along it.
+//! The expert route: a polyline with arc length, and pure pursuit along it (the route-following
+//! baseline and the simulated teach run).
 
-/// A point or vector on the ground plane, metres.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Vec2 {
-    pub x: f64,
-    pub y: f64,
-}
-
-impl Vec2 {
-    pub const fn new(x: f64, y: f64) -> Vec2 {
-        Vec2 { x, y }
-    }
-    pub fn plus(self, o: Vec2) -> Vec2 {
-        Vec2::new(self.x + o.x, self.y + o.y)
-    }
-    pub fn minus(self, o: Vec2) -> Vec2 {
-        Vec2::new(self.x - o.x, self.y - o.y)
-    }
-    pub fn scale(self, s: f64) -> Vec2 {
-        Vec2::new(self.x * s, self.y * s)
-    }
-    pub fn dot(self, o: Vec2) -> f64 {
-        self.x * o.x + self.y * o.y
-    }
-    pub fn cross(self, o: Vec2) -> f64 {
-        self.x * o.y - self.y * o.x
-    }
-    pub fn norm(self) -> f64 {
-        self.dot(self).sqrt()
-    }
-    pub fn rotate(self, a: f64) -> Vec2 {
-        let (s, c) = a.sin_cos();
-        Vec2::new(c * self.x - s * self.y, s * self.x + c * self.y)
-    }
-}
-
-/// Wraps an angle to (-pi, pi].
-pub fn wrap_angle(a: f64) -> f64 {
-    let mut a = a % std::f64::consts::TAU;
-    if a > std::f64::consts::PI {
-        a -= std::f64::consts::TAU;
-    } else if a <= -std::f64::consts::PI {
-        a += std::f64::consts::TAU;
-    }
-    a
-}
-
-/// Pose of the robot base on the ground: position (m) and heading (rad, counter-clockwise).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Pose {
-    pub x: f64,
-    pub y: f64,
-    pub theta: f64,
-}
-
-impl Pose {
-    pub fn new(x: f64, y: f64, theta: f64) -> Pose {
-        Pose { x, y, theta }
-    }
-
-    pub fn position(&self) -> Vec2 {
-        Vec2::new(self.x, self.y)
-    }
-
-    /// A point given in this pose's frame (x forward, y left), in the world frame.
-    pub fn to_world(&self, local: Vec2) -> Vec2 {
-        self.position().plus(local.rotate(self.theta))
-    }
-
-    /// A world point in this pose's frame.
-    pub fn to_local(&self, world: Vec2) -> Vec2 {
-        world.minus(self.position()).rotate(-self.theta)
-    }
-}
+use crate::plane::Vec2;
+use crate::pose::Pose;
 
 /// The expert route: a polyline from start to goal.
 #[derive(Debug, Clone)]

@@ -1,0 +1,21 @@
+//! The geometry every stage shares, written once:
+//!
+//! - [`plane`]: [`Vec2`], [`wrap_angle`], and the segment, ray and polygon tests of the world;
+//! - [`pose`]: the base's [`Pose`] and the [`Unicycle`] model that moves it (eq. 4);
+//! - [`pixel`]: image coordinates ([`Pixel`]);
+//! - [`ground`]: pixels to ground points and back through the camera model, the depth of an
+//!   image row and the obstacle edges of a traversability mask, all from the base's centre;
+//! - [`resample`]: the bilinear resize of RGB8 frames;
+//! - [`route`]: the expert route with arc length, and pure pursuit along it.
+
+pub mod ground;
+pub mod pixel;
+pub mod plane;
+pub mod pose;
+pub mod resample;
+pub mod route;
+
+pub use pixel::Pixel;
+pub use plane::{Vec2, wrap_angle};
+pub use pose::{Pose, Unicycle};
+pub use route::{Route, RouteProjection, pure_pursuit};
