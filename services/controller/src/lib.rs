@@ -496,6 +496,26 @@ mod tests {
         assert!(step(&mut p, &free).obstacles.dense_ground.is_empty());
     }
 
+    /// The breakdown `inspect controller` shows: each critic's share of the chosen sequence.
+    #[test]
+    fn breakdown_shows_each_critic_of_the_chosen_sequence() {
+        let mut p = planner();
+        let plan = step(&mut p, &boxed(1.0));
+        let chosen = p.breakdown(&plan, &plan.solution.sequence);
+        assert!(chosen.subgoal > 0.0 && chosen.obstacles > 0.0, "{chosen:?}");
+        assert_eq!(chosen.exploration, 0.0, "the nominal sequence has no noise");
+        // Driving straight through the box 1 m ahead costs the collision critic what the chosen
+        // sequence avoids.
+        let straight = vec![[0.5f32, 0.0]; plan.solution.sequence.len()];
+        let through = p.breakdown(&plan, &straight);
+        assert!(
+            through.collision > chosen.collision,
+            "{through:?} vs {chosen:?}"
+        );
+        let sum: f64 = through.terms().iter().map(|t| t.1).sum();
+        assert!((sum - through.total()).abs() < 1e-9);
+    }
+
     #[test]
     fn placing_by_hand_forgets_the_memory() {
         let mut p = planner();
