@@ -68,7 +68,7 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
     let mut seg = Segmenter::new(tcfg.clone())?;
     let fcfg = pixelnav_features::service::load_config(&a.method)?;
     let mut ex = Extractor::new(fcfg.clone())?;
-    let scfg = pixelnav_subgoal::load_config(&a.method)?;
+    let scfg = pixelnav_subgoal::load_config(&a.method)?.for_robot(&robot);
     let lcfg = pixelnav_localizer::service::load_config(&a.method)?;
 
     let (mut t_trav, mut t_feat, mut t_sub, mut t_loc) = Default::default();
@@ -149,13 +149,7 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
     let mut t_detour = LatencyRecorder::default();
     let mut t_detour_per_ray = LatencyRecorder::default();
     for m in &masks {
-        let view = FloorView {
-            mask: m,
-            width: w,
-            height: h,
-            k: &k,
-            camera_height_m: robot.camera.height_m,
-        };
+        let view = FloorView::new(m, w, h, &robot.camera);
         time(&mut t_detour, || {
             Ok(detour::choose_pixel(&view, 0.0, None, &scfg.paper, &worst))
         })?;

@@ -465,7 +465,7 @@ fn subgoal_cmd(a: SubgoalArgs) -> Result<()> {
     let mut ex = extractor(&a.common.method)?;
     let fa = ex.extract(&img.rgb, img.width as usize, img.height as usize)?;
     let fb = ex.extract(&sub.rgb, sub.width as usize, sub.height as usize)?;
-    let cfg = pixelnav_subgoal::load_config(&a.common.method)?;
+    let cfg = pixelnav_subgoal::load_config(&a.common.method)?.for_robot(&robot);
     // The stage the service runs, with the subgoal image as its one node and no odometry.
     let route = pixelnav_subgoal::OneImage {
         image: pixelnav_subgoal::NodeImage {

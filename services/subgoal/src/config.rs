@@ -26,6 +26,15 @@ pub struct SubgoalConfig {
 }
 
 impl SubgoalConfig {
+    /// The settings for `robot`: a detour's ray clearance not set in the file is the robot's
+    /// clearance (its footprint plus the safety margin, as the controller's collision radius).
+    pub fn for_robot(mut self, robot: &pixelnav_config::RobotConfig) -> SubgoalConfig {
+        self.detour
+            .ray_clearance_m
+            .get_or_insert_with(|| robot.clearance_m());
+        self
+    }
+
     /// The same settings with every extension off: the paper's stage.
     pub fn paper_only(&self) -> SubgoalConfig {
         SubgoalConfig {
@@ -188,13 +197,16 @@ mod tests {
                 d.past_m,
                 d.ray_clearance_m
             ),
-            (35.0, 5.0, 1.2, false, 0.0, 0.38)
+            (35.0, 5.0, 1.2, false, 0.0, None)
         );
+        let robot = pixelnav_config::RobotConfig::load(shipped("robot.toml")).unwrap();
+        let for_robot = m.for_robot(&robot).detour.ray_clearance_m.unwrap();
+        assert!((for_robot - 0.38).abs() < 1e-12, "{for_robot}");
         assert_eq!((m.paper.min_matches, m.paper.max_alpha_deg), (20, 60.0));
         let t = load_config(shipped("method-tight-gaps.toml")).unwrap();
         let expect = SubgoalConfig {
             detour: DetourConfig {
-                ray_clearance_m: 0.35,
+                ray_clearance_m: Some(0.35),
                 keep_side: true,
                 past_m: 1.0,
                 ..m.detour

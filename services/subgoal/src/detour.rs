@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::floor::{FloorView, ground, obstacle_edges, row_depth};
+use crate::floor::FloorView;
 use crate::paper::{PaperConfig, PixelChoice, select_pixel_where};
 
 /// `[subgoal.detour]`.
@@ -25,9 +25,11 @@ pub struct DetourConfig {
     /// blocked: open just as far, it may end at the next obstacle behind the first.
     pub past_m: f64,
     /// A ray sample counts as traversable only if no obstacle edge of the mask lies within this
-    /// distance (metres, on the ground) of it: rays then keep the robot's width clear of
-    /// obstacles (0 = the mask pixel alone).
-    pub ray_clearance_m: f64,
+    /// distance (metres, on the ground, from the base's centre) of it: rays then keep the robot's
+    /// width clear of obstacles (0 = the mask pixel alone). Absent: the robot's clearance
+    /// (`radius_m + safety_margin_m` of the robot file, the controller's collision radius), filled
+    /// in by [`crate::SubgoalConfig::for_robot`].
+    pub ray_clearance_m: Option<f64>,
 }
 
 impl Default for DetourConfig {
@@ -39,17 +41,22 @@ impl Default for DetourConfig {
             min_depth_m: 2.0,
             keep_side: false,
             past_m: 0.0,
-            ray_clearance_m: 0.0,
+            ray_clearance_m: None,
         }
     }
 }
 
 impl DetourConfig {
+    /// The clearance rays keep (0 while none is set).
+    pub fn clearance_m(&self) -> f64 {
+        self.ray_clearance_m.unwrap_or(0.0)
+    }
+
     pub fn validate(&self) -> Result<(), pixelnav_config::FieldError> {
         use pixelnav_config::check;
         for (field, v) in [
             ("subgoal.detour.max_deg", self.max_deg),
-            ("subgoal.detour.ray_clearance_m", self.ray_clearance_m),
+            ("subgoal.detour.ray_clearance_m", self.clearance_m()),
             ("subgoal.detour.min_depth_m", self.min_depth_m),
             ("subgoal.detour.past_m", self.past_m),
         ] {
@@ -84,11 +91,12 @@ struct Clearance<'a> {
 
 impl<'a> Clearance<'a> {
     fn of(view: &'a FloorView<'a>, cfg: &DetourConfig) -> Clearance<'a> {
-        let on = cfg.enabled && cfg.ray_clearance_m > 0.0;
+        let r = cfg.clearance_m();
+        let on = cfg.enabled && r > 0.0;
         Clearance {
             view,
-            edges: if on { obstacle_edges(view) } else { Vec::new() },
-            radius2: cfg.ray_clearance_m * cfg.ray_clearance_m,
+            edges: if on { view.obstacle_edges() } else { Vec::new() },
+            radius2: r * r,
         }
     }
 
@@ -96,7 +104,7 @@ impl<'a> Clearance<'a> {
         if self.edges.is_empty() {
             return true;
         }
-        match ground(self.view.k, self.view.camera_height_m, p) {
+        match self.view.ground(p) {
             Some(g) => self
                 .edges
                 .iter()
@@ -140,11 +148,7 @@ pub fn choose_pixel(
 ) -> Option<(PixelChoice, f64)> {
     let clearance = Clearance::of(view, cfg);
     let first = clearance.pixel(alpha, paper)?;
-    let (k, camera_height_m) = (view.k, view.camera_height_m);
-    let depth = |end: Option<(f64, f64)>| {
-        end.map(|e| row_depth(k, camera_height_m, e.1))
-            .unwrap_or(0.0)
-    };
+    let depth = |end: Option<(f64, f64)>| end.map(|e| view.row_depth(e.1)).unwrap_or(0.0);
     let seen = |c: &PixelChoice| depth(c.segment.map(|(_, e)| e));
     let reach = |c: &PixelChoice| depth(c.open_end);
     if !cfg.enabled || cfg.max_deg <= 0.0 || seen(&first) >= cfg.min_depth_m {
@@ -290,7 +294,7 @@ mod tests {
         let k = k();
         let v = view(&m, w, h, &k);
         let clear = DetourConfig {
-            ray_clearance_m: 0.3,
+            ray_clearance_m: Some(0.3),
             ..on(0.0, 0.0)
         };
         let kept_clear = ray_pixel(&v, 0.0, &paper, &clear).unwrap();

@@ -1,11 +1,10 @@
-//! The floor seen in a traversability mask: ground points of pixels and the mask's obstacle
-//! edges, for an ideal camera at a known height.
-//!
-//! The controller has its own copy of this projection (which also honours the camera's
-//! `forward_offset_m`, this one does not); the shared geometry library is to replace both, and
-//! this module is the one place to swap here.
+//! The floor seen in a traversability mask, through the one camera model of the geometry library
+//! (P^-1 with the camera's height, forward offset and distortion): every ground point is measured
+//! from the base's rotation centre, as the controller's are, so the ray clearance and the
+//! controller's collision radius (both the robot's `clearance_m`) share one reference point.
 
-use pixelnav_camera::Intrinsics;
+use pixelnav_camera::{GroundCamera, Intrinsics};
+use pixelnav_geometry::{Pixel, ground};
 
 /// A traversability mask (1 = traversable) and the camera it was seen with, at its resolution.
 #[derive(Debug, Clone, Copy)]
@@ -13,52 +12,45 @@ pub struct FloorView<'a> {
     pub mask: &'a [u8],
     pub width: usize,
     pub height: usize,
-    pub k: &'a Intrinsics,
-    pub camera_height_m: f64,
+    /// The robot's camera with its intrinsics scaled to the mask.
+    pub camera: GroundCamera,
 }
 
-/// The ground point (forward, left) of an ideal-camera pixel below the horizon.
-pub fn ground(k: &Intrinsics, h: f64, p: (f64, f64)) -> Option<(f64, f64)> {
-    let dv = p.1 - k.cy;
-    if dv <= 1e-9 {
-        return None;
-    }
-    let x = k.fy * h / dv;
-    Some((x, -(p.0 - k.cx) * x / k.fx))
-}
-
-/// Ground points of the obstacle edges of a mask: non-traversable pixels next to traversable
-/// ones, away from the image border (where the image ends, not the floor).
-pub fn obstacle_edges(view: &FloorView) -> Vec<(f64, f64)> {
-    let FloorView {
-        mask,
-        width: w,
-        height: h,
-        k,
-        camera_height_m,
-    } = *view;
-    let mut out = Vec::new();
-    for y in 1..h.saturating_sub(1) {
-        for x in 1..w.saturating_sub(1) {
-            if mask[y * w + x] != 0 {
-                continue;
-            }
-            let near =
-                mask[y * w + x - 1] != 0 || mask[y * w + x + 1] != 0 || mask[(y + 1) * w + x] != 0;
-            if near && let Some(g) = ground(k, camera_height_m, (x as f64 + 0.5, y as f64 + 1.0)) {
-                out.push(g);
-            }
+impl<'a> FloorView<'a> {
+    /// `mask` (`width x height`) seen by `camera` (at any resolution: scaled to the mask's).
+    pub fn new(mask: &'a [u8], width: usize, height: usize, camera: &GroundCamera) -> FloorView<'a> {
+        FloorView {
+            mask,
+            width,
+            height,
+            camera: GroundCamera {
+                intrinsics: camera.intrinsics.scaled(width as u32, height as u32),
+                ..*camera
+            },
         }
     }
-    out
-}
 
-/// Ground depth of the image row `v` for a camera `h` metres above the floor (infinite at and
-/// above the horizon).
-pub fn row_depth(k: &Intrinsics, h: f64, v: f64) -> f64 {
-    if v <= k.cy {
-        f64::INFINITY
-    } else {
-        k.fy * h / (v - k.cy)
+    /// The intrinsics at the mask's resolution.
+    pub fn k(&self) -> &Intrinsics {
+        &self.camera.intrinsics
+    }
+
+    /// The ground point (forward, left) of a pixel below the horizon.
+    pub fn ground(&self, p: (f64, f64)) -> Option<(f64, f64)> {
+        ground::ground_point(&self.camera, Pixel::from(p)).map(|g| (g.x, g.y))
+    }
+
+    /// Ground points of the mask's obstacle edges.
+    pub fn obstacle_edges(&self) -> Vec<(f64, f64)> {
+        ground::obstacle_edges(self.mask, self.width, self.height, &self.camera)
+            .into_iter()
+            .map(|g| (g.x, g.y))
+            .collect()
+    }
+
+    /// How far ahead of the base the floor at image row `v` lies (infinite at and above the
+    /// horizon).
+    pub fn row_depth(&self, v: f64) -> f64 {
+        ground::row_depth(&self.camera, v)
     }
 }

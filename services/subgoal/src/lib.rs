@@ -35,10 +35,7 @@ pub use paper::{
 };
 pub use stage::{Frame, Selection, SubgoalStage};
 
-/// `a` wrapped to (-pi, pi].
-fn wrap(a: f64) -> f64 {
-    a.sin().atan2(a.cos())
-}
+use pixelnav_geometry::wrap_angle as wrap;
 
 /// Small masks and a camera for the tests of the ray.
 #[cfg(test)]
@@ -64,12 +61,11 @@ mod testing {
         height: usize,
         k: &'a Intrinsics,
     ) -> FloorView<'a> {
-        FloorView {
-            mask,
-            width,
-            height,
-            k,
-            camera_height_m: 0.5,
-        }
+        let camera = pixelnav_camera::GroundCamera {
+            intrinsics: *k,
+            height_m: 0.5,
+            forward_offset_m: 0.0,
+        };
+        FloorView::new(mask, width, height, &camera)
     }
 }

@@ -225,9 +225,9 @@ pub fn select_pixel_where(
         mask,
         width: w,
         height: h,
-        k,
         ..
     } = *view;
+    let k = view.k();
     assert_eq!(mask.len(), w * h, "mask size");
     let a = alpha.clamp(
         -cfg.max_alpha_deg.to_radians(),

@@ -31,7 +31,7 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
     if !graph.has_features() {
         return Err(SubgoalError::NoNodeFeatures(args.graph.clone()).into());
     }
-    let mut stage = SubgoalStage::new(cfg, graph, robot.camera);
+    let mut stage = SubgoalStage::new(cfg.for_robot(&robot), graph, robot.camera);
     let bus = Bus::open(&PipelineName::new(&args.pipeline)?, "subgoal")?;
     let features = bus.slice_subscriber(&topics::FEATURES)?;
     let masks = bus.slice_subscriber(&topics::MASK)?;

@@ -225,14 +225,12 @@ impl<R: TaughtRoute> SubgoalStage<R> {
     /// `out` in the camera's resolution; the ray and its angle.
     fn place(&mut self, out: &mut SubgoalPixel, alpha: f64) -> Option<(PixelChoice, f64)> {
         let mask = self.mask.as_ref()?;
-        let k = self.camera.intrinsics.scaled(mask.width, mask.height);
-        let view = FloorView {
-            mask: &mask.data,
-            width: mask.width as usize,
-            height: mask.height as usize,
-            k: &k,
-            camera_height_m: self.camera.height_m,
-        };
+        let view = FloorView::new(
+            &mask.data,
+            mask.width as usize,
+            mask.height as usize,
+            &self.camera,
+        );
         let Some((c, chosen)) =
             choose_pixel(&view, alpha, self.detour, &self.cfg.paper, &self.cfg.detour)
         else {

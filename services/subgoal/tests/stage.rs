@@ -178,7 +178,7 @@ fn all_on() -> SubgoalConfig {
             min_depth_m: 1.2,
             keep_side: false,
             past_m: 0.0,
-            ray_clearance_m: 0.38,
+            ray_clearance_m: Some(0.38),
         },
         ..SubgoalConfig::default()
     }
@@ -214,14 +214,7 @@ fn with_every_extension_off_the_output_is_the_papers() {
         &node.features(DIM),
         &cfg,
     );
-    let km = k.scaled(40, 30);
-    let view = FloorView {
-        mask: &boxed,
-        width: 40,
-        height: 30,
-        k: &km,
-        camera_height_m: 0.5,
-    };
+    let view = FloorView::new(&boxed, 40, 30, &camera());
     let paper = select_pixel(&view, yaw.alpha, &cfg).unwrap();
     assert_eq!(stage.status, status::OK);
     assert_eq!(stage.subgoal_node, 7);
@@ -358,7 +351,7 @@ fn a_detour_keeps_its_side_from_frame_to_frame() {
         let cfg = SubgoalConfig {
             detour: DetourConfig {
                 max_deg: 60.0,
-                ray_clearance_m: 0.0,
+                ray_clearance_m: Some(0.0),
                 keep_side,
                 ..all_on().detour
             },
