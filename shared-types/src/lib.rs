@@ -8,11 +8,13 @@
 //! Changing a field of any type here is a protocol change: bump the `.vN` suffix of its type name.
 
 pub mod messages;
+pub mod placed;
 pub mod time;
 pub mod topics;
 pub mod trace;
 
 pub use messages::*;
+pub use placed::PlacedWatch;
 pub use time::monotonic_ns;
 pub use topics::{PipelineName, PipelineNameError, Topic};
 pub use trace::{MAX_STAGES, Stage, StageStamp, Trace};

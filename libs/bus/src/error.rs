@@ -1,7 +1,6 @@
-use std::fmt;
-
 /// A bus failure, always naming the service it concerns.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("service '{service}': {reason}")]
 pub struct BusError {
     pub service: String,
     pub reason: String,
@@ -15,11 +14,3 @@ impl BusError {
         }
     }
 }
-
-impl fmt::Display for BusError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "service '{}': {}", self.service, self.reason)
-    }
-}
-
-impl std::error::Error for BusError {}

@@ -8,6 +8,7 @@
 mod error;
 mod event_loop;
 mod heartbeat;
+mod node;
 mod nodes;
 mod port;
 mod shutdown;
@@ -19,6 +20,7 @@ use pixelnav_types::PipelineName;
 pub use error::BusError;
 pub use event_loop::{EventLoop, Exit, Flow, Source, WaitResult, Wake, wait_until};
 pub use heartbeat::HeartbeatPublisher;
+pub use node::{HEARTBEAT_PERIOD, Node, Task};
 pub use nodes::{cleanup_dead_nodes, pipeline_services};
 pub use port::{Publisher, Received, Subscriber};
 pub use shutdown::{request_shutdown, shutdown_requested};
@@ -33,7 +35,7 @@ pub(crate) fn quiet_iceoryx2_logs() {
 
 /// One process's connection to a pipeline's topics.
 pub struct Bus {
-    node: Node<ipc::Service>,
+    node: iceoryx2::node::Node<ipc::Service>,
     pipeline: PipelineName,
 }
 
@@ -60,7 +62,7 @@ impl Bus {
         &self.pipeline
     }
 
-    pub(crate) fn node(&self) -> &Node<ipc::Service> {
+    pub(crate) fn node(&self) -> &iceoryx2::node::Node<ipc::Service> {
         &self.node
     }
 

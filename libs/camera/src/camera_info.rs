@@ -4,10 +4,18 @@
 
 use yaml_rust2::{Yaml, YamlLoader};
 
-use crate::Intrinsics;
+use crate::{CalibrationError, Intrinsics};
 
 /// Parses either format. Errors name the field and the reason; the caller adds the file.
-pub fn parse(text: &str) -> Result<Intrinsics, String> {
+pub fn parse(text: &str) -> Result<Intrinsics, CalibrationError> {
+    parse_text(text).map_err(|message| match message.split_once(": ") {
+        Some((field, reason)) if !field.contains(' ') => CalibrationError::new(field, reason),
+        _ => CalibrationError::new("file", message),
+    })
+}
+
+/// The messages below start with the field they concern (`key: reason`).
+fn parse_text(text: &str) -> Result<Intrinsics, String> {
     // OpenCV writes a `%YAML:1.0` directive that YAML 1.2 parsers reject, and a custom tag for
     // matrices; neither carries information we need.
     let cleaned: String = text
@@ -72,7 +80,7 @@ pub fn parse(text: &str) -> Result<Intrinsics, String> {
         cy: k[5],
         distortion,
     };
-    intrinsics.validate()?;
+    intrinsics.check()?;
     Ok(intrinsics)
 }
 
@@ -173,7 +181,7 @@ distortion_coefficients: !!opencv-matrix
 
     #[test]
     fn bad_files_name_the_field_and_reason() {
-        let err = |t: &str| parse(t).unwrap_err();
+        let err = |t: &str| parse(t).unwrap_err().to_string();
         assert!(err("image_height: 480\n").contains("image_width: missing"));
         assert!(err(&ROS.replace("[520.5, 0, 321.2,", "[520.5, 0,")).contains("expected 9 values"));
         assert!(err(&ROS.replace("plumb_bob", "equidistant")).contains("equidistant"));

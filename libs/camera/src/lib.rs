@@ -17,6 +17,30 @@ use serde::{Deserialize, Serialize};
 
 pub mod camera_info;
 
+/// A camera model or calibration file value that cannot be used: the field and why.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{field}: {reason}")]
+pub struct CalibrationError {
+    pub field: String,
+    pub reason: String,
+}
+
+impl CalibrationError {
+    pub fn new(field: impl Into<String>, reason: impl Into<String>) -> CalibrationError {
+        CalibrationError {
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+}
+
+/// For callers that still collect errors as text.
+impl From<CalibrationError> for String {
+    fn from(e: CalibrationError) -> String {
+        e.to_string()
+    }
+}
+
 /// Pinhole intrinsics plus OpenCV's plumb-bob distortion (k1, k2, p1, p2, k3).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -66,22 +90,26 @@ impl Intrinsics {
         self.distortion.iter().any(|d| *d != 0.0)
     }
 
-    /// Checks the values a camera model needs to be meaningful.
+    /// [`Intrinsics::check`] as text, for callers that still collect errors as text.
     pub fn validate(&self) -> Result<(), String> {
+        self.check().map_err(String::from)
+    }
+
+    /// Checks the values a camera model needs to be meaningful.
+    pub fn check(&self) -> Result<(), CalibrationError> {
         if self.width == 0 || self.height == 0 {
-            return Err(format!(
-                "image size {}x{} is empty",
-                self.width, self.height
-            ));
+            let size = format!("{}x{} is empty", self.width, self.height);
+            return Err(CalibrationError::new("size", size));
         }
         for (name, v) in [("fx", self.fx), ("fy", self.fy)] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} = {v} must be a positive number"));
+                let reason = format!("{v} must be a positive number");
+                return Err(CalibrationError::new(name, reason));
             }
         }
         for (name, v) in [("cx", self.cx), ("cy", self.cy)] {
             if !v.is_finite() {
-                return Err(format!("{name} = {v} must be finite"));
+                return Err(CalibrationError::new(name, format!("{v} must be finite")));
             }
         }
         Ok(())

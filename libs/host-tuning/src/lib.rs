@@ -14,6 +14,41 @@ use std::fs::{File, OpenOptions};
 use std::io::Write;
 use std::path::Path;
 
+/// Why a host setting cannot be held.
+#[derive(Debug, thiserror::Error)]
+pub enum TuningError {
+    #[error("cpu wake-up latency {0} us: must be below 2^31")]
+    LatencyTooLarge(u32),
+    #[error("cannot open {}: {source}{hint}", device.display())]
+    Open {
+        device: std::path::PathBuf,
+        source: std::io::Error,
+        hint: &'static str,
+    },
+    #[error("cannot write {}: {source}", device.display())]
+    Write {
+        device: std::path::PathBuf,
+        source: std::io::Error,
+    },
+    #[error("cannot read {ONLINE_CPUS}: {0}")]
+    OnlineCpus(std::io::Error),
+    #[error("cannot parse {0:?} as a CPU list")]
+    OnlineList(String),
+    #[error("no CPU given")]
+    NoCpu,
+    #[error("CPU {cpu} is not online (online: {online})")]
+    Offline { cpu: usize, online: String },
+    #[error("{0:?} is not a CPU list like 1 or 0,2-3")]
+    CpuArg(String),
+}
+
+/// For callers that still collect errors as text.
+impl From<TuningError> for String {
+    fn from(e: TuningError) -> String {
+        e.to_string()
+    }
+}
+
 /// The PM QoS device of the CPU wake-up latency.
 pub const CPU_LATENCY_DEVICE: &str = "/dev/cpu_dma_latency";
 
@@ -27,15 +62,14 @@ pub struct CpuWakeupLatency {
 
 impl CpuWakeupLatency {
     /// Caps the wake-up latency of every CPU at `max_us` microseconds while the result lives.
-    pub fn hold(max_us: u32) -> Result<CpuWakeupLatency, String> {
+    pub fn hold(max_us: u32) -> Result<CpuWakeupLatency, TuningError> {
         Self::hold_at(Path::new(CPU_LATENCY_DEVICE), max_us)
     }
 
-    fn hold_at(device: &Path, max_us: u32) -> Result<CpuWakeupLatency, String> {
-        let value = i32::try_from(max_us)
-            .map_err(|_| format!("cpu wake-up latency {max_us} us: must be below 2^31"))?;
-        let mut file = OpenOptions::new().write(true).open(device).map_err(|e| {
-            let hint = match e.kind() {
+    fn hold_at(device: &Path, max_us: u32) -> Result<CpuWakeupLatency, TuningError> {
+        let value = i32::try_from(max_us).map_err(|_| TuningError::LatencyTooLarge(max_us))?;
+        let mut file = OpenOptions::new().write(true).open(device).map_err(|source| {
+            let hint = match source.kind() {
                 std::io::ErrorKind::PermissionDenied => {
                     " (it is root's: run as root, or let the service's user write it, e.g. a udev \
                      rule)"
@@ -43,11 +77,18 @@ impl CpuWakeupLatency {
                 std::io::ErrorKind::NotFound => " (this kernel has no PM QoS device)",
                 _ => "",
             };
-            format!("cannot open {}: {e}{hint}", device.display())
+            TuningError::Open {
+                device: device.to_path_buf(),
+                source,
+                hint,
+            }
         })?;
         // The device takes the value as a native-endian 32-bit integer.
         file.write_all(&value.to_ne_bytes())
-            .map_err(|e| format!("cannot write {}: {e}", device.display()))?;
+            .map_err(|source| TuningError::Write {
+                device: device.to_path_buf(),
+                source,
+            })?;
         Ok(CpuWakeupLatency {
             _file: file,
             max_us,
@@ -76,22 +117,24 @@ const ONLINE_CPUS: &str = "/sys/devices/system/cpu/online";
 
 impl CpuSet {
     /// The set of `cpus`; an empty list, or a CPU that is not online, is an error naming it.
-    pub fn new(cpus: &[usize]) -> Result<CpuSet, String> {
-        let text = std::fs::read_to_string(ONLINE_CPUS)
-            .map_err(|e| format!("cannot read {ONLINE_CPUS}: {e}"))?;
+    pub fn new(cpus: &[usize]) -> Result<CpuSet, TuningError> {
+        let text = std::fs::read_to_string(ONLINE_CPUS).map_err(TuningError::OnlineCpus)?;
         Self::within(cpus, text.trim())
     }
 
-    fn within(cpus: &[usize], online: &str) -> Result<CpuSet, String> {
+    fn within(cpus: &[usize], online: &str) -> Result<CpuSet, TuningError> {
         if cpus.is_empty() {
-            return Err("no CPU given".into());
+            return Err(TuningError::NoCpu);
         }
-        let up = parse_cpu_list(online).ok_or_else(|| format!("cannot parse {online:?}"))?;
+        let up = parse_cpu_list(online).ok_or_else(|| TuningError::OnlineList(online.into()))?;
         // SAFETY: an all-zero cpu_set_t is the empty set.
         let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
         for &cpu in cpus {
             if !up.contains(&cpu) {
-                return Err(format!("CPU {cpu} is not online (online: {online})"));
+                return Err(TuningError::Offline {
+                    cpu,
+                    online: online.into(),
+                });
             }
             // SAFETY: cpu is an online CPU, below CPU_SETSIZE.
             unsafe { libc::CPU_SET(cpu, &mut set) };
@@ -127,10 +170,10 @@ fn parse_cpu_list(text: &str) -> Option<Vec<usize>> {
 }
 
 /// "1" or "0,2-3" as given on a command line, for `CpuSet::new`.
-pub fn parse_cpus_arg(text: &str) -> Result<Vec<usize>, String> {
+pub fn parse_cpus_arg(text: &str) -> Result<Vec<usize>, TuningError> {
     parse_cpu_list(text.trim())
         .filter(|c| !c.is_empty())
-        .ok_or_else(|| format!("{text:?} is not a CPU list like 1 or 0,2-3"))
+        .ok_or_else(|| TuningError::CpuArg(text.into()))
 }
 
 #[cfg(test)]
@@ -141,7 +184,7 @@ mod tests {
     fn a_cpu_set_takes_online_cpus_only_and_pins_a_child_process() {
         assert_eq!(parse_cpu_list("0-2,5"), Some(vec![0, 1, 2, 5]));
         assert!(parse_cpus_arg("x").is_err());
-        let err = CpuSet::within(&[3], "0-1").unwrap_err();
+        let err = CpuSet::within(&[3], "0-1").unwrap_err().to_string();
         assert!(err.contains("CPU 3") && err.contains("0-1"), "{err}");
         assert!(CpuSet::within(&[], "0-1").is_err());
 
@@ -177,7 +220,9 @@ mod tests {
         drop(held);
 
         let missing = dir.join("missing");
-        let err = CpuWakeupLatency::hold_at(&missing, 0).unwrap_err();
+        let err = CpuWakeupLatency::hold_at(&missing, 0)
+            .unwrap_err()
+            .to_string();
         assert!(
             err.contains("missing") && err.contains("no PM QoS device"),
             "{err}"

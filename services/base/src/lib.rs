@@ -5,6 +5,7 @@
 
 pub mod drivers;
 pub mod service;
+pub mod stage;
 pub mod wire;
 
 use pixelnav_config::Limits;

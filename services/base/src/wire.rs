@@ -53,13 +53,10 @@ impl SetPoint {
     }
 
     /// The inverse of [`SetPoint::encode`], for receivers written in Rust and for tests.
-    pub fn decode(bytes: &[u8]) -> Result<SetPoint, String> {
+    pub fn decode(bytes: &[u8]) -> Result<SetPoint, WireError> {
         if bytes.starts_with(MAGIC) {
             if bytes.len() != BINARY_LEN {
-                return Err(format!(
-                    "binary set-point has {} bytes, expected {BINARY_LEN}",
-                    bytes.len()
-                ));
+                return Err(WireError::BinaryLength(bytes.len()));
             }
             let u32_at = |i: usize| u32::from_le_bytes(bytes[i..i + 4].try_into().unwrap());
             let u16_at = |i: usize| u16::from_le_bytes(bytes[i..i + 2].try_into().unwrap());
@@ -73,14 +70,15 @@ impl SetPoint {
                 stop: u16_at(18) & FLAG_STOP != 0,
             });
         }
-        let text = std::str::from_utf8(bytes).map_err(|_| "set-point is not UTF-8".to_string())?;
+        let text = std::str::from_utf8(bytes).map_err(|_| WireError::NotUtf8)?;
         let f: Vec<&str> = text.split_whitespace().collect();
         if f.len() != 5 || f[0] != "cmd_vel" {
-            return Err(format!(
-                "expected `cmd_vel <seq> <v> <w> <valid_ms>`, got {text:?}"
-            ));
+            return Err(WireError::NotASetPoint(text.to_string()));
         }
-        let bad = |what: &str| format!("set-point field {what} is not a number in {text:?}");
+        let bad = |field: &'static str| WireError::NotANumber {
+            field,
+            text: text.to_string(),
+        };
         let velocity = Velocity {
             v: f[2].parse().map_err(|_| bad("v"))?,
             w: f[3].parse().map_err(|_| bad("w"))?,
@@ -92,6 +90,19 @@ impl SetPoint {
             stop: velocity == Velocity::default(),
         })
     }
+}
+
+/// Why bytes are not a set-point.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum WireError {
+    #[error("binary set-point has {0} bytes, expected {BINARY_LEN}")]
+    BinaryLength(usize),
+    #[error("set-point is not UTF-8")]
+    NotUtf8,
+    #[error("expected `cmd_vel <seq> <v> <w> <valid_ms>`, got {0:?}")]
+    NotASetPoint(String),
+    #[error("set-point field {field} is not a number in {text:?}")]
+    NotANumber { field: &'static str, text: String },
 }
 
 #[cfg(test)]
@@ -122,7 +133,13 @@ mod tests {
         };
         assert!(SetPoint::decode(&stop.encode(Encoding::Text)).unwrap().stop);
         assert_eq!(stop.encode(Encoding::Binary)[18], 1);
-        assert!(SetPoint::decode(b"cmd_vel 1 x 0 3").is_err());
-        assert!(SetPoint::decode(b"PNV1short").is_err());
+        assert!(matches!(
+            SetPoint::decode(b"cmd_vel 1 x 0 3"),
+            Err(WireError::NotANumber { field: "v", .. })
+        ));
+        assert_eq!(
+            SetPoint::decode(b"PNV1short"),
+            Err(WireError::BinaryLength(9))
+        );
     }
 }

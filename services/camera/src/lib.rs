@@ -5,4 +5,5 @@
 pub mod decode;
 pub mod replay;
 pub mod service;
+pub mod source;
 pub mod v4l2;

@@ -132,17 +132,28 @@ impl Replay {
     }
 
     /// Loads the next frame as RGB8 (width, height); advances even when the image is bad.
-    pub fn take(&mut self) -> Result<(Vec<u8>, u32, u32), String> {
+    pub fn take(&mut self) -> Result<(Vec<u8>, u32, u32), BadFrame> {
         let path = &self.frames[self.next];
         self.next += 1;
-        let img = image::open(path).map_err(|e| {
+        let img = image::open(path).map_err(|source| {
             self.bad_frames += 1;
-            format!("{}: {e}", path.display())
+            BadFrame {
+                path: path.clone(),
+                source,
+            }
         })?;
         let rgb = img.into_rgb8();
         let (w, h) = rgb.dimensions();
         Ok((rgb.into_raw(), w, h))
     }
+}
+
+/// A recorded image that cannot be read (it is skipped and counted).
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {source}", path.display())]
+pub struct BadFrame {
+    pub path: PathBuf,
+    pub source: image::ImageError,
 }
 
 #[cfg(test)]

@@ -2,18 +2,14 @@
 //! resolution, published on `frame` with a trace that starts at the capture time.
 
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, bail};
-use pixelnav_bus::{Bus, HeartbeatPublisher, Publisher, shutdown_requested};
+use anyhow::{Context, Result};
+use pixelnav_bus::{Node, shutdown_requested};
 use pixelnav_config::RobotConfig;
-use pixelnav_types::{
-    FrameHeader, PipelineName, Stage, Trace, monotonic_ns, service_state, topics,
-};
+use pixelnav_types::topics;
 
-use crate::decode::resize_rgb;
-use crate::replay::Replay;
-use crate::v4l2::{PixelFormat, V4l2Camera};
+use crate::source::{CameraStage, FrameSource, Next};
+use crate::v4l2::PixelFormat;
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct CameraArgs {
@@ -53,118 +49,54 @@ pub struct CameraArgs {
     pub stall_timeout_s: f64,
 }
 
-struct Output {
-    publisher: Publisher<FrameHeader, [u8]>,
-    camera_id: u32,
-    width: u32,
-    height: u32,
-    frame_id: u64,
-}
-
-impl Output {
-    fn publish(&mut self, rgb: &[u8], w: u32, h: u32, capture_ns: u64) -> Result<()> {
-        let resized;
-        let pixels = if (w, h) == (self.width, self.height) {
-            rgb
-        } else {
-            resized = resize_rgb(rgb, w, h, self.width, self.height)?;
-            &resized
-        };
-        let mut trace = Trace::new(self.frame_id, capture_ns);
-        trace.push(Stage::Camera, capture_ns, monotonic_ns());
-        self.publisher.send_copy(
-            FrameHeader::rgb8(trace, self.camera_id, self.width, self.height),
-            pixels,
-        )?;
-        self.frame_id += 1;
-        Ok(())
-    }
+/// The replay, or the device (`--device`), opened as the arguments say.
+fn open_source(a: &CameraArgs) -> Result<FrameSource> {
+    Ok(match &a.replay {
+        Some(dir) => {
+            let ts = a.timestamps.as_deref();
+            FrameSource::replay(dir, ts, a.fps, a.speed, a.looped)?
+        }
+        None => {
+            let path = a.device.clone().context("give --device or --replay")?;
+            let size = (a.capture_width, a.capture_height);
+            FrameSource::device(path, a.format, size, a.fps, a.stall_timeout_s)?
+        }
+    })
 }
 
 pub fn run(args: CameraArgs) -> Result<()> {
     let robot = RobotConfig::load(&args.robot)?;
     let k = robot.camera.intrinsics;
-    let bus = Bus::open(&PipelineName::new(&args.pipeline)?, "camera")?;
-    let mut out = Output {
-        publisher: bus.slice_publisher(&topics::FRAME, k.width as usize * k.height as usize * 3)?,
-        camera_id: args.camera_id,
-        width: k.width,
-        height: k.height,
-        frame_id: 0,
-    };
-    let mut heartbeat = HeartbeatPublisher::new(&bus, "camera", Duration::from_millis(250))?;
-    if let Some(dir) = &args.replay {
-        let mut replay = Replay::open(
-            dir,
-            args.timestamps.as_deref(),
-            args.fps,
-            args.speed,
-            args.looped,
-        )?;
-        eprintln!(
-            "camera: replaying {} frames from {} at {}x speed",
-            replay.len(),
-            dir.display(),
-            args.speed
-        );
-        heartbeat.beat(service_state::READY, 0)?;
-        while let Some(due) = replay.due() {
-            loop {
-                if shutdown_requested() {
-                    return stop(&mut heartbeat, &out);
-                }
-                let left = due.saturating_duration_since(Instant::now());
-                if left.is_zero() {
-                    break;
-                }
-                std::thread::sleep(left.min(Duration::from_millis(20)));
-                heartbeat.beat_if_due(out.publisher.sent())?;
-            }
-            match replay.take() {
-                Ok((rgb, w, h)) => out.publish(&rgb, w, h, monotonic_ns())?,
-                Err(e) => eprintln!("camera: skipped {e}"),
-            }
-            heartbeat.beat_if_due(out.publisher.sent())?;
-        }
-        eprintln!(
-            "camera: replay finished, {} frames published, {} unreadable",
-            out.frame_id, replay.bad_frames
-        );
-        return stop(&mut heartbeat, &out);
-    }
-
-    let device = args.device.as_ref().context("give --device or --replay")?;
-    let mut cam = V4l2Camera::open(
-        device,
-        args.format,
-        args.capture_width,
-        args.capture_height,
-        args.fps.round().max(1.0) as u32,
-    )?;
-    eprintln!("camera: streaming {}", cam.describe());
-    heartbeat.beat(service_state::READY, 0)?;
+    let mut node = Node::open(&args.pipeline, "camera")?;
+    let frame_len = k.width as usize * k.height as usize * 3;
+    let frames = node.bus().slice_publisher(&topics::FRAME, frame_len)?;
+    let mut stage = CameraStage::new(args.camera_id, k.width, k.height);
+    let mut source = open_source(&args)?;
+    node.ready()?;
     let mut rgb = Vec::new();
-    let mut last_frame = Instant::now();
     while !shutdown_requested() {
-        match cam.next_frame(&mut rgb, Duration::from_millis(100))? {
-            Some(capture) => {
-                out.publish(&rgb, cam.width, cam.height, capture)?;
-                last_frame = Instant::now();
+        match source.next(&mut rgb)? {
+            Next::Image {
+                width: w,
+                height: h,
+                capture_ns: t,
+            } => {
+                let (header, pixels) = stage.on_image(&rgb, w, h, t)?;
+                frames.send_copy(header, &pixels)?;
             }
-            None if last_frame.elapsed().as_secs_f64() > args.stall_timeout_s => bail!(
-                "{}: no good frame for {:.1} s ({} bad frames)",
-                device.display(),
-                last_frame.elapsed().as_secs_f64(),
-                cam.bad_frames
-            ),
-            None => {}
+            Next::Waiting => {}
+            Next::Skipped(why) => eprintln!("camera: skipped {why}"),
+            Next::End => {
+                let bad = source.bad_frames();
+                let published = stage.frames();
+                eprintln!(
+                    "camera: replay finished, {published} frames published, {bad} unreadable"
+                );
+                break;
+            }
         }
-        heartbeat.beat_if_due(out.publisher.sent())?;
+        node.beat_if_due(frames.sent())?;
     }
-    stop(&mut heartbeat, &out)
-}
-
-fn stop(heartbeat: &mut HeartbeatPublisher, out: &Output) -> Result<()> {
-    heartbeat.beat(service_state::STOPPING, out.publisher.sent())?;
+    node.stopping(frames.sent())?;
     Ok(())
 }

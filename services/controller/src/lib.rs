@@ -11,6 +11,7 @@ pub mod mppi;
 pub mod obstacles;
 pub mod savgol;
 pub mod service;
+pub mod stage;
 
 use pixelnav_camera::GroundCamera;
 use pixelnav_config::Limits;

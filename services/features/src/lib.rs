@@ -9,6 +9,7 @@
 pub mod detect;
 pub mod global;
 pub mod service;
+pub mod stage;
 
 use std::path::PathBuf;
 
@@ -16,6 +17,7 @@ use pixelnav_inference::{InferenceConfig, InferenceError, Model, TensorSpec};
 use serde::{Deserialize, Serialize};
 
 pub use detect::Keypoint;
+pub use stage::{FeaturesOutput, FeaturesStage};
 
 /// The `[features]` section.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -47,6 +49,43 @@ impl Default for FeaturesConfig {
             global: global::GlobalConfig::default(),
             inference: InferenceConfig::default(),
         }
+    }
+}
+
+impl pixelnav_config::Section for FeaturesConfig {
+    const NAME: &'static str = "features";
+
+    /// Values the extractor cannot work with, named by their key in `[features]`.
+    fn validate(&self) -> Result<(), pixelnav_config::FieldError> {
+        use pixelnav_config::check;
+        check(
+            (0.0..=1.0).contains(&self.threshold),
+            "features.threshold",
+            format!("must be a score in [0, 1], got {}", self.threshold),
+        )?;
+        check(
+            self.max_keypoints >= 1,
+            "features.max_keypoints",
+            "must be at least 1",
+        )?;
+        check(
+            self.min_keypoints <= self.max_keypoints,
+            "features.min_keypoints",
+            format!(
+                "must not exceed max_keypoints ({}), got {}",
+                self.max_keypoints, self.min_keypoints
+            ),
+        )?;
+        check(
+            self.global.p.is_finite() && self.global.p > 0.0,
+            "features.global.p",
+            format!("the GeM exponent must be positive, got {}", self.global.p),
+        )?;
+        check(
+            self.global.std.iter().all(|s| s.is_finite() && *s > 0.0),
+            "features.global.std",
+            format!("must be positive, got {:?}", self.global.std),
+        )
     }
 }
 

@@ -1,16 +1,16 @@
 //! The `features` service: every frame -> keypoints with descriptors, and a global descriptor.
 
 use std::path::PathBuf;
-use std::time::Duration;
 
 use anyhow::Result;
-use pixelnav_bus::{Bus, EventLoop, Flow, HeartbeatPublisher, Source};
+use pixelnav_bus::{
+    EventLoop, Flow, HEARTBEAT_PERIOD, Node, Publisher, Source, Subscriber, Task, Wake,
+};
 use pixelnav_types::{
-    DESCRIPTOR_SLOT, FeaturePoint, FeaturesHeader, GlobalDescriptorHeader, PipelineName, Stage,
-    monotonic_ns, service_state, topics,
+    FeaturePoint, FeaturesHeader, FrameHeader, GlobalDescriptorHeader, monotonic_ns, topics,
 };
 
-use crate::{Extractor, FeaturesConfig};
+use crate::{FeaturesConfig, FeaturesStage};
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct FeaturesArgs {
@@ -24,57 +24,56 @@ pub struct FeaturesArgs {
 }
 
 pub fn load_config(path: &PathBuf) -> Result<FeaturesConfig> {
-    Ok(pixelnav_config::load_section(path, "features")?)
+    Ok(pixelnav_config::load_validated(path)?)
+}
+
+struct Wiring<'a> {
+    frames: &'a Subscriber<FrameHeader, [u8]>,
+    features: Publisher<FeaturesHeader, [FeaturePoint]>,
+    globals: Publisher<GlobalDescriptorHeader, [f32]>,
+    stage: FeaturesStage,
+}
+
+impl Task for Wiring<'_> {
+    type Error = anyhow::Error;
+
+    fn process(&mut self, _: Wake) -> Result<Flow> {
+        if let Some((frame, _)) = self.frames.latest()? {
+            let received = monotonic_ns();
+            let out = self
+                .stage
+                .on_frame(frame.user_header(), frame.payload(), received)?;
+            drop(frame);
+            self.features
+                .send_with(out.features.keypoints.len(), |pts| out.fill_features(pts))?;
+            self.globals
+                .send_copy(out.global_header(), &out.features.global)?;
+        }
+        Ok(Flow::Continue)
+    }
+
+    fn published(&self) -> u64 {
+        self.features.sent()
+    }
 }
 
 pub fn run(args: FeaturesArgs) -> Result<()> {
-    let cfg = load_config(&args.method)?;
-    let mut extractor = Extractor::new(cfg)?;
-    let bus = Bus::open(&PipelineName::new(&args.pipeline)?, &args.name)?;
-    let frames = bus.slice_subscriber(&topics::FRAME)?;
-    let features = bus.slice_publisher(&topics::FEATURES, 512)?;
-    let globals = bus.slice_publisher(&topics::GLOBAL_DESCRIPTOR, 512)?;
-    let mut heartbeat = HeartbeatPublisher::new(&bus, &args.name, Duration::from_millis(250))?;
-    heartbeat.beat(service_state::READY, 0)?;
+    let stage = FeaturesStage::new(load_config(&args.method)?)?;
+    let node = Node::open(&args.pipeline, &args.name)?;
+    let frames = node.bus().slice_subscriber(&topics::FRAME)?;
+    let mut wiring = Wiring {
+        frames: &frames,
+        features: node.bus().slice_publisher(&topics::FEATURES, 512)?,
+        globals: node
+            .bus()
+            .slice_publisher(&topics::GLOBAL_DESCRIPTOR, 512)?,
+        stage,
+    };
     let sources: [&dyn Source; 1] = [&frames];
-    EventLoop::new()
-        .tick(Duration::from_millis(250))
-        .run(&sources, |_| -> Result<Flow> {
-            if let Some((frame, _)) = frames.latest()? {
-                let received = monotonic_ns();
-                let h = *frame.user_header();
-                let f = extractor.extract(frame.payload(), h.width as usize, h.height as usize)?;
-                drop(frame);
-                let dim = f.dim.min(DESCRIPTOR_SLOT);
-                let published = monotonic_ns();
-                let trace = h.trace.derive(Stage::Features, received, published);
-                features.send_with(f.keypoints.len(), |pts: &mut [FeaturePoint]| {
-                    for (i, (p, k)) in pts.iter_mut().zip(&f.keypoints).enumerate() {
-                        p.x = k.x;
-                        p.y = k.y;
-                        p.score = k.score;
-                        p.descriptor[..dim].copy_from_slice(&f.descriptor(i)[..dim]);
-                    }
-                    FeaturesHeader {
-                        trace,
-                        image_width: f.width,
-                        image_height: f.height,
-                        descriptor_dim: dim as u32,
-                        _reserved: 0,
-                    }
-                })?;
-                globals.send_copy(
-                    GlobalDescriptorHeader {
-                        trace,
-                        dim: f.global.len() as u32,
-                        _reserved: 0,
-                    },
-                    &f.global,
-                )?;
-            }
-            heartbeat.beat_if_due(features.sent())?;
-            Ok(Flow::Continue)
-        })?;
-    heartbeat.beat(service_state::STOPPING, features.sent())?;
+    node.run(
+        EventLoop::new().tick(HEARTBEAT_PERIOD),
+        &sources,
+        &mut wiring,
+    )?;
     Ok(())
 }

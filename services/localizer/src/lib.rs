@@ -16,12 +16,15 @@
 //! freezes. With `odometry_sigma_m` the prediction also moves the belief by the distance driven.
 
 pub mod service;
+pub mod stage;
 
 use std::collections::VecDeque;
 
 use pixelnav_cpu_dispatch::multiversion;
 use pixelnav_graph::{Graph, shortest_path};
 use serde::{Deserialize, Serialize};
+
+pub use stage::LocalizerStage;
 
 /// The `[localizer]` section.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -81,6 +84,65 @@ impl Default for LocalizerConfig {
             odometry_sigma_m: 0.0,
         }
     }
+}
+
+impl pixelnav_config::Section for LocalizerConfig {
+    const NAME: &'static str = "localizer";
+
+    /// Values the filter cannot work with, named by their key in `[localizer]`.
+    fn validate(&self) -> Result<(), pixelnav_config::FieldError> {
+        use pixelnav_config::check;
+        check(
+            self.rate_hz.is_finite() && self.rate_hz > 0.0,
+            "localizer.rate_hz",
+            format!("must be a positive rate, got {}", self.rate_hz),
+        )?;
+        check(
+            self.temperature.is_finite() && self.temperature > 0.0,
+            "localizer.temperature",
+            format!("must be positive, got {}", self.temperature),
+        )?;
+        check(
+            self.subgoal_offset >= 1,
+            "localizer.subgoal_offset",
+            "must be at least 1 (the subgoal lies ahead)",
+        )?;
+        check(
+            (0.0..=1.0).contains(&self.lost_confidence),
+            "localizer.lost_confidence",
+            format!(
+                "must be a probability in [0, 1], got {}",
+                self.lost_confidence
+            ),
+        )?;
+        for (field, v) in [
+            ("localizer.jump_reach_m", self.jump_reach_m),
+            ("localizer.odometry_sigma_m", self.odometry_sigma_m),
+        ] {
+            check(
+                v.is_finite() && v >= 0.0,
+                field,
+                format!("must be 0 (off) or a positive distance, got {v}"),
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// Why a localizer cannot start or cannot take a measurement.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LocalizerError {
+    #[error("the graph has no global descriptors: build it with features")]
+    NoDescriptors,
+    #[error("goal node {goal} does not exist (the graph has {nodes} nodes)")]
+    NoSuchGoal { goal: usize, nodes: usize },
+    #[error(transparent)]
+    Config(#[from] pixelnav_config::FieldError),
+    #[error(
+        "global descriptors have {got} dimensions, the graph was built with {graph}: use the same \
+         [features] configuration for both"
+    )]
+    DescriptorDimensions { got: usize, graph: usize },
 }
 
 /// All nodes' global descriptors, centred on their mean and i8-quantised for fast scoring.
@@ -216,27 +278,17 @@ impl<'g> Localizer<'g> {
         graph: &'g Graph,
         cfg: LocalizerConfig,
         goal: usize,
-    ) -> Result<Localizer<'g>, String> {
+    ) -> Result<Localizer<'g>, LocalizerError> {
         if !graph.has_features() {
-            return Err("the graph has no global descriptors: build it with features".into());
+            return Err(LocalizerError::NoDescriptors);
         }
         if goal >= graph.len() {
-            return Err(format!(
-                "goal node {goal} does not exist (the graph has {} nodes)",
-                graph.len()
-            ));
+            return Err(LocalizerError::NoSuchGoal {
+                goal,
+                nodes: graph.len(),
+            });
         }
-        if !(cfg.temperature.is_finite() && cfg.temperature > 0.0) || cfg.subgoal_offset == 0 {
-            return Err(
-                "localizer.temperature must be positive and subgoal_offset at least 1".into(),
-            );
-        }
-        if !(cfg.jump_reach_m.is_finite() && cfg.jump_reach_m >= 0.0) {
-            return Err("localizer.jump_reach_m must be 0 (off) or a positive distance".into());
-        }
-        if !(cfg.odometry_sigma_m.is_finite() && cfg.odometry_sigma_m >= 0.0) {
-            return Err("localizer.odometry_sigma_m must be 0 (off) or a positive distance".into());
-        }
+        pixelnav_config::Section::validate(&cfg)?;
         let n = graph.len();
         Ok(Localizer {
             index: NodeIndex::new(&graph.globals, graph.meta.global_dim),

@@ -5,6 +5,7 @@
 //! command. Latency is measured from the stamps, never guessed.
 
 pub mod service;
+pub mod topics;
 
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -136,8 +137,22 @@ impl Monitor {
         *self.subgoal_status.entry(name.to_string()).or_default() += 1;
     }
 
-    pub fn command(&mut self, idle: bool) {
-        self.idle_commands += idle as u64;
+    /// A command: counted when idle, its latency observed unless it is the untraced zero
+    /// command a controller sends when it stops.
+    pub fn command(&mut self, c: &pixelnav_types::Command, now_ns: u64) {
+        self.idle_commands += c.idle as u64;
+        if c.trace.capture_ns != 0 {
+            self.observe("command", &c.trace, now_ns);
+        }
+    }
+
+    /// Writes the report as JSON to `path` (atomically), if one is given.
+    pub fn write_report(&mut self, path: Option<&Path>) -> anyhow::Result<()> {
+        if let Some(p) = path {
+            let report = serde_json::to_vec_pretty(&self.report())?;
+            pixelnav_files::write_atomically(p, &report)?;
+        }
+        Ok(())
     }
 
     /// A heartbeat: a new pid for a known service is a restart.
@@ -343,6 +358,14 @@ mod tests {
         assert!((get("traversability", "hop").p50_us - 0.2).abs() < 0.01);
         assert!((get("controller", "hop").p50_us - 0.2).abs() < 0.01);
         assert!((r.end_to_end.p50_us - 1.8).abs() < 0.01);
+        let stop = pixelnav_types::Command {
+            idle: true,
+            ..Default::default()
+        };
+        m.command(&stop, 3_000);
+        let r = m.report();
+        assert_eq!(r.idle_commands, 1, "the stop command is counted as idle");
+        assert_eq!(r.end_to_end.count, 1, "but has no latency");
         m.heartbeat("x", 1);
         m.heartbeat("x", 1);
         m.heartbeat("x", 2);

@@ -4,8 +4,10 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Result;
-use pixelnav_bus::{Bus, EventLoop, Flow, Source};
-use pixelnav_types::{PipelineName, monotonic_ns, topics};
+use pixelnav_bus::{EventLoop, Flow, Node, Task, Wake};
+use pixelnav_types::monotonic_ns;
+
+use crate::topics::Topics;
 
 use crate::{Monitor, plot, table};
 
@@ -33,88 +35,62 @@ pub struct MonitorArgs {
     pub json: bool,
 }
 
+struct Wiring<'a> {
+    t: &'a Topics,
+    monitor: Monitor,
+    args: &'a MonitorArgs,
+    started: Instant,
+    last_write: Instant,
+}
+
+impl Task for Wiring<'_> {
+    type Error = anyhow::Error;
+
+    fn process(&mut self, _: Wake) -> Result<Flow> {
+        let m = &mut self.monitor;
+        self.t.observe(m, monotonic_ns())?;
+        if self.last_write.elapsed() >= Duration::from_secs(1) {
+            self.last_write = Instant::now();
+            if self.args.live {
+                // Clear the screen and redraw.
+                print!("\x1b[2J\x1b[H{}", table(&m.report()));
+            }
+            m.write_report(self.args.out.as_deref())?;
+        }
+        let d = self.args.duration_s;
+        let over = d > 0.0 && self.started.elapsed().as_secs_f64() >= d;
+        Ok(if over { Flow::Stop } else { Flow::Continue })
+    }
+
+    /// The monitor publishes nothing but its heartbeat.
+    fn published(&self) -> u64 {
+        0
+    }
+}
+
 pub fn run(a: MonitorArgs) -> Result<()> {
-    let bus = Bus::open(&PipelineName::new(&a.pipeline)?, "monitor")?;
-    let frames = bus.slice_subscriber(&topics::FRAME)?;
-    let masks = bus.slice_subscriber(&topics::MASK)?;
-    let features = bus.slice_subscriber(&topics::FEATURES)?;
-    let globals = bus.slice_subscriber(&topics::GLOBAL_DESCRIPTOR)?;
-    let subgoals = bus.subscriber(&topics::SUBGOAL)?;
-    let pixels = bus.subscriber(&topics::SUBGOAL_PIXEL)?;
-    let commands = bus.subscriber(&topics::COMMAND)?;
-    let heartbeats = bus.subscriber(&topics::HEARTBEAT)?;
-    let mut beat =
-        pixelnav_bus::HeartbeatPublisher::new(&bus, "monitor", Duration::from_millis(250))?;
-    beat.beat(pixelnav_types::service_state::READY, 0)?;
-    let mut m = match &a.csv {
+    let node = Node::open(&a.pipeline, "monitor")?;
+    let t = Topics::open(node.bus())?;
+    let monitor = match &a.csv {
         Some(p) => Monitor::with_csv(p)?,
         None => Monitor::default(),
     };
-    let started = Instant::now();
-    let mut last_write = Instant::now();
-    let write = |m: &mut Monitor| -> Result<()> {
-        if let Some(p) = &a.out {
-            pixelnav_files::write_atomically(p, &serde_json::to_vec_pretty(&m.report())?)?;
-        }
-        Ok(())
+    let (started, last_write) = (Instant::now(), Instant::now());
+    let mut w = Wiring {
+        t: &t,
+        monitor,
+        args: &a,
+        started,
+        last_write,
     };
-    let sources: [&dyn Source; 8] = [
-        &frames,
-        &masks,
-        &features,
-        &globals,
-        &subgoals,
-        &pixels,
-        &commands,
-        &heartbeats,
-    ];
-    EventLoop::new()
-        .tick(Duration::from_millis(200))
-        .run(&sources, |_| -> Result<Flow> {
-            let now = monotonic_ns();
-            while let Some(s) = frames.receive()? {
-                m.observe("frame", &s.user_header().trace, now);
-            }
-            while let Some(s) = masks.receive()? {
-                m.observe("mask", &s.user_header().trace, now);
-            }
-            while let Some(s) = features.receive()? {
-                m.observe("features", &s.user_header().trace, now);
-            }
-            while let Some(s) = globals.receive()? {
-                m.observe("global_descriptor", &s.user_header().trace, now);
-            }
-            while let Some(s) = subgoals.receive()? {
-                m.observe("subgoal", &s.payload().trace, now);
-            }
-            while let Some(s) = pixels.receive()? {
-                m.observe("subgoal_pixel", &s.payload().trace, now);
-                m.subgoal_pixel(s.payload().status);
-            }
-            while let Some(s) = commands.receive()? {
-                let c = s.payload();
-                m.command(c.idle);
-                if c.trace.capture_ns != 0 {
-                    m.observe("command", &c.trace, now);
-                }
-            }
-            while let Some(s) = heartbeats.receive()? {
-                let h = s.payload();
-                m.heartbeat(h.service_name(), h.pid);
-            }
-            beat.beat_if_due(0)?;
-            if last_write.elapsed() >= Duration::from_secs(1) {
-                last_write = Instant::now();
-                if a.live {
-                    // Clear the screen and redraw.
-                    print!("\x1b[2J\x1b[H{}", table(&m.report()));
-                }
-                write(&mut m)?;
-            }
-            let over = a.duration_s > 0.0 && started.elapsed().as_secs_f64() >= a.duration_s;
-            Ok(if over { Flow::Stop } else { Flow::Continue })
-        })?;
-    write(&mut m)?;
+    let sources = t.sources();
+    node.run(
+        EventLoop::new().tick(Duration::from_millis(200)),
+        &sources,
+        &mut w,
+    )?;
+    let m = &mut w.monitor;
+    m.write_report(a.out.as_deref())?;
     let r = m.report();
     if let Some(p) = &a.plot {
         plot(&m.curves(), p)?;

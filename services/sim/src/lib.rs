@@ -10,14 +10,21 @@
 //!   collisions.
 //! - [`appearance`]: brightness, colour temperature and sensor noise perturbations.
 //! - [`teach`]: driving the expert route and writing images plus a TUM trajectory.
+//! - [`simulation`]: one run (render, truth, noisy odometry, a step, the episode's score),
+//!   [`lockstep`]: which command a step executes, [`publish`]: the simulator's ports,
+//!   [`settings`]: `[sim]` and `[episode]`; [`service`] wires them together.
 
 pub mod appearance;
 pub mod episode;
 pub mod geometry;
+pub mod lockstep;
 pub mod physics;
+pub mod publish;
 pub mod randomize;
 pub mod render;
 pub mod service;
+pub mod settings;
+pub mod simulation;
 pub mod teach;
 pub mod texture;
 pub mod world;

@@ -8,11 +8,14 @@
 //! frame and cut at the threshold (the paper: 0.95).
 
 pub mod service;
+pub mod stage;
 
 use std::path::PathBuf;
 
 use pixelnav_inference::{InferenceConfig, InferenceError, Model, TensorSpec};
 use serde::{Deserialize, Serialize};
+
+pub use stage::TraversabilityStage;
 
 /// ADE20K (150 classes, 0-based) classes one can drive on: floor 3, road 6, grass 9, sidewalk 11,
 /// earth 13, rug 28, field 29, sand 46, path 52, runway 54, dirt track 91.
@@ -53,6 +56,38 @@ impl Default for TraversabilityConfig {
             min_obstacle_px: 0,
             inference: InferenceConfig::default(),
         }
+    }
+}
+
+impl pixelnav_config::Section for TraversabilityConfig {
+    const NAME: &'static str = "traversability";
+
+    /// Values the segmenter cannot work with, named by their key in `[traversability]`.
+    fn validate(&self) -> Result<(), pixelnav_config::FieldError> {
+        use pixelnav_config::check;
+        check(
+            (0.0..=1.0).contains(&self.threshold),
+            "traversability.threshold",
+            format!("must be a probability in [0, 1], got {}", self.threshold),
+        )?;
+        check(
+            !self.traversable_classes.is_empty(),
+            "traversability.traversable_classes",
+            "must name at least one class",
+        )?;
+        check(
+            self.std.iter().all(|s| s.is_finite() && *s > 0.0),
+            "traversability.std",
+            format!("must be positive, got {:?}", self.std),
+        )?;
+        check(
+            (self.input_size[0] == 0) == (self.input_size[1] == 0),
+            "traversability.input_size",
+            format!(
+                "must be [0, 0] (the frame's size) or both positive, got {:?}",
+                self.input_size
+            ),
+        )
     }
 }
 

@@ -1,15 +1,14 @@
 //! The `traversability` service: Frame -> Mask.
 
 use std::path::PathBuf;
-use std::time::Duration;
 
 use anyhow::Result;
-use pixelnav_bus::{Bus, EventLoop, Flow, HeartbeatPublisher, Source};
-use pixelnav_types::{
-    MaskHeader, PipelineName, Stage, mask_source, monotonic_ns, service_state, topics,
+use pixelnav_bus::{
+    EventLoop, Flow, HEARTBEAT_PERIOD, Node, Publisher, Source, Subscriber, Task, Wake,
 };
+use pixelnav_types::{FrameHeader, MaskHeader, monotonic_ns, topics};
 
-use crate::{Segmenter, TraversabilityConfig};
+use crate::{TraversabilityConfig, TraversabilityStage};
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct TraversabilityArgs {
@@ -26,7 +25,33 @@ pub struct TraversabilityArgs {
 }
 
 pub fn load_config(path: &PathBuf) -> Result<TraversabilityConfig> {
-    Ok(pixelnav_config::load_section(path, "traversability")?)
+    Ok(pixelnav_config::load_validated(path)?)
+}
+
+struct Wiring<'a> {
+    frames: &'a Subscriber<FrameHeader, [u8]>,
+    masks: Publisher<MaskHeader, [u8]>,
+    stage: TraversabilityStage,
+}
+
+impl Task for Wiring<'_> {
+    type Error = anyhow::Error;
+
+    fn process(&mut self, _: Wake) -> Result<Flow> {
+        if let Some((frame, _)) = self.frames.latest()? {
+            let received = monotonic_ns();
+            let (header, mask) =
+                self.stage
+                    .on_frame(frame.user_header(), frame.payload(), received)?;
+            drop(frame);
+            self.masks.send_copy(header, &mask)?;
+        }
+        Ok(Flow::Continue)
+    }
+
+    fn published(&self) -> u64 {
+        self.masks.sent()
+    }
 }
 
 pub fn run(args: TraversabilityArgs) -> Result<()> {
@@ -34,38 +59,19 @@ pub fn run(args: TraversabilityArgs) -> Result<()> {
     if let Some(m) = &args.model {
         cfg.model = m.clone();
     }
-    let threshold = cfg.threshold;
-    let mut seg = Segmenter::new(cfg)?;
-    let bus = Bus::open(&PipelineName::new(&args.pipeline)?, &args.name)?;
-    let frames = bus.slice_subscriber(&topics::FRAME)?;
-    let masks = bus.slice_publisher(&topics::MASK, 320 * 240)?;
-    let mut heartbeat = HeartbeatPublisher::new(&bus, &args.name, Duration::from_millis(250))?;
-    heartbeat.beat(service_state::READY, 0)?;
+    let stage = TraversabilityStage::new(cfg)?;
+    let node = Node::open(&args.pipeline, &args.name)?;
+    let frames = node.bus().slice_subscriber(&topics::FRAME)?;
+    let mut wiring = Wiring {
+        frames: &frames,
+        masks: node.bus().slice_publisher(&topics::MASK, 320 * 240)?,
+        stage,
+    };
     let sources: [&dyn Source; 1] = [&frames];
-    EventLoop::new()
-        .tick(Duration::from_millis(250))
-        .run(&sources, |_| -> Result<Flow> {
-            if let Some((frame, _)) = frames.latest()? {
-                let received = monotonic_ns();
-                let h = *frame.user_header();
-                let mask = seg.mask(frame.payload(), h.width as usize, h.height as usize)?;
-                drop(frame);
-                masks.send_copy(
-                    MaskHeader {
-                        trace: h
-                            .trace
-                            .derive(Stage::Traversability, received, monotonic_ns()),
-                        width: h.width,
-                        height: h.height,
-                        threshold,
-                        source: mask_source::MODEL,
-                    },
-                    &mask,
-                )?;
-            }
-            heartbeat.beat_if_due(masks.sent())?;
-            Ok(Flow::Continue)
-        })?;
-    heartbeat.beat(service_state::STOPPING, masks.sent())?;
+    node.run(
+        EventLoop::new().tick(HEARTBEAT_PERIOD),
+        &sources,
+        &mut wiring,
+    )?;
     Ok(())
 }

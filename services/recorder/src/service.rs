@@ -1,0 +1,86 @@
+//! The `recorder` service: every message of the recorded topics into a session folder.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{Result, bail};
+use pixelnav_bus::{EventLoop, Flow, Node, Task, Wake};
+
+use crate::session::{SessionOptions, SessionWriter, next_session};
+use crate::topics::Topics;
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct RecorderArgs {
+    #[arg(long, default_value = "default")]
+    pub pipeline: String,
+    /// The session folder; must not hold a session already.
+    #[arg(long, required_unless_present = "under", conflicts_with = "under")]
+    pub out: Option<PathBuf>,
+    /// Record into the first free `DIR/NNNN` (one session per start, for services that restart).
+    #[arg(long)]
+    pub under: Option<PathBuf>,
+    /// Record every n-th frame (commands and traces are always recorded in full).
+    #[arg(long, default_value_t = 1)]
+    pub every: u64,
+    /// Frames waiting for the disk before new ones are dropped.
+    #[arg(long, default_value_t = 32)]
+    pub queue: usize,
+    /// Also record every mask and subgoal pixel (the controller's inputs), so that the
+    /// controller's stage can be replayed from the session.
+    #[arg(long)]
+    pub stage_inputs: bool,
+}
+
+struct Wiring<'a> {
+    t: &'a Topics,
+    session: SessionWriter,
+}
+
+impl Task for Wiring<'_> {
+    type Error = anyhow::Error;
+
+    fn process(&mut self, _: Wake) -> Result<Flow> {
+        self.t.record(&mut self.session)?;
+        self.session.tick()?;
+        Ok(Flow::Continue)
+    }
+
+    fn published(&self) -> u64 {
+        self.session.frames_recorded()
+    }
+
+    fn stop(&mut self) -> Result<()> {
+        eprintln!("recorder: {}", self.session.finish()?);
+        Ok(())
+    }
+}
+
+pub fn run(args: RecorderArgs) -> Result<()> {
+    let dir = match (&args.out, &args.under) {
+        (Some(d), _) => d.clone(),
+        (None, Some(root)) => next_session(root),
+        (None, None) => bail!("give --out DIR or --under DIR"),
+    };
+    let options = SessionOptions {
+        pipeline: args.pipeline.clone(),
+        every: args.every,
+        queue: args.queue,
+        stage_inputs: args.stage_inputs,
+    };
+    let session = SessionWriter::create(&dir, options)?;
+    let node = Node::open(&args.pipeline, "recorder")?;
+    let t = Topics::open(node.bus(), args.stage_inputs)?;
+    let sources = t.sources();
+    eprintln!(
+        "recorder: recording pipeline {} into {}",
+        args.pipeline,
+        dir.display()
+    );
+    let mut wiring = Wiring { t: &t, session };
+    node.run(
+        EventLoop::new().tick(Duration::from_millis(250)),
+        &sources,
+        &mut wiring,
+    )?;
+    Ok(())
+}

@@ -1,0 +1,394 @@
+//! Writing a session folder (the layout is in the crate's documentation): one [`SessionWriter`]
+//! takes every message the recorder receives and appends it to its file.
+
+use std::path::{Path, PathBuf};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use crossbeam_channel::{Sender, TrySendError, bounded};
+use pixelnav_files::{AppendLog, FileError, write_atomically};
+use pixelnav_graph::tum::{PlanarPose, camera_convention_line};
+use pixelnav_types::{Command, FrameHeader, MaskHeader, Odometry, Subgoal, SubgoalPixel};
+
+use crate::traces::trace_json;
+
+/// The manifest's format tag; a reader refuses others.
+pub const FORMAT: &str = "pixelnav-session-1";
+
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    #[error("{}: already holds a session; record into a new folder", .0.display())]
+    Exists(PathBuf),
+    #[error("every must be at least 1")]
+    ZeroEvery,
+    #[error("{}: cannot create: {source}", path.display())]
+    Create {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    File(#[from] FileError),
+    #[error("cannot encode {}: {source}", path.display())]
+    Encode {
+        path: PathBuf,
+        source: image::ImageError,
+    },
+    #[error("the image writer stopped")]
+    WriterStopped,
+    #[error("the image writer panicked")]
+    WriterPanicked,
+}
+
+/// What to record beside frames, commands, subgoals and odometry.
+#[derive(Debug, Clone)]
+pub struct SessionOptions {
+    /// The pipeline's name, for the manifest.
+    pub pipeline: String,
+    /// Record every n-th frame.
+    pub every: u64,
+    /// Images waiting for the disk before new ones are dropped.
+    pub queue: usize,
+    /// Also every mask and subgoal pixel: the controller's inputs, so that its stage can be
+    /// replayed from the session.
+    pub stage_inputs: bool,
+}
+
+#[derive(Debug, Default, Clone, Copy)]
+struct Counts {
+    frames_seen: u64,
+    frames_recorded: u64,
+    frames_dropped: u64,
+    masks_recorded: u64,
+    masks_dropped: u64,
+    commands: u64,
+    subgoals: u64,
+    subgoal_pixels: u64,
+    odometry: u64,
+}
+
+/// A PNG to write off the event loop.
+enum Image {
+    Rgb(PathBuf, Vec<u8>, u32, u32),
+    Gray(PathBuf, Vec<u8>, u32, u32),
+}
+
+fn encode(image: Image) -> Result<(), RecordError> {
+    let (path, png) = match image {
+        Image::Rgb(path, rgb, w, h) => {
+            let png = pixelnav_draw::encode_png(&rgb, w, h);
+            let png = png.map_err(|source| RecordError::Encode {
+                path: path.clone(),
+                source,
+            })?;
+            (path, png)
+        }
+        Image::Gray(path, gray, w, h) => {
+            use image::ImageEncoder;
+            let mut png = Vec::new();
+            image::codecs::png::PngEncoder::new(&mut png)
+                .write_image(&gray, w, h, image::ExtendedColorType::L8)
+                .map_err(|source| RecordError::Encode {
+                    path: path.clone(),
+                    source,
+                })?;
+            (path, png)
+        }
+    };
+    write_atomically(&path, &png)?;
+    Ok(())
+}
+
+/// The first `NNNN` folder under `root` that does not exist yet (one session per start, for a
+/// recorder that restarts).
+pub fn next_session(root: &Path) -> PathBuf {
+    (0u32..)
+        .map(|i| root.join(format!("{i:04}")))
+        .find(|p| !p.exists())
+        .expect("a free session number")
+}
+
+pub struct SessionWriter {
+    dir: PathBuf,
+    options: SessionOptions,
+    c: Counts,
+    frames_csv: AppendLog,
+    frames_tum: AppendLog,
+    masks_csv: Option<AppendLog>,
+    commands_csv: AppendLog,
+    subgoals_csv: AppendLog,
+    subgoal_pixels_csv: Option<AppendLog>,
+    odometry_csv: AppendLog,
+    traces: AppendLog,
+    /// None once finished.
+    images: Option<Sender<Image>>,
+    writer: Option<JoinHandle<Result<u64, RecordError>>>,
+    /// Capture time of the first message: CSV times are seconds since then.
+    t0: Option<u64>,
+    pose: PlanarPose,
+    last_manifest: Instant,
+}
+
+impl SessionWriter {
+    /// Starts a session in `dir`, which must not hold one.
+    pub fn create(dir: &Path, options: SessionOptions) -> Result<SessionWriter, RecordError> {
+        if dir.join("session.json").exists() {
+            return Err(RecordError::Exists(dir.to_path_buf()));
+        }
+        if options.every == 0 {
+            return Err(RecordError::ZeroEvery);
+        }
+        let mut folders = vec![dir.join("frames")];
+        if options.stage_inputs {
+            folders.push(dir.join("masks"));
+        }
+        for path in folders {
+            std::fs::create_dir_all(&path).map_err(|source| RecordError::Create {
+                path: dir.to_path_buf(),
+                source,
+            })?;
+        }
+        let log = |name: &str, header: Option<&str>| AppendLog::open(&dir.join(name), header);
+        let optional = |name: &str, header: &str| -> Result<Option<AppendLog>, FileError> {
+            options
+                .stage_inputs
+                .then(|| log(name, Some(header)))
+                .transpose()
+        };
+        // PNG encoding and the disk run on a writer thread; the loop only hands images over.
+        let (images, rx) = bounded::<Image>(options.queue.max(1));
+        let writer = std::thread::spawn(move || -> Result<u64, RecordError> {
+            let mut written = 0;
+            for image in rx {
+                encode(image)?;
+                written += 1;
+            }
+            Ok(written)
+        });
+        let w = SessionWriter {
+            dir: dir.to_path_buf(),
+            frames_csv: log("frames.csv", Some("frame_id,capture_s,file"))?,
+            frames_tum: log("frames.tum", None)?,
+            masks_csv: optional(
+                "masks.csv",
+                "frame_id,capture_s,width,height,threshold,source,file",
+            )?,
+            commands_csv: log(
+                "commands.csv",
+                Some("capture_s,frame_id,v,w,idle,goal_reached,end_to_end_ms"),
+            )?,
+            subgoals_csv: log(
+                "subgoals.csv",
+                Some("capture_s,frame_id,localized_node,subgoal_node,goal_node,confidence,state"),
+            )?,
+            subgoal_pixels_csv: optional(
+                "subgoal_pixels.csv",
+                "capture_s,frame_id,valid,u,v,alpha,goal_reached,status",
+            )?,
+            odometry_csv: log("odometry.csv", Some("capture_s,x,y,theta,v,w,placed"))?,
+            traces: log("traces.jsonl", None)?,
+            images: Some(images),
+            writer: Some(writer),
+            options,
+            c: Counts::default(),
+            t0: None,
+            pose: PlanarPose::default(),
+            last_manifest: Instant::now(),
+        };
+        w.write_manifest(false)?;
+        Ok(w)
+    }
+
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Frames handed to the disk so far (the heartbeat's count).
+    pub fn frames_recorded(&self) -> u64 {
+        self.c.frames_recorded
+    }
+
+    /// Seconds since the session's first message.
+    fn rel(&mut self, ns: u64) -> f64 {
+        let base = *self.t0.get_or_insert(ns);
+        (ns as f64 - base as f64) / 1e9
+    }
+
+    pub fn on_odometry(&mut self, o: &Odometry) -> Result<(), RecordError> {
+        let t = self.rel(o.trace.capture_ns);
+        if self.options.stage_inputs {
+            self.traces.line(&trace_json("odometry", &o.trace))?;
+        }
+        self.pose = PlanarPose {
+            t,
+            x: o.x as f64,
+            y: o.y as f64,
+            theta: o.theta as f64,
+        };
+        self.odometry_csv.line(&format!(
+            "{t:.6},{:.5},{:.5},{:.6},{:.4},{:.4},{}",
+            o.x, o.y, o.theta, o.v, o.w, o.placed
+        ))?;
+        self.c.odometry += 1;
+        Ok(())
+    }
+
+    /// Hands an image to the writer thread; false when its queue is full (the image is dropped).
+    fn queue(&self, image: Image) -> Result<bool, RecordError> {
+        let images = self.images.as_ref().ok_or(RecordError::WriterStopped)?;
+        match images.try_send(image) {
+            Ok(()) => Ok(true),
+            Err(TrySendError::Full(_)) => Ok(false),
+            Err(TrySendError::Disconnected(_)) => Err(RecordError::WriterStopped),
+        }
+    }
+
+    pub fn on_frame(&mut self, h: &FrameHeader, rgb: &[u8]) -> Result<(), RecordError> {
+        self.c.frames_seen += 1;
+        self.traces.line(&trace_json("frame", &h.trace))?;
+        if h.trace.frame_id % self.options.every != 0 {
+            return Ok(());
+        }
+        let t = self.rel(h.trace.capture_ns);
+        let name = format!("{:06}.png", self.c.frames_recorded + self.c.frames_dropped);
+        let path = self.dir.join("frames").join(&name);
+        let pixels = rgb[..h.payload_len()].to_vec();
+        if self.queue(Image::Rgb(path, pixels, h.width, h.height))? {
+            self.c.frames_recorded += 1;
+            let id = h.trace.frame_id;
+            self.frames_csv
+                .line(&format!("{id},{t:.6},frames/{name}"))?;
+            let pose = PlanarPose { t, ..self.pose };
+            self.frames_tum
+                .line(camera_convention_line(&pose, 1.0).trim_end())?;
+        } else {
+            self.c.frames_dropped += 1;
+        }
+        Ok(())
+    }
+
+    pub fn on_mask(&mut self, h: &MaskHeader, mask: &[u8]) -> Result<(), RecordError> {
+        let t = self.rel(h.trace.capture_ns);
+        let name = format!("{:06}.png", self.c.masks_recorded + self.c.masks_dropped);
+        let path = self.dir.join("masks").join(&name);
+        let pixels = mask[..(h.width * h.height) as usize].to_vec();
+        if !self.queue(Image::Gray(path, pixels, h.width, h.height))? {
+            self.c.masks_dropped += 1;
+            return Ok(());
+        }
+        self.c.masks_recorded += 1;
+        if let Some(csv) = &mut self.masks_csv {
+            csv.line(&format!(
+                "{},{t:.6},{},{},{},{},masks/{name}",
+                h.trace.frame_id, h.width, h.height, h.threshold, h.source
+            ))?;
+        }
+        self.traces.line(&trace_json("mask", &h.trace))?;
+        Ok(())
+    }
+
+    pub fn on_command(&mut self, m: &Command) -> Result<(), RecordError> {
+        let t = self.rel(m.trace.capture_ns);
+        let e2e = m
+            .trace
+            .end_to_end_ns()
+            .map(|n| n as f64 / 1e6)
+            .unwrap_or(f64::NAN);
+        self.commands_csv.line(&format!(
+            "{t:.6},{},{:.4},{:.4},{},{},{e2e:.3}",
+            m.trace.frame_id, m.v, m.w, m.idle, m.goal_reached
+        ))?;
+        self.traces.line(&trace_json("command", &m.trace))?;
+        self.c.commands += 1;
+        Ok(())
+    }
+
+    pub fn on_subgoal(&mut self, s: &Subgoal) -> Result<(), RecordError> {
+        let t = self.rel(s.trace.capture_ns);
+        self.subgoals_csv.line(&format!(
+            "{t:.6},{},{},{},{},{:.4},{}",
+            s.trace.frame_id, s.localized_node, s.subgoal_node, s.goal_node, s.confidence, s.state
+        ))?;
+        self.traces.line(&trace_json("subgoal", &s.trace))?;
+        self.c.subgoals += 1;
+        Ok(())
+    }
+
+    /// Written with every digit (`{}` prints the shortest exact form), so a replay plans on the
+    /// very pixel the controller had.
+    pub fn on_subgoal_pixel(&mut self, p: &SubgoalPixel) -> Result<(), RecordError> {
+        let t = self.rel(p.trace.capture_ns);
+        if let Some(csv) = &mut self.subgoal_pixels_csv {
+            csv.line(&format!(
+                "{t:.6},{},{},{},{},{},{},{}",
+                p.trace.frame_id, p.valid, p.u, p.v, p.alpha, p.goal_reached, p.status
+            ))?;
+            self.traces.line(&trace_json("subgoal_pixel", &p.trace))?;
+            self.c.subgoal_pixels += 1;
+        }
+        Ok(())
+    }
+
+    /// Rewrites the manifest every 2 s, so a crash leaves an accurate one.
+    pub fn tick(&mut self) -> Result<(), RecordError> {
+        if self.last_manifest.elapsed() > Duration::from_secs(2) {
+            self.write_manifest(false)?;
+            self.last_manifest = Instant::now();
+        }
+        Ok(())
+    }
+
+    fn write_manifest(&self, done: bool) -> Result<(), RecordError> {
+        let (c, o) = (&self.c, &self.options);
+        let mut m = serde_json::json!({
+            "format": FORMAT,
+            "pipeline": o.pipeline,
+            "every": o.every,
+            "complete": done,
+            "frames_seen": c.frames_seen,
+            "frames_recorded": c.frames_recorded,
+            "frames_dropped": c.frames_dropped,
+            "commands": c.commands,
+            "subgoals": c.subgoals,
+            "odometry": c.odometry,
+        });
+        if o.stage_inputs {
+            m["masks_recorded"] = c.masks_recorded.into();
+            m["masks_dropped"] = c.masks_dropped.into();
+            m["subgoal_pixels"] = c.subgoal_pixels.into();
+        }
+        let text = serde_json::to_string_pretty(&m).expect("a JSON value serializes");
+        write_atomically(&self.dir.join("session.json"), text.as_bytes())?;
+        Ok(())
+    }
+
+    /// Waits for the images, syncs every file and marks the session complete; returns a summary.
+    pub fn finish(&mut self) -> Result<String, RecordError> {
+        drop(self.images.take());
+        let writer = self.writer.take().ok_or(RecordError::WriterStopped)?;
+        let written = writer.join().map_err(|_| RecordError::WriterPanicked)??;
+        for log in [
+            Some(&mut self.frames_csv),
+            Some(&mut self.frames_tum),
+            self.masks_csv.as_mut(),
+            Some(&mut self.commands_csv),
+            Some(&mut self.subgoals_csv),
+            self.subgoal_pixels_csv.as_mut(),
+            Some(&mut self.odometry_csv),
+            Some(&mut self.traces),
+        ]
+        .into_iter()
+        .flatten()
+        {
+            log.sync()?;
+        }
+        self.write_manifest(true)?;
+        let c = &self.c;
+        Ok(format!(
+            "{written} images ({} frames dropped), {} commands, {} subgoals in {}",
+            c.frames_dropped,
+            c.commands,
+            c.subgoals,
+            self.dir.display()
+        ))
+    }
+}

@@ -1,0 +1,43 @@
+//! The traversability stage without its transport: one frame in, one mask out.
+
+use pixelnav_inference::InferenceError;
+use pixelnav_types::{FrameHeader, MaskHeader, Stage, mask_source, monotonic_ns};
+
+use crate::{Segmenter, TraversabilityConfig};
+
+pub struct TraversabilityStage {
+    segmenter: Segmenter,
+    threshold: f32,
+}
+
+impl TraversabilityStage {
+    pub fn new(cfg: TraversabilityConfig) -> Result<TraversabilityStage, InferenceError> {
+        let threshold = cfg.threshold;
+        Ok(TraversabilityStage {
+            segmenter: Segmenter::new(cfg)?,
+            threshold,
+        })
+    }
+
+    /// The mask of the RGB8 frame `rgb` described by `header`, received at `received_ns`, with
+    /// the header of the `mask` message.
+    pub fn on_frame(
+        &mut self,
+        header: &FrameHeader,
+        rgb: &[u8],
+        received_ns: u64,
+    ) -> Result<(MaskHeader, Vec<u8>), InferenceError> {
+        let (width, height) = (header.width, header.height);
+        let mask = self.segmenter.mask(rgb, width as usize, height as usize)?;
+        let mask_header = MaskHeader {
+            trace: header
+                .trace
+                .derive(Stage::Traversability, received_ns, monotonic_ns()),
+            width,
+            height,
+            threshold: self.threshold,
+            source: mask_source::MODEL,
+        };
+        Ok((mask_header, mask))
+    }
+}
