@@ -57,10 +57,10 @@ impl Task for Wiring<'_> {
             None => false,
         };
         // A new command goes out at once; otherwise the tick repeats the current set-point.
-        if fresh || wake.tick {
-            if let Some(o) = self.stage.send_set_point()? {
-                self.odometry.send(o)?;
-            }
+        if (fresh || wake.tick)
+            && let Some(o) = self.stage.send_set_point()?
+        {
+            self.odometry.send(o)?;
         }
         Ok(Flow::Continue)
     }

@@ -245,7 +245,7 @@ impl SessionWriter {
     pub fn on_frame(&mut self, h: &FrameHeader, rgb: &[u8]) -> Result<(), RecordError> {
         self.c.frames_seen += 1;
         self.traces.line(&trace_json("frame", &h.trace))?;
-        if h.trace.frame_id % self.options.every != 0 {
+        if !h.trace.frame_id.is_multiple_of(self.options.every) {
             return Ok(());
         }
         let t = self.rel(h.trace.capture_ns);

@@ -5,13 +5,16 @@ use pixelnav_types::{Command, FrameHeader, MaskHeader, Odometry, Subgoal, Subgoa
 
 use crate::session::{RecordError, SessionWriter};
 
+/// The controller's inputs beside the frames: masks and subgoal pixels.
+type StageInputs = (Subscriber<MaskHeader, [u8]>, Subscriber<(), SubgoalPixel>);
+
 /// The recorded topics; masks and subgoal pixels only with `--stage-inputs`.
 pub struct Topics {
     frames: Subscriber<FrameHeader, [u8]>,
     commands: Subscriber<(), Command>,
     subgoals: Subscriber<(), Subgoal>,
     odometry: Subscriber<(), Odometry>,
-    inputs: Option<(Subscriber<MaskHeader, [u8]>, Subscriber<(), SubgoalPixel>)>,
+    inputs: Option<StageInputs>,
 }
 
 impl Topics {

@@ -11,6 +11,9 @@ use pixelnav_types::{
 use crate::lockstep::Waiting;
 use crate::simulation::Simulation;
 
+/// The pipeline's beliefs: subgoals and subgoal pixels.
+type Beliefs = (Subscriber<(), Subgoal>, Subscriber<(), SubgoalPixel>);
+
 pub struct SimPorts {
     frames: Publisher<FrameHeader, [u8]>,
     truth_masks: Publisher<MaskHeader, [u8]>,
@@ -20,7 +23,7 @@ pub struct SimPorts {
     odometry: Publisher<(), Odometry>,
     pub commands: Subscriber<(), Command>,
     /// What the pipeline believes, recorded beside the true path (only for a scored episode).
-    beliefs: Option<(Subscriber<(), Subgoal>, Subscriber<(), SubgoalPixel>)>,
+    beliefs: Option<Beliefs>,
 }
 
 impl SimPorts {
