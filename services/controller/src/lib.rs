@@ -12,6 +12,7 @@ pub mod mppi;
 pub mod obstacles;
 pub mod savgol;
 pub mod service;
+pub mod stage;
 
 use pixelnav_camera::GroundCamera;
 use pixelnav_config::{FieldError, Limits, RobotConfig, check};
