@@ -97,7 +97,7 @@ impl Intrinsics {
                     cy,
                     distortion: [0.0; 5],
                 };
-                k.validate().map_err(anyhow::Error::msg)?;
+                k.check()?;
                 Ok(k)
             }
             (None, None, None, None) => Ok(robot.camera.intrinsics.scaled(w, h)),
@@ -228,7 +228,13 @@ fn controller(a: ControllerArgs) -> Result<()> {
     let mask = mask_for(&img, a.mask.as_deref(), &a.common.method)?;
     let (su, sv) = parse_pair(&a.subgoal, "--subgoal")?;
     let cam = camera_for(&robot, &img);
-    let mut planner = Planner::new(cfg, cam, robot.limits).map_err(anyhow::Error::msg)?;
+    let mut planner = Planner::for_robot(
+        cfg,
+        &RobotConfig {
+            camera: cam,
+            ..robot.clone()
+        },
+    )?;
     let mut plan = None;
     for i in 0..a.solves.max(1) {
         if i > 0 {
@@ -245,7 +251,9 @@ fn controller(a: ControllerArgs) -> Result<()> {
         }));
     }
     let plan = plan.expect("at least one solve");
-    let chosen = planner.mppi().nominal_path(0.0, 0.0);
+    let chosen = planner.mppi().path(planner.mppi().nominal());
+    // The chosen rollout's cost, critic by critic (the fused kernel gives only the sum).
+    let costs = planner.breakdown(&plan, &plan.solution.sequence);
     let samples = planner.mppi().sampled_paths(40);
 
     // Left: the image with mask, contour points, subgoal and the trajectories projected by P.
@@ -285,7 +293,7 @@ fn controller(a: ControllerArgs) -> Result<()> {
     top.circle(
         rx,
         ry,
-        cfg.cost.r_safe_m * view.px_per_m,
+        cfg.cost.obstacles.r_safe_m * view.px_per_m,
         pixelnav_draw::GREY,
     );
     if let Some((gx, gy)) = cam.back_project(su, sv) {
@@ -306,6 +314,19 @@ fn controller(a: ControllerArgs) -> Result<()> {
         [240, 240, 240],
         1,
     );
+    let terms: Vec<String> = costs
+        .terms()
+        .iter()
+        .map(|(name, c)| format!("{name} {c:.0}"))
+        .collect();
+    pic.label(
+        4,
+        16,
+        &format!("cost {}", terms.join("  ")),
+        pixelnav_draw::BLACK,
+        [240, 240, 240],
+        1,
+    );
     let report = json!({
         "image": a.image.display().to_string(),
         "v": plan.v,
@@ -315,6 +336,12 @@ fn controller(a: ControllerArgs) -> Result<()> {
         "contour_pixels": plan.obstacles.contour_pixels,
         "min_cost": plan.solution.min_cost,
         "effective_samples": plan.solution.effective_samples,
+        "cost": costs
+            .terms()
+            .iter()
+            .map(|(name, c)| (name.to_string(), json!(c)))
+            .chain([("total".to_string(), json!(costs.total()))])
+            .collect::<serde_json::Map<_, _>>(),
         "trajectory": chosen.iter().map(|p| [p.0, p.1]).collect::<Vec<_>>(),
     });
     emit(&a.common, Some(pic), report)

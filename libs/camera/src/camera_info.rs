@@ -80,7 +80,7 @@ fn parse_text(text: &str) -> Result<Intrinsics, String> {
         cy: k[5],
         distortion,
     };
-    intrinsics.check()?;
+    intrinsics.check().map_err(|e| e.to_string())?;
     Ok(intrinsics)
 }
 

@@ -35,12 +35,6 @@ impl CalibrationError {
 }
 
 /// For callers that still collect errors as text.
-impl From<CalibrationError> for String {
-    fn from(e: CalibrationError) -> String {
-        e.to_string()
-    }
-}
-
 /// Pinhole intrinsics plus OpenCV's plumb-bob distortion (k1, k2, p1, p2, k3).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -88,11 +82,6 @@ impl Intrinsics {
 
     pub fn has_distortion(&self) -> bool {
         self.distortion.iter().any(|d| *d != 0.0)
-    }
-
-    /// [`Intrinsics::check`] as text, for callers that still collect errors as text.
-    pub fn validate(&self) -> Result<(), String> {
-        self.check().map_err(String::from)
     }
 
     /// Checks the values a camera model needs to be meaningful.

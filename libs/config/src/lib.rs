@@ -278,11 +278,8 @@ impl RobotConfig {
     pub fn validate(&self) -> Result<(), FieldError> {
         self.camera
             .intrinsics
-            .validate()
-            .map_err(|reason| FieldError {
-                field: "camera.intrinsics".into(),
-                reason,
-            })?;
+            .check()
+            .map_err(|e| FieldError::new("camera.intrinsics", e.to_string()))?;
         let c = &self.camera;
         check(
             c.height_m.is_finite() && c.height_m > 0.0,
@@ -361,8 +358,8 @@ fn resolve_calibration(robot_file: &Path, camera: &mut toml::Table) -> Result<()
             file.display()
         ))
     })?;
-    let mut k =
-        pixelnav_camera::camera_info::parse(&text).map_err(|r| ConfigError::new(&file, r))?;
+    let mut k = pixelnav_camera::camera_info::parse(&text)
+        .map_err(|r| ConfigError::new(&file, r.to_string()))?;
     if let Some(size) = size {
         let wh: [u32; 2] = size
             .try_into()

@@ -24,7 +24,7 @@ impl LagReference {
         let truth = space.teach.join("truth.csv");
         let taught = pixelnav_sim::teach::read_truth(&truth).map_err(|reason| EvalError::Data {
             path: truth,
-            reason,
+            reason: reason.to_string(),
         })?;
         Ok(LagReference {
             node_frames,

@@ -234,10 +234,11 @@ mod tests {
         write_toml(&file, &ablated).unwrap();
         let resolved = pixelnav_config::load_table(&file).unwrap();
         let cost = &resolved["controller"]["cost"];
-        assert_eq!(cost["w_obst"].as_float(), Some(0.0));
-        assert_eq!(cost["w_collision"].as_float(), Some(0.0));
+        assert_eq!(cost["obstacles"]["enabled"].as_bool(), Some(false));
+        assert_eq!(cost["collision"]["enabled"].as_bool(), Some(false));
         // The variant's own change survives.
-        assert_eq!(cost["r_collision_m"].as_float(), Some(0.38));
+        let detour = &resolved["subgoal"]["detour"];
+        assert_eq!(detour["ray_clearance_m"].as_float(), Some(0.35));
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -65,7 +65,7 @@ pub fn prepare_space(
     })
     .map_err(|reason| EvalError::Teach {
         world: w.name.clone(),
-        reason,
+        reason: reason.to_string(),
     })?;
     observer.taught(&w.name);
     build_graph(&space.teach, &space.graph, method, robot).map_err(|source| EvalError::Graph {

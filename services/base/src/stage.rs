@@ -2,6 +2,7 @@
 //! executable command within the robot's limits, or zero: the watchdog), and the odometry dead
 //! reckoned from what the base measured.
 
+use pixelnav_geometry::{Pose, Unicycle};
 use std::time::{Duration, Instant};
 
 use pixelnav_config::{Limits, RobotConfig};
@@ -69,7 +70,8 @@ pub struct BaseStage {
     stopped_by_watchdog: bool,
     sent: u64,
     watchdog_stops: u64,
-    pose: (f64, f64, f64),
+    /// Dead-reckoned pose from the commands executed (the base reports no encoders here).
+    pose: Pose,
     last_odometry: Instant,
 }
 
@@ -91,7 +93,7 @@ impl BaseStage {
             stopped_by_watchdog: true,
             sent: 0,
             watchdog_stops: 0,
-            pose: (0.0, 0.0, 0.0),
+            pose: Pose::default(),
             last_odometry: Instant::now(),
         }
     }
@@ -189,18 +191,16 @@ impl BaseStage {
     fn dead_reckon(&mut self, m: Velocity) -> Odometry {
         let dt = self.last_odometry.elapsed().as_secs_f64().min(1.0);
         self.last_odometry = Instant::now();
-        let pose = &mut self.pose;
-        pose.2 += m.w * dt;
-        pose.0 += m.v * dt * pose.2.cos();
-        pose.1 += m.v * dt * pose.2.sin();
+        self.pose = Unicycle::arc(self.pose, m.v, m.w, dt);
+        let pose = self.pose;
         let t = monotonic_ns();
         let mut trace = Trace::new(self.sent, t);
         trace.push(Stage::Base, t, t);
         Odometry {
             trace,
-            x: pose.0 as f32,
-            y: pose.1 as f32,
-            theta: pose.2 as f32,
+            x: pose.x as f32,
+            y: pose.y as f32,
+            theta: pose.theta as f32,
             v: m.v as f32,
             w: m.w as f32,
             // No driver here reports being carried; a teleop takeover could.

@@ -165,15 +165,6 @@ pub struct Critics {
     pub collision: CollisionCritic,
 }
 
-/// Transitional: `pixelnav inspect controller` still reads `cfg.cost.r_safe_m` from the flat
-/// table this section was; remove once it reads `cfg.cost.obstacles.r_safe_m`.
-impl std::ops::Deref for Critics {
-    type Target = ObstacleCritic;
-    fn deref(&self) -> &ObstacleCritic {
-        &self.obstacles
-    }
-}
-
 impl Critics {
     /// Both obstacle-grid terms on one point set, [(r_safe, w_obst), (clearance, w_collision)]
     /// (a disabled critic has weight 0), as [`ObstacleGrid::build`] takes them.

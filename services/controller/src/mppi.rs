@@ -409,13 +409,6 @@ impl Mppi {
         (min, ess)
     }
 
-    /// The rollout of the current nominal sequence (for pictures): positions (x, y) per step.
-    /// The arguments are not used (the sequence starts from rest at the origin either way);
-    /// they stay for `inspect controller`'s call until it calls [`Mppi::path`].
-    pub fn nominal_path(&self, _v0: f32, _w0: f32) -> Vec<(f32, f32)> {
-        self.path(&self.nominal)
-    }
-
     /// Positions (x, y) of the robot frame driving `controls` from the origin, per step (the
     /// origin first), by [`Unicycle::step`].
     pub fn path(&self, controls: &[[f32; 2]]) -> Vec<(f32, f32)> {

@@ -28,7 +28,7 @@ pub struct ControllerArgs {
 }
 
 pub fn load_config(path: &PathBuf) -> Result<ControllerConfig> {
-    Ok(pixelnav_config::load_section(path, "controller")?)
+    Ok(pixelnav_config::load_validated(path)?)
 }
 
 struct Wiring<'a> {

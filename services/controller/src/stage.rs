@@ -22,7 +22,7 @@ pub struct ControllerStage {
 impl ControllerStage {
     pub fn new(cfg: ControllerConfig, robot: &RobotConfig) -> anyhow::Result<ControllerStage> {
         Ok(ControllerStage {
-            planner: Planner::new(cfg, robot.camera, robot.limits).map_err(anyhow::Error::msg)?,
+            planner: Planner::for_robot(cfg, robot)?,
             placed: PlacedWatch::new(),
             last_subgoal: None,
             previous: (0.0, 0.0),

@@ -33,12 +33,6 @@ pub fn limit(limits: &Limits, v: f64, w: f64, v_cmd: f64, w_cmd: f64, dt: f64) -
     (v + dv, w + dw)
 }
 
-/// Exact integration of constant (v, w) over dt: [`Unicycle::arc`] (this name stays for the
-/// sim service's calls).
-pub fn integrate(p: Pose, v: f64, w: f64, dt: f64) -> Pose {
-    Unicycle::arc(p, v, w, dt)
-}
-
 pub struct Physics {
     pub radius_m: f64,
     pub limits: Limits,

@@ -72,8 +72,8 @@ impl Renderer {
     pub fn new(camera: GroundCamera) -> Result<Renderer, RendererError> {
         camera
             .intrinsics
-            .validate()
-            .map_err(RendererError::Intrinsics)?;
+            .check()
+            .map_err(|e| RendererError::Intrinsics(e.to_string()))?;
         if camera.intrinsics.has_distortion() {
             return Err(RendererError::Distortion);
         }

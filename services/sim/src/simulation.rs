@@ -11,10 +11,11 @@ use pixelnav_types::{
 
 use crate::appearance::SplitMix64;
 use crate::episode::{Action, Episode, EpisodeConfig, EpisodeResult, NavigationSample, Outcome};
-use crate::physics::{BaseState, Physics, integrate};
+use crate::physics::{BaseState, Physics};
 use crate::render::{Pose, Rendered, Renderer, VISIBLE_MIN_PIXELS};
 use crate::settings::{SimSettings, start_pose};
 use crate::world::World;
+use pixelnav_geometry::Unicycle;
 
 pub struct Simulation {
     world: World,
@@ -180,7 +181,7 @@ impl Simulation {
         }
         let moved = before.to_local(self.state.pose.position()).norm();
         let scale = 1.0 + self.settings.odometry_scale_error;
-        self.odom = integrate(self.odom, self.state.v * scale, self.state.w, dt);
+        self.odom = Unicycle::arc(self.odom, self.state.v * scale, self.state.w, dt);
         self.odom.theta +=
             self.settings.odometry_yaw_drift_rad_per_m * moved * self.odom_rng.gaussian();
 

@@ -95,7 +95,11 @@ impl<'a> Clearance<'a> {
         let on = cfg.enabled && r > 0.0;
         Clearance {
             view,
-            edges: if on { view.obstacle_edges() } else { Vec::new() },
+            edges: if on {
+                view.obstacle_edges()
+            } else {
+                Vec::new()
+            },
             radius2: r * r,
         }
     }

@@ -18,7 +18,12 @@ pub struct FloorView<'a> {
 
 impl<'a> FloorView<'a> {
     /// `mask` (`width x height`) seen by `camera` (at any resolution: scaled to the mask's).
-    pub fn new(mask: &'a [u8], width: usize, height: usize, camera: &GroundCamera) -> FloorView<'a> {
+    pub fn new(
+        mask: &'a [u8],
+        width: usize,
+        height: usize,
+        camera: &GroundCamera,
+    ) -> FloorView<'a> {
         FloorView {
             mask,
             width,

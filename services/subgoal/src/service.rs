@@ -2,13 +2,17 @@
 //! newest mask, subgoal and odometry, published as the subgoal pixel.
 
 use std::path::PathBuf;
-use std::time::Duration;
 
 use anyhow::Result;
-use pixelnav_bus::{Bus, EventLoop, Flow, HeartbeatPublisher, Source};
+use pixelnav_bus::{
+    EventLoop, Flow, HEARTBEAT_PERIOD, Node, Publisher, Source, Subscriber, Task, Wake,
+};
 use pixelnav_config::RobotConfig;
 use pixelnav_graph::Graph;
-use pixelnav_types::{PipelineName, Stage, monotonic_ns, service_state, topics};
+use pixelnav_types::{
+    FeaturePoint, FeaturesHeader, MaskHeader, Odometry, Stage, Subgoal, SubgoalPixel, monotonic_ns,
+    topics,
+};
 
 use crate::{Features, Frame, SubgoalError, SubgoalStage, load_config};
 
@@ -24,6 +28,69 @@ pub struct SubgoalArgs {
     pub method: PathBuf,
 }
 
+struct Wiring<'a> {
+    features: &'a Subscriber<FeaturesHeader, [FeaturePoint]>,
+    masks: &'a Subscriber<MaskHeader, [u8]>,
+    subgoals: &'a Subscriber<(), Subgoal>,
+    odometry: Subscriber<(), Odometry>,
+    pixels: Publisher<(), SubgoalPixel>,
+    stage: SubgoalStage<Graph>,
+    /// The frame's features unpacked, reused from frame to frame.
+    points: Vec<(f64, f64)>,
+    descriptors: Vec<f32>,
+}
+
+impl Task for Wiring<'_> {
+    type Error = anyhow::Error;
+
+    fn process(&mut self, _: Wake) -> Result<Flow> {
+        while let Some(s) = self.subgoals.receive()? {
+            self.stage.on_subgoal(*s.payload());
+        }
+        while let Some(o) = self.odometry.receive()? {
+            self.stage.on_odometry(*o.payload());
+        }
+        if let Some((m, _)) = self.masks.latest()? {
+            let h = m.user_header();
+            self.stage.on_mask(h.width, h.height, m.payload())?;
+        }
+        let Some((f, _)) = self.features.latest()? else {
+            return Ok(Flow::Continue);
+        };
+        let received = monotonic_ns();
+        let fh = *f.user_header();
+        let dim = fh.descriptor_dim as usize;
+        self.points.clear();
+        self.points
+            .extend(f.payload().iter().map(|p| (p.x as f64, p.y as f64)));
+        self.descriptors.clear();
+        self.descriptors.extend(
+            f.payload()
+                .iter()
+                .flat_map(|p| p.descriptor[..dim].iter().copied()),
+        );
+        drop(f);
+        let frame = Frame {
+            features: Features {
+                points: &self.points,
+                descriptors: &self.descriptors,
+                dim,
+            },
+            width: fh.image_width,
+            height: fh.image_height,
+            capture_ns: fh.trace.capture_ns,
+        };
+        let mut out = self.stage.select(&frame).message;
+        out.trace = fh.trace.derive(Stage::Subgoal, received, monotonic_ns());
+        self.pixels.send(out)?;
+        Ok(Flow::Continue)
+    }
+
+    fn published(&self) -> u64 {
+        self.pixels.sent()
+    }
+}
+
 pub fn run(args: SubgoalArgs) -> Result<()> {
     let cfg = load_config(&args.method)?;
     let robot = RobotConfig::load(&args.robot)?;
@@ -31,61 +98,29 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
     if !graph.has_features() {
         return Err(SubgoalError::NoNodeFeatures(args.graph.clone()).into());
     }
-    let mut stage = SubgoalStage::new(cfg.for_robot(&robot), graph, robot.camera);
-    let bus = Bus::open(&PipelineName::new(&args.pipeline)?, "subgoal")?;
-    let features = bus.slice_subscriber(&topics::FEATURES)?;
-    let masks = bus.slice_subscriber(&topics::MASK)?;
+    let stage = SubgoalStage::new(cfg.for_robot(&robot), graph, robot.camera);
+    let node = Node::open(&args.pipeline, "subgoal")?;
+    let bus = node.bus();
+    let (features, masks) = (
+        bus.slice_subscriber(&topics::FEATURES)?,
+        bus.slice_subscriber(&topics::MASK)?,
+    );
     let subgoals = bus.subscriber(&topics::SUBGOAL)?;
-    let odometry = bus.subscriber(&topics::ODOMETRY)?;
-    let pixels = bus.publisher(&topics::SUBGOAL_PIXEL)?;
-    let mut heartbeat = HeartbeatPublisher::new(&bus, "subgoal", Duration::from_millis(250))?;
-    heartbeat.beat(service_state::READY, 0)?;
-    let (mut points, mut descriptors) = (Vec::new(), Vec::new());
+    let mut wiring = Wiring {
+        features: &features,
+        masks: &masks,
+        subgoals: &subgoals,
+        odometry: bus.subscriber(&topics::ODOMETRY)?,
+        pixels: bus.publisher(&topics::SUBGOAL_PIXEL)?,
+        stage,
+        points: Vec::new(),
+        descriptors: Vec::new(),
+    };
     let sources: [&dyn Source; 3] = [&features, &masks, &subgoals];
-    EventLoop::new()
-        .tick(Duration::from_millis(250))
-        .run(&sources, |_| -> Result<Flow> {
-            while let Some(s) = subgoals.receive()? {
-                stage.on_subgoal(*s.payload());
-            }
-            while let Some(o) = odometry.receive()? {
-                stage.on_odometry(*o.payload());
-            }
-            if let Some((m, _)) = masks.latest()? {
-                let h = m.user_header();
-                stage.on_mask(h.width, h.height, m.payload())?;
-            }
-            let Some((f, _)) = features.latest()? else {
-                heartbeat.beat_if_due(pixels.sent())?;
-                return Ok(Flow::Continue);
-            };
-            let received = monotonic_ns();
-            let fh = *f.user_header();
-            let dim = fh.descriptor_dim as usize;
-            points.clear();
-            points.extend(f.payload().iter().map(|p| (p.x as f64, p.y as f64)));
-            descriptors.clear();
-            descriptors.extend(
-                f.payload()
-                    .iter()
-                    .flat_map(|p| p.descriptor[..dim].iter().copied()),
-            );
-            let frame = Frame {
-                features: Features {
-                    points: &points,
-                    descriptors: &descriptors,
-                    dim,
-                },
-                width: fh.image_width,
-                height: fh.image_height,
-                capture_ns: fh.trace.capture_ns,
-            };
-            let mut out = stage.select(&frame).message;
-            out.trace = fh.trace.derive(Stage::Subgoal, received, monotonic_ns());
-            pixels.send(out)?;
-            heartbeat.beat_if_due(pixels.sent())?;
-            Ok(Flow::Continue)
-        })?;
-    heartbeat.beat(service_state::STOPPING, pixels.sent())?;
+    node.run(
+        EventLoop::new().tick(HEARTBEAT_PERIOD),
+        &sources,
+        &mut wiring,
+    )?;
     Ok(())
 }

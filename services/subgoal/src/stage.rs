@@ -3,7 +3,7 @@
 //! subgoal` and `pixelnav bench perception` all run [`SubgoalStage::select`].
 
 use pixelnav_camera::GroundCamera;
-use pixelnav_types::{Odometry, Subgoal, SubgoalPixel, subgoal_pixel_status};
+use pixelnav_types::{Odometry, PlacedWatch, Subgoal, SubgoalPixel, subgoal_pixel_status};
 
 use crate::bearing::{BearingHold, bearing_nodes, bearing_pull, steering};
 use crate::detour::{Side, choose_pixel, detour_side};
@@ -55,9 +55,8 @@ pub struct SubgoalStage<R: TaughtRoute> {
     bearing_hold: BearingHold,
     /// The side of the detour in progress, kept until the way along alpha is open again.
     detour: Option<Side>,
-    /// How often the robot was placed by hand (the odometry's count). To become the bus's
-    /// shared placed-by-hand type.
-    placed: u32,
+    /// Notices the robot being placed by hand (the odometry's count).
+    placed: PlacedWatch,
     subgoal: Option<Subgoal>,
     mask: Option<Mask>,
     odometry: Option<Odometry>,
@@ -73,7 +72,7 @@ impl<R: TaughtRoute> SubgoalStage<R> {
             hold: AlphaHold::default(),
             bearing_hold: BearingHold::default(),
             detour: None,
-            placed: 0,
+            placed: PlacedWatch::new(),
             subgoal: None,
             mask: None,
             odometry: None,
@@ -104,17 +103,12 @@ impl<R: TaughtRoute> SubgoalStage<R> {
     /// The base's newest odometry: the heading turns a held angle, the position times the
     /// bearing's hold-off; a new placed-by-hand count resets both.
     pub fn on_odometry(&mut self, odometry: Odometry) {
-        self.placed_by_hand(odometry.placed);
-        self.odometry = Some(odometry);
-    }
-
-    /// Placed by hand: a held angle and a detour's hold-off belong to the old place.
-    fn placed_by_hand(&mut self, count: u32) {
-        if count != self.placed {
-            self.placed = count;
+        if self.placed.placed(&odometry) {
+            // Placed by hand: a held angle and a detour's hold-off belong to the old place.
             self.hold.reset();
             self.bearing_hold = BearingHold::default();
         }
+        self.odometry = Some(odometry);
     }
 
     /// The subgoal pixel for the current frame, with the newest subgoal, mask and odometry.
