@@ -232,7 +232,7 @@ fn controller(a: ControllerArgs) -> Result<()> {
         cfg,
         &RobotConfig {
             camera: cam,
-            ..robot.clone()
+            ..robot
         },
     )?;
     let mut plan = None;

@@ -33,7 +33,7 @@ pub use nodes::{NodeImage, OneImage, TaughtRoute};
 pub use paper::{
     Features, PixelChoice, RayMode, SegmentMode, Yaw, YawStatus, relative_yaw, select_pixel,
 };
-pub use stage::{Frame, Selection, SubgoalStage};
+pub use stage::{FeatureBuffers, Frame, Selection, SubgoalStage};
 
 use pixelnav_geometry::wrap_angle as wrap;
 

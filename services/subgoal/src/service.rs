@@ -14,7 +14,7 @@ use pixelnav_types::{
     topics,
 };
 
-use crate::{Features, Frame, SubgoalError, SubgoalStage, load_config};
+use crate::{FeatureBuffers, SubgoalError, SubgoalStage, load_config};
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct SubgoalArgs {
@@ -35,9 +35,7 @@ struct Wiring<'a> {
     odometry: Subscriber<(), Odometry>,
     pixels: Publisher<(), SubgoalPixel>,
     stage: SubgoalStage<Graph>,
-    /// The frame's features unpacked, reused from frame to frame.
-    points: Vec<(f64, f64)>,
-    descriptors: Vec<f32>,
+    buffers: FeatureBuffers,
 }
 
 impl Task for Wiring<'_> {
@@ -59,27 +57,7 @@ impl Task for Wiring<'_> {
         };
         let received = monotonic_ns();
         let fh = *f.user_header();
-        let dim = fh.descriptor_dim as usize;
-        self.points.clear();
-        self.points
-            .extend(f.payload().iter().map(|p| (p.x as f64, p.y as f64)));
-        self.descriptors.clear();
-        self.descriptors.extend(
-            f.payload()
-                .iter()
-                .flat_map(|p| p.descriptor[..dim].iter().copied()),
-        );
-        drop(f);
-        let frame = Frame {
-            features: Features {
-                points: &self.points,
-                descriptors: &self.descriptors,
-                dim,
-            },
-            width: fh.image_width,
-            height: fh.image_height,
-            capture_ns: fh.trace.capture_ns,
-        };
+        let frame = self.buffers.frame(&fh, f.payload());
         let mut out = self.stage.select(&frame).message;
         out.trace = fh.trace.derive(Stage::Subgoal, received, monotonic_ns());
         self.pixels.send(out)?;
@@ -113,8 +91,7 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
         odometry: bus.subscriber(&topics::ODOMETRY)?,
         pixels: bus.publisher(&topics::SUBGOAL_PIXEL)?,
         stage,
-        points: Vec::new(),
-        descriptors: Vec::new(),
+        buffers: FeatureBuffers::default(),
     };
     let sources: [&dyn Source; 3] = [&features, &masks, &subgoals];
     node.run(

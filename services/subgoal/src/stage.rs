@@ -3,7 +3,10 @@
 //! subgoal` and `pixelnav bench perception` all run [`SubgoalStage::select`].
 
 use pixelnav_camera::GroundCamera;
-use pixelnav_types::{Odometry, PlacedWatch, Subgoal, SubgoalPixel, subgoal_pixel_status};
+use pixelnav_types::{
+    FeaturePoint, FeaturesHeader, Odometry, PlacedWatch, Subgoal, SubgoalPixel,
+    subgoal_pixel_status,
+};
 
 use crate::bearing::{BearingHold, bearing_nodes, bearing_pull, steering};
 use crate::detour::{Side, choose_pixel, detour_side};
@@ -21,6 +24,40 @@ pub struct Frame<'a> {
     pub width: u32,
     pub height: u32,
     pub capture_ns: u64,
+}
+
+/// The keypoints and descriptors of a features message unpacked for [`Frame`], the buffers
+/// reused from frame to frame.
+#[derive(Debug, Default)]
+pub struct FeatureBuffers {
+    points: Vec<(f64, f64)>,
+    descriptors: Vec<f32>,
+}
+
+impl FeatureBuffers {
+    /// The frame a features message describes.
+    pub fn frame(&mut self, header: &FeaturesHeader, payload: &[FeaturePoint]) -> Frame<'_> {
+        let dim = header.descriptor_dim as usize;
+        self.points.clear();
+        self.points
+            .extend(payload.iter().map(|p| (p.x as f64, p.y as f64)));
+        self.descriptors.clear();
+        self.descriptors.extend(
+            payload
+                .iter()
+                .flat_map(|p| p.descriptor[..dim].iter().copied()),
+        );
+        Frame {
+            features: Features {
+                points: &self.points,
+                descriptors: &self.descriptors,
+                dim,
+            },
+            width: header.image_width,
+            height: header.image_height,
+            capture_ns: header.trace.capture_ns,
+        }
+    }
 }
 
 /// What [`SubgoalStage::select`] found.
