@@ -1,10 +1,7 @@
 //! `pixelnav`: the umbrella command. Every service of the pipeline runs as `pixelnav service <name>`
 //! in a process of its own; the other subcommands are tools around them.
 
-mod bench_graph;
-mod bench_ipc;
-mod bench_mppi;
-mod bench_perception;
+mod bench;
 mod bus_tools;
 mod eval_cmd;
 mod frame_pattern;
@@ -33,7 +30,7 @@ struct Cli {
 enum Command {
     /// Benchmarks that print percentiles and ratios against a reference measured in the same run.
     #[command(subcommand)]
-    Bench(BenchCommand),
+    Bench(bench::BenchCommand),
     /// Inspect and exercise the shared-memory bus of a pipeline.
     #[command(subcommand)]
     Bus(bus_tools::BusCommand),
@@ -75,21 +72,6 @@ enum Command {
     Sim(sim_cmd::SimCommand),
 }
 
-#[derive(Subcommand)]
-enum BenchCommand {
-    /// One-way latency of a VGA RGB frame between processes: iceoryx2 against a Unix socket copy.
-    Ipc(bench_ipc::IpcArgs),
-    /// Time per control step of the MPPI controller against pytorch-mppi on the same problem.
-    Mppi(bench_mppi::MppiArgs),
-    /// Per-frame cost of each perception stage on CPU, against Python onnxruntime on the same models.
-    Perception(bench_perception::PerceptionArgs),
-    /// Building a 100k-node graph and localizing against it.
-    Graph(bench_graph::GraphBenchArgs),
-    /// A peer process of `bench ipc` (started by it).
-    #[command(hide = true)]
-    IpcPeer(bench_ipc::PeerArgs),
-}
-
 fn setup() -> anyhow::Result<()> {
     let lib = pixelnav_inference::runtime::ensure(None)?;
     println!("ONNX Runtime: {}", lib.display());
@@ -112,11 +94,7 @@ fn setup() -> anyhow::Result<()> {
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Bench(BenchCommand::Ipc(a)) => bench_ipc::run(a),
-        Command::Bench(BenchCommand::IpcPeer(a)) => bench_ipc::peer(a),
-        Command::Bench(BenchCommand::Mppi(a)) => bench_mppi::run(a),
-        Command::Bench(BenchCommand::Graph(a)) => bench_graph::run(a),
-        Command::Bench(BenchCommand::Perception(a)) => bench_perception::run(a),
+        Command::Bench(c) => bench::run(c),
         Command::Bus(c) => bus_tools::run(c),
         Command::Sim(c) => sim_cmd::run(c),
         Command::Service(c) => service_cmd::run(c),

@@ -74,6 +74,13 @@ impl Node {
         self.heartbeat.beat(service_state::STOPPING, published)
     }
 
+    /// [`Node::run`] woken by `sources` and by a tick of one heartbeat period (so a service with
+    /// silent inputs still reports alive): what a stage driven by its inputs needs.
+    pub fn serve<T: Task>(self, sources: &[&dyn Source], task: &mut T) -> Result<(), T::Error> {
+        self.run(EventLoop::new().tick(HEARTBEAT_PERIOD), sources, task)?;
+        Ok(())
+    }
+
     /// Says READY, runs `task` on every wake of `event_loop` over `sources` (heartbeat after each),
     /// then [`Task::stop`] and STOPPING. An error ends the process without STOPPING, so that the
     /// supervisor sees a failure.

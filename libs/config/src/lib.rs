@@ -141,6 +141,18 @@ pub fn check(ok: bool, field: &str, reason: impl fmt::Display) -> Result<(), Fie
     }
 }
 
+/// Checks that each `(field, value)` is a finite distance or angle, 0 meaning "off".
+pub fn check_non_negative(values: &[(&str, f64)]) -> Result<(), FieldError> {
+    for (field, v) in values {
+        check(
+            v.is_finite() && *v >= 0.0,
+            field,
+            format!("must be >= 0 (0 = off), got {v}"),
+        )?;
+    }
+    Ok(())
+}
+
 /// One top-level table of a method file, owned by the crate that uses it: its name, its defaults
 /// (the paper's values) and the values it refuses. [`load_validated`] is the one way a service
 /// reads its section, so no section is used unchecked.

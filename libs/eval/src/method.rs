@@ -176,21 +176,22 @@ mod tests {
             ]
         );
         for m in [Method::PixelNav, Method::PaperCost, Method::NoObstacleCost] {
-            assert_eq!(
-                run(m),
-                [
-                    "sim",
-                    "monitor",
-                    "traversability",
-                    "features",
-                    "localizer",
-                    "subgoal",
-                    "controller"
-                ]
-            );
+            assert_eq!(run(m), crate::method::PIXELNAV_SERVICES);
         }
     }
 }
+
+/// The services of a PixelNav run, in the order the eval pipeline starts them.
+#[cfg(test)]
+pub(crate) const PIXELNAV_SERVICES: [&str; 7] = [
+    "sim",
+    "monitor",
+    "traversability",
+    "features",
+    "localizer",
+    "subgoal",
+    "controller",
+];
 
 #[cfg(test)]
 mod shipped_files {

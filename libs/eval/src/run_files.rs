@@ -145,18 +145,7 @@ mod tests {
         };
         let pixelnav = names(Method::PixelNav);
         let order: Vec<&str> = pixelnav.services.iter().map(|s| s.name.as_str()).collect();
-        assert_eq!(
-            order,
-            [
-                "sim",
-                "monitor",
-                "traversability",
-                "features",
-                "localizer",
-                "subgoal",
-                "controller"
-            ]
-        );
+        assert_eq!(order, crate::method::PIXELNAV_SERVICES);
         let sim = &pixelnav.services[0];
         assert_eq!(sim.stage(), "camera");
         assert_eq!(

@@ -47,8 +47,9 @@ pub fn wrap_angle(a: f64) -> f64 {
     a
 }
 
-/// Distance from `p` to the segment `a`-`b`.
-pub fn point_segment_distance(p: Vec2, a: Vec2, b: Vec2) -> f64 {
+/// The point of segment `a`-`b` nearest to `p`, and where it lies along the segment (0 at `a`,
+/// 1 at `b`).
+pub fn nearest_on_segment(p: Vec2, a: Vec2, b: Vec2) -> (Vec2, f64) {
     let ab = b.minus(a);
     let len2 = ab.dot(ab);
     let t = if len2 > 0.0 {
@@ -56,7 +57,12 @@ pub fn point_segment_distance(p: Vec2, a: Vec2, b: Vec2) -> f64 {
     } else {
         0.0
     };
-    p.minus(a.plus(ab.scale(t))).norm()
+    (a.plus(ab.scale(t)), t)
+}
+
+/// Distance from `p` to the segment `a`-`b`.
+pub fn point_segment_distance(p: Vec2, a: Vec2, b: Vec2) -> f64 {
+    p.minus(nearest_on_segment(p, a, b).0).norm()
 }
 
 /// Ray `origin + t * dir` against segment `a`-`b`: `(t, s)` with `s` in 0..1 along the segment.

@@ -1,7 +1,7 @@
 //! The expert route: a polyline with arc length, and pure pursuit along it (the route-following
 //! baseline and the simulated teach run).
 
-use crate::plane::Vec2;
+use crate::plane::{Vec2, nearest_on_segment};
 use crate::pose::Pose;
 
 /// The expert route: a polyline from start to goal.
@@ -77,17 +77,11 @@ impl Route {
         for i in 1..self.points.len() {
             let (a, b) = (self.points[i - 1], self.points[i]);
             let ab = b.minus(a);
-            let len2 = ab.dot(ab);
-            let t = if len2 > 0.0 {
-                (p.minus(a).dot(ab) / len2).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let q = a.plus(ab.scale(t));
+            let (q, t) = nearest_on_segment(p, a, b);
             let d = p.minus(q).norm();
             if d < best.distance {
                 best = RouteProjection {
-                    s: self.cumulative[i - 1] + t * len2.sqrt(),
+                    s: self.cumulative[i - 1] + t * ab.norm(),
                     distance: d,
                     point: q,
                     heading: ab.y.atan2(ab.x),

@@ -31,6 +31,26 @@ pub struct SetPoint {
 }
 
 impl SetPoint {
+    /// Drive at `velocity` for at most `valid_ms`.
+    pub fn moving(seq: u32, velocity: Velocity, valid_ms: u16) -> SetPoint {
+        SetPoint {
+            seq,
+            velocity,
+            valid_ms,
+            stop: false,
+        }
+    }
+
+    /// Stop now (zero velocity, nothing to expire).
+    pub fn stopped(seq: u32) -> SetPoint {
+        SetPoint {
+            seq,
+            velocity: Velocity::default(),
+            valid_ms: 0,
+            stop: true,
+        }
+    }
+
     pub fn encode(&self, encoding: Encoding) -> Vec<u8> {
         match encoding {
             Encoding::Text => format!(

@@ -4,9 +4,7 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use pixelnav_bus::{
-    EventLoop, Flow, HEARTBEAT_PERIOD, Node, Publisher, Source, Subscriber, Task, Wake,
-};
+use pixelnav_bus::{Flow, Node, Publisher, Source, Subscriber, Task, Wake};
 use pixelnav_config::RobotConfig;
 use pixelnav_types::{Command, MaskHeader, Odometry, SubgoalPixel, monotonic_ns, topics};
 
@@ -84,10 +82,5 @@ pub fn run(args: ControllerArgs) -> Result<()> {
         stage,
     };
     let sources: [&dyn Source; 2] = [&masks, &subgoals];
-    node.run(
-        EventLoop::new().tick(HEARTBEAT_PERIOD),
-        &sources,
-        &mut wiring,
-    )?;
-    Ok(())
+    node.serve(&sources, &mut wiring)
 }

@@ -3,9 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use pixelnav_bus::{
-    EventLoop, Flow, HEARTBEAT_PERIOD, Node, Publisher, Source, Subscriber, Task, Wake,
-};
+use pixelnav_bus::{Flow, Node, Publisher, Source, Subscriber, Task, Wake};
 use pixelnav_graph::Graph;
 use pixelnav_types::{GlobalDescriptorHeader, Odometry, Subgoal, monotonic_ns, topics};
 
@@ -80,10 +78,5 @@ pub fn run(args: LocalizerArgs) -> Result<()> {
         graph_path: &args.graph,
     };
     let sources: [&dyn Source; 1] = [&globals];
-    node.run(
-        EventLoop::new().tick(HEARTBEAT_PERIOD),
-        &sources,
-        &mut wiring,
-    )?;
-    Ok(())
+    node.serve(&sources, &mut wiring)
 }

@@ -57,16 +57,10 @@ impl BearingConfig {
                 self.gain
             ),
         )?;
-        for (field, v) in [
+        pixelnav_config::check_non_negative(&[
             ("subgoal.bearing.lookahead_m", self.lookahead_m),
             ("subgoal.bearing.after_detour_m", self.after_detour_m),
-        ] {
-            check(
-                v.is_finite() && v >= 0.0,
-                field,
-                format!("must be >= 0 (0 = off), got {v}"),
-            )?;
-        }
+        ])?;
         check(
             self.lookahead_m == 0.0 || self.tries >= 1,
             "subgoal.bearing.tries",

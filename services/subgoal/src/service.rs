@@ -4,9 +4,7 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use pixelnav_bus::{
-    EventLoop, Flow, HEARTBEAT_PERIOD, Node, Publisher, Source, Subscriber, Task, Wake,
-};
+use pixelnav_bus::{Flow, Node, Publisher, Source, Subscriber, Task, Wake};
 use pixelnav_config::RobotConfig;
 use pixelnav_graph::Graph;
 use pixelnav_types::{
@@ -94,10 +92,5 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
         buffers: FeatureBuffers::default(),
     };
     let sources: [&dyn Source; 3] = [&features, &masks, &subgoals];
-    node.run(
-        EventLoop::new().tick(HEARTBEAT_PERIOD),
-        &sources,
-        &mut wiring,
-    )?;
-    Ok(())
+    node.serve(&sources, &mut wiring)
 }

@@ -274,6 +274,10 @@ mod tests {
         code: Some(1),
         signal: None,
     };
+    const CLEAN: ExitInfo = ExitInfo {
+        code: Some(0),
+        signal: None,
+    };
 
     #[test]
     fn crash_loop_backs_off_then_fails_at_the_intensity_limit() {
@@ -324,32 +328,13 @@ mod tests {
         ));
         let mut s = ServiceState::new(def(RestartPolicy::OnFailure));
         s.spawned(0.0);
-        assert_eq!(
-            s.exited(
-                1.0,
-                ExitInfo {
-                    code: Some(0),
-                    signal: None
-                }
-            ),
-            Action::Stopped
-        );
+        assert_eq!(s.exited(1.0, CLEAN), Action::Stopped);
         let mut s = ServiceState::new(def(RestartPolicy::Never));
         s.spawned(0.0);
         assert!(matches!(s.exited(1.0, CRASH), Action::Failed { .. }));
         let mut s = ServiceState::new(def(RestartPolicy::Always));
         s.spawned(0.0);
-        assert_eq!(
-            s.exited(
-                1.0,
-                ExitInfo {
-                    code: Some(0),
-                    signal: None
-                }
-            ),
-            Action::None,
-            "restarts"
-        );
+        assert_eq!(s.exited(1.0, CLEAN), Action::None, "restarts");
     }
 
     #[test]

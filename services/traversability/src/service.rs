@@ -3,9 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use pixelnav_bus::{
-    EventLoop, Flow, HEARTBEAT_PERIOD, Node, Publisher, Source, Subscriber, Task, Wake,
-};
+use pixelnav_bus::{Flow, Node, Publisher, Source, Subscriber, Task, Wake};
 use pixelnav_types::{FrameHeader, MaskHeader, monotonic_ns, topics};
 
 use crate::{TraversabilityConfig, TraversabilityStage};
@@ -68,10 +66,5 @@ pub fn run(args: TraversabilityArgs) -> Result<()> {
         stage,
     };
     let sources: [&dyn Source; 1] = [&frames];
-    node.run(
-        EventLoop::new().tick(HEARTBEAT_PERIOD),
-        &sources,
-        &mut wiring,
-    )?;
-    Ok(())
+    node.serve(&sources, &mut wiring)
 }

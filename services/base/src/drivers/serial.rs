@@ -93,21 +93,11 @@ impl BaseDriver for SerialSink {
     }
 
     fn send(&mut self, seq: u32, velocity: Velocity, valid_ms: u16) -> std::io::Result<()> {
-        self.put(SetPoint {
-            seq,
-            velocity,
-            valid_ms,
-            stop: false,
-        })
+        self.put(SetPoint::moving(seq, velocity, valid_ms))
     }
 
     fn stop(&mut self, seq: u32) -> std::io::Result<()> {
-        let r = self.put(SetPoint {
-            seq,
-            velocity: Velocity::default(),
-            valid_ms: 0,
-            stop: true,
-        });
+        let r = self.put(SetPoint::stopped(seq));
         // Make sure the stop leaves the UART before we go.
         // SAFETY: tcdrain on our own open fd.
         unsafe { libc::tcdrain(self.port.as_raw_fd()) };

@@ -45,20 +45,10 @@ impl BaseDriver for UdpSink {
     }
 
     fn send(&mut self, seq: u32, velocity: Velocity, valid_ms: u16) -> std::io::Result<()> {
-        self.put(SetPoint {
-            seq,
-            velocity,
-            valid_ms,
-            stop: false,
-        })
+        self.put(SetPoint::moving(seq, velocity, valid_ms))
     }
 
     fn stop(&mut self, seq: u32) -> std::io::Result<()> {
-        self.put(SetPoint {
-            seq,
-            velocity: Velocity::default(),
-            valid_ms: 0,
-            stop: true,
-        })
+        self.put(SetPoint::stopped(seq))
     }
 }

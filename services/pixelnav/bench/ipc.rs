@@ -273,41 +273,52 @@ fn print_table(r: &Report, w: u32, h: u32) {
             c.sent.saturating_sub(c.received)
         );
     };
-    row("iceoryx2, as fast as possible", &r.iceoryx2_max_rate);
-    row("unix socket, as fast as possible", &r.unix_socket_max_rate);
-    row("iceoryx2, 30 Hz", &r.iceoryx2_30hz);
-    row("unix socket, 30 Hz", &r.unix_socket_30hz);
-    row(
-        &format!("iceoryx2, {} hops e2e, 30 Hz", r.relay_hops),
-        &r.relay_30hz_end_to_end,
-    );
-    row(
-        &format!("iceoryx2, {} hops e2e, 30 Hz, 1 KiB", r.relay_hops),
-        &r.pipeline_shaped_30hz_end_to_end,
-    );
-    row(
-        &format!("iceoryx2, {} hops e2e, 30 Hz, by ref", r.relay_hops),
-        &r.relay_by_reference_30hz_end_to_end,
-    );
-    row(
-        &format!("iceoryx2, {} hops e2e, max rate", r.relay_hops),
-        &r.relay_max_rate_end_to_end,
-    );
+    let hops = r.relay_hops;
+    let mut rows: Vec<(String, &CaseResult)> = vec![
+        ("iceoryx2, as fast as possible".into(), &r.iceoryx2_max_rate),
+        (
+            "unix socket, as fast as possible".into(),
+            &r.unix_socket_max_rate,
+        ),
+        ("iceoryx2, 30 Hz".into(), &r.iceoryx2_30hz),
+        ("unix socket, 30 Hz".into(), &r.unix_socket_30hz),
+        (
+            format!("iceoryx2, {hops} hops e2e, 30 Hz"),
+            &r.relay_30hz_end_to_end,
+        ),
+        (
+            format!("iceoryx2, {hops} hops e2e, 30 Hz, 1 KiB"),
+            &r.pipeline_shaped_30hz_end_to_end,
+        ),
+        (
+            format!("iceoryx2, {hops} hops e2e, 30 Hz, by ref"),
+            &r.relay_by_reference_30hz_end_to_end,
+        ),
+        (
+            format!("iceoryx2, {hops} hops e2e, max rate"),
+            &r.relay_max_rate_end_to_end,
+        ),
+    ];
     if let Some(c) = &r.capped_wakeup_latency {
-        let us = c.max_us;
-        row(&format!("  wake-up <= {us} us: 30 Hz"), &c.iceoryx2_30hz);
-        row(
-            &format!("  wake-up <= {us} us: {} hops, 30 Hz", r.relay_hops),
-            &c.relay_30hz_end_to_end,
-        );
-        row(
-            &format!("  wake-up <= {us} us: {} hops, 1 KiB", r.relay_hops),
-            &c.pipeline_shaped_30hz_end_to_end,
-        );
-        row(
-            &format!("  wake-up <= {us} us: {} hops, by ref", r.relay_hops),
-            &c.relay_by_reference_30hz_end_to_end,
-        );
+        let capped = format!("  wake-up <= {} us:", c.max_us);
+        rows.extend([
+            (format!("{capped} 30 Hz"), &c.iceoryx2_30hz),
+            (
+                format!("{capped} {hops} hops, 30 Hz"),
+                &c.relay_30hz_end_to_end,
+            ),
+            (
+                format!("{capped} {hops} hops, 1 KiB"),
+                &c.pipeline_shaped_30hz_end_to_end,
+            ),
+            (
+                format!("{capped} {hops} hops, by ref"),
+                &c.relay_by_reference_30hz_end_to_end,
+            ),
+        ]);
+    }
+    for (name, case) in &rows {
+        row(name, case);
     }
     println!(
         "unix socket / iceoryx2: p50 as fast as possible {:.1}x, p99 at 30 Hz {:.1}x",

@@ -26,40 +26,18 @@ pub struct MppiArgs {
     /// Control steps timed for pytorch-mppi (it is much slower).
     #[arg(long, default_value_t = 20)]
     reference_steps: usize,
-    #[arg(long, default_value = "config/robot.toml")]
-    robot: PathBuf,
-    #[arg(long, default_value = "config/method.toml")]
-    method: PathBuf,
-    #[arg(long, default_value = "config/worlds/space1.toml")]
-    world: PathBuf,
-    /// Python with torch and pytorch-mppi; default: $PIXELNAV_TORCH_PYTHON or .venv-torch/bin/python.
-    #[arg(long)]
-    python: Option<PathBuf>,
-    /// Skip the pytorch-mppi reference.
-    #[arg(long)]
-    no_reference: bool,
+    #[command(flatten)]
+    inputs: super::BenchInputs,
 }
 
 fn python(args: &MppiArgs) -> Result<PathBuf> {
-    let p = args
-        .python
-        .clone()
-        .or_else(|| std::env::var_os("PIXELNAV_TORCH_PYTHON").map(PathBuf::from))
-        .unwrap_or_else(|| PathBuf::from(".venv-torch/bin/python"));
-    if !p.exists() {
-        bail!(
-            "{}: no Python with torch and pytorch-mppi; run `bash scripts/setup-torch-env.sh` \
-             (a large download) or pass --no-reference",
-            p.display()
-        );
-    }
-    Ok(p)
+    args.inputs.python("torch and pytorch-mppi")
 }
 
 pub fn run(args: MppiArgs) -> Result<()> {
-    let robot = RobotConfig::load(&args.robot)?;
-    let shipped = pixelnav_controller::service::load_config(&args.method)?;
-    let world = World::load(&args.world)?;
+    let robot = RobotConfig::load(&args.inputs.robot)?;
+    let shipped = pixelnav_controller::service::load_config(&args.inputs.method)?;
+    let world = World::load(&args.inputs.world)?;
     // A real obstacle set: the ground-truth mask of a view down the first corridor.
     let (p, h) = world.route.at(2.0);
     let view = Renderer::new(robot.camera)
@@ -116,7 +94,7 @@ pub fn run(args: MppiArgs) -> Result<()> {
             }
             per_thread.push((th, rec.summary()));
         }
-        let reference = if args.no_reference {
+        let reference = if args.inputs.no_reference {
             None
         } else {
             Some(reference(&args, &grid, &robot, &shipped, base, subgoal)?)

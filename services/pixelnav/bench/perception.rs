@@ -2,7 +2,6 @@
 //! resolution on CPU (one thread each), with ONNX Runtime's Python binding running the same models
 //! on the same inputs in the same invocation as the reference for the two networks.
 
-use std::path::PathBuf;
 use std::process::Command;
 use std::time::Instant;
 
@@ -27,17 +26,8 @@ pub struct PerceptionArgs {
     json: bool,
     #[arg(long, default_value_t = 60)]
     frames: usize,
-    #[arg(long, default_value = "config/robot.toml")]
-    robot: PathBuf,
-    #[arg(long, default_value = "config/method.toml")]
-    method: PathBuf,
-    #[arg(long, default_value = "config/worlds/space1.toml")]
-    world: PathBuf,
-    /// Python with onnxruntime for the reference; default $PIXELNAV_TORCH_PYTHON or .venv-torch/bin/python.
-    #[arg(long)]
-    python: Option<PathBuf>,
-    #[arg(long)]
-    no_reference: bool,
+    #[command(flatten)]
+    inputs: super::BenchInputs,
 }
 
 fn time<T>(rec: &mut LatencyRecorder, f: impl FnOnce() -> Result<T>) -> Result<T> {
@@ -48,8 +38,8 @@ fn time<T>(rec: &mut LatencyRecorder, f: impl FnOnce() -> Result<T>) -> Result<T
 }
 
 pub fn run(a: PerceptionArgs) -> Result<()> {
-    let robot = RobotConfig::load(&a.robot)?;
-    let world = World::load(&a.world)?;
+    let robot = RobotConfig::load(&a.inputs.robot)?;
+    let world = World::load(&a.inputs.world)?;
     pixelnav_inference::runtime::ensure(None)?;
     let r = Renderer::new(robot.camera).map_err(anyhow::Error::msg)?;
     let k = robot.camera.intrinsics;
@@ -64,12 +54,12 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
         .collect();
     let frames: Vec<Vec<u8>> = poses.iter().map(|p| r.render(&world, *p).rgb).collect();
 
-    let tcfg = pixelnav_traversability::service::load_config(&a.method)?;
+    let tcfg = pixelnav_traversability::service::load_config(&a.inputs.method)?;
     let mut seg = Segmenter::new(tcfg.clone())?;
-    let fcfg = pixelnav_features::service::load_config(&a.method)?;
+    let fcfg = pixelnav_features::service::load_config(&a.inputs.method)?;
     let mut ex = Extractor::new(fcfg.clone())?;
-    let scfg = pixelnav_subgoal::load_config(&a.method)?.for_robot(&robot);
-    let lcfg = pixelnav_localizer::service::load_config(&a.method)?;
+    let scfg = pixelnav_subgoal::load_config(&a.inputs.method)?.for_robot(&robot);
+    let lcfg = pixelnav_localizer::service::load_config(&a.inputs.method)?;
 
     let (mut t_trav, mut t_feat, mut t_sub, mut t_loc) = Default::default();
     let mut masks = Vec::new();
@@ -191,20 +181,10 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
                      hh: usize,
                      ww: usize|
      -> Result<serde_json::Value> {
-        if a.no_reference {
+        if a.inputs.no_reference {
             return Ok(serde_json::Value::Null);
         }
-        let py = a
-            .python
-            .clone()
-            .or_else(|| std::env::var_os("PIXELNAV_TORCH_PYTHON").map(PathBuf::from))
-            .unwrap_or_else(|| PathBuf::from(".venv-torch/bin/python"));
-        if !py.exists() {
-            bail!(
-                "{}: no Python with onnxruntime (run scripts/setup-torch-env.sh, or pass --no-reference)",
-                py.display()
-            );
-        }
+        let py = a.inputs.python("onnxruntime")?;
         let tmp =
             std::env::temp_dir().join(format!("pixelnav-bench-{}-{input}.f32", std::process::id()));
         std::fs::write(

@@ -1,0 +1,73 @@
+//! `pixelnav bench ...`: each benchmark prints percentiles and its ratio against a reference
+//! measured in the same invocation.
+
+mod graph;
+mod ipc;
+mod mppi;
+mod perception;
+
+use std::path::PathBuf;
+
+use clap::Subcommand;
+
+#[derive(Subcommand)]
+pub enum BenchCommand {
+    /// One-way latency of a VGA RGB frame between processes: iceoryx2 against a Unix socket copy.
+    Ipc(ipc::IpcArgs),
+    /// Time per control step of the MPPI controller against pytorch-mppi on the same problem.
+    Mppi(mppi::MppiArgs),
+    /// Per-frame cost of each perception stage on CPU, against Python onnxruntime on the same models.
+    Perception(perception::PerceptionArgs),
+    /// Building a 100k-node graph and localizing against it.
+    Graph(graph::GraphBenchArgs),
+    /// A peer process of `bench ipc` (started by it).
+    #[command(hide = true)]
+    IpcPeer(ipc::PeerArgs),
+}
+
+pub fn run(c: BenchCommand) -> anyhow::Result<()> {
+    match c {
+        BenchCommand::Ipc(a) => ipc::run(a),
+        BenchCommand::IpcPeer(a) => ipc::peer(a),
+        BenchCommand::Mppi(a) => mppi::run(a),
+        BenchCommand::Graph(a) => graph::run(a),
+        BenchCommand::Perception(a) => perception::run(a),
+    }
+}
+
+/// What the benchmarks that run the method on the simulator read, and their Python reference.
+#[derive(clap::Args, Debug, Clone)]
+pub struct BenchInputs {
+    #[arg(long, default_value = "config/robot.toml")]
+    pub robot: PathBuf,
+    #[arg(long, default_value = "config/method.toml")]
+    pub method: PathBuf,
+    #[arg(long, default_value = "config/worlds/space1.toml")]
+    pub world: PathBuf,
+    /// Python for the reference (torch + pytorch-mppi, onnxruntime); default:
+    /// $PIXELNAV_TORCH_PYTHON or .venv-torch/bin/python.
+    #[arg(long)]
+    pub python: Option<PathBuf>,
+    /// Skip the Python reference.
+    #[arg(long)]
+    pub no_reference: bool,
+}
+
+impl BenchInputs {
+    /// The reference's Python, which must have `packages`: --python, $PIXELNAV_TORCH_PYTHON or
+    /// .venv-torch/bin/python.
+    pub fn python(&self, packages: &str) -> anyhow::Result<PathBuf> {
+        let p = self
+            .python
+            .clone()
+            .or_else(|| std::env::var_os("PIXELNAV_TORCH_PYTHON").map(PathBuf::from))
+            .unwrap_or_else(|| PathBuf::from(".venv-torch/bin/python"));
+        anyhow::ensure!(
+            p.exists(),
+            "{}: no Python with {packages}; run `bash scripts/setup-torch-env.sh` (a large \
+             download) or pass --no-reference",
+            p.display()
+        );
+        Ok(p)
+    }
+}
