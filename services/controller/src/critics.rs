@@ -3,9 +3,9 @@
 //!
 //! | critic                | per step k                                      | from          |
 //! |-----------------------|-------------------------------------------------|---------------|
-//! | [`SubgoalCritic`]     | `weight * || P(x_k) - p_sg ||` (pixels)         | eq. 10        |
+//! | [`SubgoalCritic`]     | `weight * || P(x_k) - p_sg ||` (pixels)         | eq. 9         |
 //! | [`ObstacleCritic`]    | `weight * #{sampled points within r_safe_m}`    | eq. 10        |
-//! | [`ControlCritic`]     | `u_k^T diag(q) u_k`                             | eq. 10        |
+//! | [`ControlCritic`]     | `u_k^T diag(q) u_k`                             | eq. 11        |
 //! | [`CollisionCritic`]   | `weight * #{contour points within clearance}`   | ours          |
 //!
 //! The collision critic's radius is the robot's clearance (`RobotConfig::clearance_m`: footprint

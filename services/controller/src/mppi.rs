@@ -1,5 +1,5 @@
 //! Model Predictive Path Integral control (Williams et al., 2017, information-theoretic MPPI)
-//! over the paper's unicycle model (eq. 4), with the paper's cost (eq. 10):
+//! over the paper's unicycle model (eq. 4), with the paper's cost (eq. 11):
 //!
 //! ```text
 //! q(x_k, u_k) = w_obst * q_obst(x_k) + w_sg * q_sg(x_k) + u_k^T Q_ctrl u_k
