@@ -207,7 +207,7 @@ fn a_replayed_run_drives_the_whole_pipeline_and_the_base_stops_when_it_ends() {
     assert!(localized > 20, "only {localized} subgoals");
     // The replay runs at 2x and the localizer's odometry is the base's dead reckoning of the
     // commands, not the replayed motion, so its belief drifts from the frames; on the 2-core VM
-    // the fraction ranged 0.78-0.85 in quiet runs (2026-12-17): 0.7 leaves room for that and
+    // the fraction was 0.78 and 0.80 in two quiet runs (2026-12-17): 0.7 leaves room for that and
     // still fails a localizer that loses the route.
     assert!(
         near as f64 >= 0.7 * localized as f64,
