@@ -5,7 +5,6 @@
 mod common;
 
 use std::net::UdpSocket;
-use std::path::Path;
 use std::time::{Duration, Instant};
 
 use common::{Proc, pixelnav, run_err, unique_pipeline};
@@ -21,7 +20,7 @@ fn spawn_base(pipeline: &str, port: u16) -> Proc {
         "--pipeline",
         pipeline,
         "--robot",
-        &Path::new(env!("CARGO_MANIFEST_DIR"))
+        &common::root()
             .join("config/robot.toml")
             .display()
             .to_string(),
@@ -159,7 +158,7 @@ fn the_base_executes_fresh_commands_within_limits_and_stops_on_watchdog_and_sigt
 #[test]
 fn a_base_that_cannot_reach_its_driver_exits_naming_the_target() {
     let name = unique_pipeline("base-bad");
-    let robot = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/robot.toml");
+    let robot = common::root().join("config/robot.toml");
     let robot = robot.to_str().expect("a UTF-8 path");
     let base = |driver: &str, target: &str| {
         run_err(&[

@@ -4,7 +4,7 @@ mod common;
 
 use std::time::Duration;
 
-use common::{Proc, json, pixelnav, unique_pipeline};
+use common::{Proc, json, pixelnav, run_err, run_ok, unique_pipeline};
 
 fn publisher(pipeline: &str, count: u32, rate: u32, camera: u32) -> Proc {
     let mut c = pixelnav();
@@ -94,54 +94,41 @@ fn opening_a_topic_with_the_wrong_type_fails_with_a_clear_error() {
     let pipeline = unique_pipeline("wrongtype");
     let mut tx = publisher(&pipeline, 1000, 50, 0);
     tx.wait_for(Duration::from_secs(20), |l| l == "ready");
-    let out = pixelnav()
-        .args(["bus", "probe", "--pipeline", &pipeline])
-        .args(["--topic", "frame", "--type", "command"])
-        .output()
-        .expect("run probe");
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
+    let probe = [
+        "bus",
+        "probe",
+        "--pipeline",
+        &pipeline,
+        "--topic",
+        "frame",
+        "--type",
+    ];
+    let err = run_err(&[&probe[..], &["command"]].concat());
     assert!(
         err.contains(&format!("service 'pixelnav/{pipeline}/frame'"))
             && err.contains("different message type"),
         "unclear error: {err}"
     );
     // The right type opens.
-    let ok = pixelnav()
-        .args(["bus", "probe", "--pipeline", &pipeline])
-        .args(["--topic", "frame", "--type", "frame"])
-        .output()
-        .expect("run probe");
-    assert!(
-        ok.status.success(),
-        "{}",
-        String::from_utf8_lossy(&ok.stderr)
-    );
+    run_ok(&[&probe[..], &["frame"]].concat());
 }
 
 /// `pixelnav bench ipc` end to end on few frames: every case's peers are separate processes and
 /// check each frame's id; the by-reference relay must find the named frame at every hop.
 #[test]
 fn the_ipc_benchmark_delivers_every_30hz_frame_intact_in_every_case() {
-    let out = pixelnav()
-        .args([
-            "bench",
-            "ipc",
-            "--json",
-            "--frames",
-            "200",
-            "--frames-30hz",
-            "30",
-        ])
-        // Pinned, as a pipeline service's `cpus` does: the peers inherit it.
-        .args(["--cpus", "0"])
-        .output()
-        .expect("runs");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    // Pinned, as a pipeline service's `cpus` does: the peers inherit it.
+    let out = run_ok(&[
+        "bench",
+        "ipc",
+        "--json",
+        "--frames",
+        "200",
+        "--frames-30hz",
+        "30",
+        "--cpus",
+        "0",
+    ]);
     let report = json(String::from_utf8_lossy(&out.stdout).trim());
     let cases = [
         "iceoryx2_max_rate",

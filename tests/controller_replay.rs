@@ -12,6 +12,8 @@ use std::path::Path;
 
 use pixelnav_bus::Node;
 use pixelnav_config::RobotConfig;
+use pixelnav_config::load_validated;
+use pixelnav_controller::ControllerConfig;
 use pixelnav_controller::stage::ControllerStage;
 use pixelnav_recorder::read::{Message, read_session};
 use pixelnav_types::{Command, MaskHeader, Odometry, Stage, SubgoalPixel};
@@ -42,10 +44,11 @@ fn summary(c: &Command) -> String {
 
 #[test]
 fn the_controller_stage_replays_a_recorded_session_command_for_command() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/controller-session");
+    let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
+        .join("tests/fixtures/controller-session");
     let robot = RobotConfig::load(dir.join("robot.toml")).unwrap();
     let method = dir.join("method.toml");
-    let cfg = pixelnav_controller::service::load_config(&method).unwrap();
+    let cfg = load_validated::<ControllerConfig>(&method).unwrap();
     let messages = read_session(&dir).unwrap();
 
     let recorded: Vec<Command> = messages

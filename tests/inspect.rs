@@ -4,13 +4,10 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use common::{json, pixelnav};
+use common::{json, run_err, run_ok};
 
 fn repo(p: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join(p)
-        .display()
-        .to_string()
+    common::root().join(p).display().to_string()
 }
 
 struct Dir(PathBuf);
@@ -38,52 +35,25 @@ fn render(dir: &Dir, name: &str, world: &str, pose: &str, extra: &[&str]) -> (St
         dir.p(&format!("{name}.png")),
         dir.p(&format!("{name}-mask.png")),
     );
-    let out = pixelnav()
-        .args([
-            "sim",
-            "render",
-            "--world",
-            &repo(&format!("config/worlds/{world}.toml")),
-            "--pose",
-            pose,
-        ])
-        .args([
-            "--robot",
-            &repo("config/robot.toml"),
-            "--out",
-            &dir.p(&format!("{name}-both.png")),
-        ])
-        .args(["--frame-out", &f, "--mask-out", &m])
-        .args(extra)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let world = repo(&format!("config/worlds/{world}.toml"));
+    let (robot, both) = (
+        repo("config/robot.toml"),
+        dir.p(&format!("{name}-both.png")),
     );
+    let mut args = vec!["sim", "render", "--world", &world, "--pose", pose];
+    args.extend(["--robot", &robot, "--out", &both]);
+    args.extend(["--frame-out", &f, "--mask-out", &m]);
+    args.extend_from_slice(extra);
+    run_ok(&args);
     (f, m)
 }
 
 fn inspect(args: &[&str]) -> serde_json::Value {
-    let out = pixelnav()
-        .arg("inspect")
-        .args(args)
-        .args([
-            "--json",
-            "--robot",
-            &repo("config/robot.toml"),
-            "--method",
-            &repo("config/method.toml"),
-        ])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let (robot, method) = (repo("config/robot.toml"), repo("config/method.toml"));
+    let mut all = vec!["inspect"];
+    all.extend_from_slice(args);
+    all.extend(["--json", "--robot", &robot, "--method", &method]);
+    let out = run_ok(&all);
     json(String::from_utf8_lossy(&out.stdout).trim())
 }
 
@@ -144,13 +114,8 @@ fn match_gives_the_known_yaw_for_any_size_and_grey_input() {
     let yaw2 = r2["yaw_deg"].as_f64().unwrap();
     assert!((yaw2 - 6.0).abs() < 2.0, "grey, 640x480: {r2}");
     // Images of different sizes are refused with a reason.
-    let out = pixelnav()
-        .args(["inspect", "match", &a, &ga])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("same size"));
+    let err = run_err(&["inspect", "match", &a, &ga]);
+    assert!(err.contains("same size"), "{err}");
 }
 
 #[test]
@@ -211,48 +176,27 @@ fn controller_plans_toward_the_subgoal_and_shows_rollouts() {
 fn localize_finds_the_node_of_a_view_from_the_taught_route() {
     let d = Dir::new("loc");
     let teach = d.p("teach");
-    let out = pixelnav()
-        .args([
-            "sim",
-            "teach",
-            "--world",
-            &repo("config/worlds/space1.toml"),
-            "--out",
-            &teach,
-            "--quiet",
-            "--robot",
-            &repo("config/robot.toml"),
-        ])
-        .output()
-        .unwrap();
-    assert!(out.status.success());
+    let (world, robot) = (repo("config/worlds/space1.toml"), repo("config/robot.toml"));
+    let method = repo("config/method.toml");
+    run_ok(&[
+        "sim", "teach", "--world", &world, "--out", &teach, "--quiet", "--robot", &robot,
+    ]);
     let graph = d.p("g.pnvg");
-    let out = pixelnav()
-        .args([
-            "graph",
-            "build",
-            "--teach",
-            &teach,
-            "--out",
-            &graph,
-            "--quiet",
-            "--downsample",
-            "10",
-        ])
-        .args([
-            "--method",
-            &repo("config/method.toml"),
-            "--robot",
-            &repo("config/robot.toml"),
-        ])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_ok(&[
+        "graph",
+        "build",
+        "--teach",
+        &teach,
+        "--out",
+        &graph,
+        "--quiet",
+        "--downsample",
+        "10",
+        "--method",
+        &method,
+        "--robot",
+        &robot,
+    ]);
     // The teach run passes (4, 0) heading east at frame ~250/... : a view there, in other light.
     let (q, _) = render(&d, "q", "space1", "4.0,0.1,2", &["--brightness", "0.9"]);
     let r = inspect(&["localize", &q, "--graph", &graph, "--out", &d.p("l.png")]);
@@ -276,12 +220,7 @@ fn localize_finds_the_node_of_a_view_from_the_taught_route() {
 fn unreadable_images_are_clear_errors() {
     let d = Dir::new("bad");
     std::fs::write(d.p("bad.png"), b"not a png").unwrap();
-    let out = pixelnav()
-        .args(["inspect", "traversability", &d.p("bad.png")])
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = run_err(&["inspect", "traversability", &d.p("bad.png")]);
     assert!(
         err.contains("bad.png") && err.contains("not a readable image"),
         "{err}"
@@ -299,14 +238,10 @@ fn an_out_of_range_method_value_names_the_file_and_the_key() {
             format!("base = {:?}\n{subgoal}", repo("config/method.toml")),
         )
         .unwrap();
-        let out = pixelnav()
-            .args(["inspect", "subgoal", &frame, &frame, "--method", &method])
-            .args(["--robot", &repo("config/robot.toml")])
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .output()
-            .unwrap();
-        assert!(!out.status.success());
-        String::from_utf8_lossy(&out.stderr).into_owned()
+        let robot = repo("config/robot.toml");
+        run_err(&[
+            "inspect", "subgoal", &frame, &frame, "--method", &method, "--robot", &robot,
+        ])
     };
     let err = refused("[subgoal.bearing]\ngain = 2.0\n");
     assert!(

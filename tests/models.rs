@@ -4,7 +4,7 @@ use sha2::{Digest, Sha256};
 
 #[test]
 fn every_model_matches_its_sha256_in_the_models_readme() {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
+    let dir = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../..")).join("models");
     let readme = std::fs::read_to_string(dir.join("README.md")).unwrap();
     let rows: Vec<(String, String)> = readme
         .lines()

@@ -20,7 +20,7 @@ const PHANTOM_MAX: f64 = 0.06;
 const MISSED_MAX: f64 = 0.01;
 
 fn repo(p: &str) -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
+    common::root().join(p)
 }
 
 fn percentile(v: &mut [f64], q: f64) -> f64 {

@@ -7,7 +7,7 @@
 mod common;
 
 use std::net::UdpSocket;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use common::{Proc, json, pixelnav, run_ok, unique_pipeline};
@@ -16,10 +16,7 @@ use pixelnav_bus::Bus;
 use pixelnav_types::{PipelineName, topics};
 
 fn repo(p: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join(p)
-        .display()
-        .to_string()
+    common::root().join(p).display().to_string()
 }
 
 fn service(name: &str, args: &[&str]) -> String {

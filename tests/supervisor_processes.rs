@@ -8,16 +8,13 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use common::{Proc, json, pixelnav, run_ok, scratch, unique_pipeline};
+use common::{Proc, json, pixelnav, run_failing, run_ok, scratch, unique_pipeline};
 
 /// The tests in this file share the two cores; one pipeline at a time keeps timing honest.
 static SERIAL: Mutex<()> = Mutex::new(());
 
 fn repo(p: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join(p)
-        .display()
-        .to_string()
+    common::root().join(p).display().to_string()
 }
 
 struct Pipeline {
@@ -38,8 +35,7 @@ fn straight_path(dir: &Path) -> String {
 }
 
 fn start(tag: &str, extra_services: &str, liveness_s: f64) -> Pipeline {
-    let name = unique_pipeline(tag);
-    let dir = scratch(&format!("pixelnav-sup-{name}"));
+    let (name, dir) = pipeline_and_folder(tag);
     let settings = dir.join("sim.toml");
     std::fs::write(
         &settings,
@@ -204,6 +200,13 @@ fn now_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
+/// A unique pipeline name and a fresh folder for its files.
+fn pipeline_and_folder(tag: &str) -> (String, PathBuf) {
+    let name = unique_pipeline(tag);
+    let dir = scratch(&format!("pixelnav-sup-{name}"));
+    (name, dir)
+}
+
 #[test]
 fn sigkill_of_any_service_restarts_it_and_consumers_resume() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
@@ -244,8 +247,7 @@ fn sigkill_of_any_service_restarts_it_and_consumers_resume() {
 #[test]
 fn a_service_that_crashes_at_start_backs_off_fails_for_good_and_safe_stops() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let name = unique_pipeline("crash");
-    let dir = scratch(&format!("pixelnav-sup-{name}"));
+    let (name, dir) = pipeline_and_folder("crash");
     let exe = env!("CARGO_BIN_EXE_pixelnav");
     let cfg = dir.join("pipeline.toml");
     std::fs::write(
@@ -262,13 +264,8 @@ intensity = {{ restarts = 3, window_s = 30 }}
         ),
     )
     .unwrap();
-    let out = pixelnav()
-        .args(["up", "--config"])
-        .arg(&cfg)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "{err}");
+    let (code, err) = run_failing(&["up", "--config", &cfg.display().to_string()]);
+    assert_eq!(code, Some(1), "{err}");
     assert!(err.matches("-> backoff").count() >= 3, "backed off: {err}");
     assert!(
         err.contains("SAFE-STOP") && err.contains("critical service 'controller' failed"),
@@ -377,8 +374,7 @@ fn swapping_traversability_while_frames_stream_misses_at_most_one_mask() {
 fn the_supervisor_speaks_the_systemd_notify_protocol() {
     use std::os::unix::net::UnixDatagram;
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let name = unique_pipeline("notify");
-    let dir = scratch(&format!("pixelnav-sup-{name}"));
+    let (name, dir) = pipeline_and_folder("notify");
     let sock = dir.join("notify.sock");
     let systemd = UnixDatagram::bind(&sock).unwrap();
     systemd

@@ -3,15 +3,15 @@
 
 mod common;
 
-use common::{pixelnav, unique_pipeline};
+use common::{run_err, unique_pipeline};
 
 #[test]
 fn a_missing_graph_is_one_line_naming_the_demo_and_no_service_starts() {
-    let dir = std::env::temp_dir().join(format!("pixelnav-up-inputs-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::scratch(&format!("pixelnav-up-inputs-{}", std::process::id()));
     let marker = dir.join("first-service-started");
     let graph = dir.join("never-built/graph.pnvg");
-    let root = env!("CARGO_MANIFEST_DIR");
+    let root = common::root();
+    let root = root.display();
     // The first service would leave the marker if the supervisor started anything.
     let config = dir.join("pipeline.toml");
     std::fs::write(
@@ -39,13 +39,7 @@ args = ["service", "localizer", "--pipeline", "{{pipeline}}", "--graph", "{{grap
         ),
     )
     .unwrap();
-    let out = pixelnav()
-        .args(["up", "--config"])
-        .arg(&config)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success(), "{err}");
+    let err = run_err(&["up", "--config", &config.display().to_string()]);
     let lines: Vec<&str> = err.lines().collect();
     assert_eq!(lines.len(), 1, "one line: {err}");
     assert!(
@@ -62,7 +56,7 @@ args = ["service", "localizer", "--pipeline", "{{pipeline}}", "--graph", "{{grap
 /// The default pipeline reads the graph where `pixelnav demo` leaves it.
 #[test]
 fn the_default_pipeline_looks_for_the_graph_the_demo_writes() {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = common::root();
     let cfg = pixelnav_supervisor::config::PipelineConfig::load(
         &root.join("config/pipeline.toml"),
         &Default::default(),

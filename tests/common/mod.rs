@@ -6,15 +6,25 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
 use std::time::{Duration, Instant};
 
+/// `pixelnav`, run from the repository's top folder as a user runs it (the default paths of its
+/// flags, such as `config/robot.toml`, are relative to it).
 pub fn pixelnav() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_pixelnav"));
-    c.env("RUST_BACKTRACE", "1");
+    c.env("RUST_BACKTRACE", "1").current_dir(root());
     c
+}
+
+/// The repository's top folder (these tests belong to the package in services/pixelnav).
+pub fn root() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .canonicalize()
+        .expect("the repository's top folder")
 }
 
 /// A path in this repository.
 pub fn repo(p: &str) -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
+    root().join(p)
 }
 
 /// The features stage as shipped: `[features]` of config/method.toml with the shipped model.
@@ -43,10 +53,15 @@ pub fn run_ok(args: &[&str]) -> std::process::Output {
 
 /// Runs `pixelnav ARGS`, which must fail; returns what it said on stderr.
 pub fn run_err(args: &[&str]) -> String {
+    run_failing(args).1
+}
+
+/// Runs `pixelnav ARGS`, which must fail; returns its exit code and what it said on stderr.
+pub fn run_failing(args: &[&str]) -> (Option<i32>, String) {
     let out = pixelnav().args(args).output().expect("run pixelnav");
     let err = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(!out.status.success(), "pixelnav {args:?} succeeded: {err}");
-    err
+    (out.status.code(), err)
 }
 
 /// A fresh scratch folder for one test (under the system's temp folder).

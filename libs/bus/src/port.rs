@@ -15,9 +15,13 @@ use iceoryx2::service::builder::publish_subscribe::{
     Builder, PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
 };
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 use pixelnav_types::Topic;
 
 use crate::{Bus, BusError};
+
+/// An opened pub/sub service of payload `P` and header `H`, which makes ports.
+type ServiceOf<P, H> = PortFactory<ipc::Service, P, H>;
 
 /// Room for every process of a pipeline to listen to or notify any topic.
 const MAX_EVENT_PORTS: usize = 64;
@@ -176,11 +180,12 @@ fn service_name(service: &str) -> Result<ServiceName, BusError> {
 }
 
 impl Bus {
-    /// A publisher of fixed-size messages.
-    pub fn publisher<P: Debug + ZeroCopySend + 'static>(
+    /// The pub/sub service of a topic of fixed-size messages, opened (or created) with the
+    /// topic's limits, and its full name.
+    fn fixed_service<P: Debug + ZeroCopySend + 'static>(
         &self,
         topic: &Topic<(), P>,
-    ) -> Result<Publisher<(), P>, BusError> {
+    ) -> Result<(String, ServiceOf<P, ()>), BusError> {
         let service = self.service_name(topic.name);
         let name = service_name(&service)?;
         let factory = open_with_retry(&service, || {
@@ -190,6 +195,36 @@ impl Bus {
             )
             .open_or_create()
         })?;
+        Ok((service, factory))
+    }
+
+    /// The pub/sub service of a header-plus-slice topic, opened (or created) with the topic's
+    /// limits, and its full name.
+    fn slice_service<H: Debug + ZeroCopySend, T: Debug + ZeroCopySend + 'static>(
+        &self,
+        topic: &Topic<H, [T]>,
+    ) -> Result<(String, ServiceOf<[T], H>), BusError> {
+        let service = self.service_name(topic.name);
+        let name = service_name(&service)?;
+        let factory = open_with_retry(&service, || {
+            configure(
+                self.node()
+                    .service_builder(&name)
+                    .publish_subscribe::<[T]>()
+                    .user_header::<H>(),
+                topic,
+            )
+            .open_or_create()
+        })?;
+        Ok((service, factory))
+    }
+
+    /// A publisher of fixed-size messages.
+    pub fn publisher<P: Debug + ZeroCopySend + 'static>(
+        &self,
+        topic: &Topic<(), P>,
+    ) -> Result<Publisher<(), P>, BusError> {
+        let (service, factory) = self.fixed_service(topic)?;
         let port = factory
             .publisher_builder()
             .create()
@@ -207,18 +242,7 @@ impl Bus {
         topic: &Topic<H, [T]>,
         initial_len: usize,
     ) -> Result<Publisher<H, [T]>, BusError> {
-        let service = self.service_name(topic.name);
-        let name = service_name(&service)?;
-        let factory = open_with_retry(&service, || {
-            configure(
-                self.node()
-                    .service_builder(&name)
-                    .publish_subscribe::<[T]>()
-                    .user_header::<H>(),
-                topic,
-            )
-            .open_or_create()
-        })?;
+        let (service, factory) = self.slice_service(topic)?;
         let port = factory
             .publisher_builder()
             .initial_max_slice_len(initial_len.max(1))
@@ -236,16 +260,8 @@ impl Bus {
         &self,
         topic: &Topic<(), P>,
     ) -> Result<Subscriber<(), P>, BusError> {
-        let service = self.service_name(topic.name);
-        let name = service_name(&service)?;
+        let (service, factory) = self.fixed_service(topic)?;
         let listener = listener(self, &service)?;
-        let factory = open_with_retry(&service, || {
-            configure(
-                self.node().service_builder(&name).publish_subscribe::<P>(),
-                topic,
-            )
-            .open_or_create()
-        })?;
         let port = factory
             .subscriber_builder()
             .create()
@@ -279,18 +295,7 @@ impl Bus {
         &self,
         topic: &Topic<H, [T]>,
     ) -> Result<IoxSubscriber<ipc::Service, [T], H>, BusError> {
-        let service = self.service_name(topic.name);
-        let name = service_name(&service)?;
-        let factory = open_with_retry(&service, || {
-            configure(
-                self.node()
-                    .service_builder(&name)
-                    .publish_subscribe::<[T]>()
-                    .user_header::<H>(),
-                topic,
-            )
-            .open_or_create()
-        })?;
+        let (service, factory) = self.slice_service(topic)?;
         factory
             .subscriber_builder()
             .create()

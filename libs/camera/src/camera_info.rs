@@ -8,14 +8,6 @@ use crate::{CalibrationError, Intrinsics};
 
 /// Parses either format. Errors name the field and the reason; the caller adds the file.
 pub fn parse(text: &str) -> Result<Intrinsics, CalibrationError> {
-    parse_text(text).map_err(|message| match message.split_once(": ") {
-        Some((field, reason)) if !field.contains(' ') => CalibrationError::new(field, reason),
-        _ => CalibrationError::new("file", message),
-    })
-}
-
-/// The messages below start with the field they concern (`key: reason`).
-fn parse_text(text: &str) -> Result<Intrinsics, String> {
     // OpenCV writes a `%YAML:1.0` directive that YAML 1.2 parsers reject, and a custom tag for
     // matrices; neither carries information we need.
     let cleaned: String = text
@@ -24,21 +16,27 @@ fn parse_text(text: &str) -> Result<Intrinsics, String> {
         .map(|l| l.replace("!!opencv-matrix", ""))
         .collect::<Vec<_>>()
         .join("\n");
-    let docs = YamlLoader::load_from_str(&cleaned).map_err(|e| format!("not valid YAML: {e}"))?;
-    let doc = docs.first().ok_or("the file is empty")?;
-    let size = |key: &str| -> Result<u32, String> {
+    let docs = YamlLoader::load_from_str(&cleaned)
+        .map_err(|e| CalibrationError::new("file", format!("not valid YAML: {e}")))?;
+    let doc = docs
+        .first()
+        .ok_or_else(|| CalibrationError::new("file", "the file is empty"))?;
+    let size = |key: &str| -> Result<u32, CalibrationError> {
         match &doc[key] {
             Yaml::Integer(i) if *i > 0 && *i <= u32::MAX as i64 => Ok(*i as u32),
-            Yaml::BadValue => Err(format!("{key}: missing")),
-            other => Err(format!("{key}: must be a positive integer, got {other:?}")),
+            Yaml::BadValue => Err(CalibrationError::new(key, "missing")),
+            other => Err(CalibrationError::new(
+                key,
+                format!("must be a positive integer, got {other:?}"),
+            )),
         }
     };
     let (width, height) = (size("image_width")?, size("image_height")?);
     let k = matrix(doc, "camera_matrix", 9)?;
     if k[1] != 0.0 {
-        return Err(format!(
-            "camera_matrix: skew {} is not supported (K[0][1] must be 0)",
-            k[1]
+        return Err(CalibrationError::new(
+            "camera_matrix",
+            format!("skew {} is not supported (K[0][1] must be 0)", k[1]),
         ));
     }
     let mut distortion = [0.0; 5];
@@ -47,24 +45,30 @@ fn parse_text(text: &str) -> Result<Intrinsics, String> {
             && model != "plumb_bob"
             && model != "rational_polynomial"
         {
-            return Err(format!(
-                "distortion_model: {model:?} is not supported, use plumb_bob (k1 k2 p1 p2 k3)"
+            return Err(CalibrationError::new(
+                "distortion_model",
+                format!("{model:?} is not supported, use plumb_bob (k1 k2 p1 p2 k3)"),
             ));
         }
         let d = matrix(doc, "distortion_coefficients", 0)?;
         if d.len() < 4 {
-            return Err(format!(
-                "distortion_coefficients: needs at least 4 values (k1 k2 p1 p2 [k3]), got {}",
-                d.len()
+            return Err(CalibrationError::new(
+                "distortion_coefficients",
+                format!(
+                    "needs at least 4 values (k1 k2 p1 p2 [k3]), got {}",
+                    d.len()
+                ),
             ));
         }
         // rational_polynomial's k4..k6 are ignored only if they are zero: otherwise the model
         // would be silently wrong.
         if d.len() > 5 && d[5..].iter().any(|x| *x != 0.0) {
-            return Err(format!(
-                "distortion_coefficients: {} values with non-zero k4..k6; only plumb_bob \
-                 (5 values) is supported",
-                d.len()
+            return Err(CalibrationError::new(
+                "distortion_coefficients",
+                format!(
+                    "{} values with non-zero k4..k6; only plumb_bob (5 values) is supported",
+                    d.len()
+                ),
             ));
         }
         for (i, v) in d.iter().take(5).enumerate() {
@@ -80,42 +84,48 @@ fn parse_text(text: &str) -> Result<Intrinsics, String> {
         cy: k[5],
         distortion,
     };
-    intrinsics.check().map_err(|e| e.to_string())?;
+    intrinsics.check()?;
     Ok(intrinsics)
 }
 
 /// A matrix field: `{rows, cols, data: [...]}` in both formats. `expected` = 0 accepts any length.
-fn matrix(doc: &Yaml, key: &str, expected: usize) -> Result<Vec<f64>, String> {
+fn matrix(doc: &Yaml, key: &str, expected: usize) -> Result<Vec<f64>, CalibrationError> {
     let m = &doc[key];
     if matches!(m, Yaml::BadValue) {
-        return Err(format!("{key}: missing"));
+        return Err(CalibrationError::new(key, "missing"));
     }
+    let at = |what: String, reason: String| CalibrationError::new(format!("{key}{what}"), reason);
     let data = m["data"]
         .as_vec()
-        .ok_or_else(|| format!("{key}.data: missing or not a list"))?;
+        .ok_or_else(|| at(".data".into(), "missing or not a list".into()))?;
     let values = data
         .iter()
         .enumerate()
         .map(|(i, v)| match v {
             Yaml::Real(_) => v
                 .as_f64()
-                .ok_or_else(|| format!("{key}.data[{i}]: bad number")),
+                .ok_or_else(|| at(format!(".data[{i}]"), "bad number".into())),
             Yaml::Integer(n) => Ok(*n as f64),
-            other => Err(format!("{key}.data[{i}]: not a number: {other:?}")),
+            other => Err(at(
+                format!(".data[{i}]"),
+                format!("not a number: {other:?}"),
+            )),
         })
-        .collect::<Result<Vec<f64>, String>>()?;
+        .collect::<Result<Vec<f64>, CalibrationError>>()?;
     if expected != 0 && values.len() != expected {
-        return Err(format!(
-            "{key}.data: expected {expected} values, got {}",
-            values.len()
+        let got = values.len();
+        return Err(at(
+            ".data".into(),
+            format!("expected {expected} values, got {got}"),
         ));
     }
     if let (Some(r), Some(c)) = (m["rows"].as_i64(), m["cols"].as_i64())
         && (r * c) as usize != values.len()
     {
-        return Err(format!(
-            "{key}: rows x cols = {r} x {c} but data has {} values",
-            values.len()
+        let n = values.len();
+        return Err(at(
+            String::new(),
+            format!("rows x cols = {r} x {c} but data has {n} values"),
         ));
     }
     Ok(values)

@@ -34,7 +34,6 @@ impl CalibrationError {
     }
 }
 
-/// For callers that still collect errors as text.
 /// Pinhole intrinsics plus OpenCV's plumb-bob distortion (k1, k2, p1, p2, k3).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

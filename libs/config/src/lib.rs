@@ -12,19 +12,14 @@ use pixelnav_camera::{GroundCamera, Intrinsics};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
-#[derive(Debug)]
+/// A configuration file that cannot be used: the file, and the field and reason (or the parser's
+/// message, which names line and column).
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {reason}", file.display())]
 pub struct ConfigError {
     pub file: PathBuf,
     pub reason: String,
 }
-
-impl fmt::Display for ConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: {}", self.file.display(), self.reason)
-    }
-}
-
-impl std::error::Error for ConfigError {}
 
 impl ConfigError {
     pub fn new(file: impl AsRef<Path>, reason: impl Into<String>) -> ConfigError {
@@ -143,12 +138,27 @@ pub fn check(ok: bool, field: &str, reason: impl fmt::Display) -> Result<(), Fie
 
 /// Checks that each `(field, value)` is a finite distance or angle, 0 meaning "off".
 pub fn check_non_negative(values: &[(&str, f64)]) -> Result<(), FieldError> {
-    for (field, v) in values {
-        check(
-            v.is_finite() && *v >= 0.0,
-            field,
-            format!("must be >= 0 (0 = off), got {v}"),
-        )?;
+    check_each(values, |v| v >= 0.0, "must be >= 0 (0 = off)")
+}
+
+/// Checks that each `(field, value)` is finite and above 0: a rate, a scale, a length that has no
+/// "off".
+pub fn check_positive(values: &[(&str, f64)]) -> Result<(), FieldError> {
+    check_each(values, |v| v > 0.0, "must be positive")
+}
+
+/// Checks that each `(field, value)` is a fraction, a probability or a threshold in [0, 1].
+pub fn check_fraction(values: &[(&str, f64)]) -> Result<(), FieldError> {
+    check_each(values, |v| (0.0..=1.0).contains(&v), "must be in [0, 1]")
+}
+
+fn check_each(
+    values: &[(&str, f64)],
+    ok: impl Fn(f64) -> bool,
+    rule: &str,
+) -> Result<(), FieldError> {
+    for &(field, v) in values {
+        check(v.is_finite() && ok(v), field, format!("{rule}, got {v}"))?;
     }
     Ok(())
 }
@@ -317,17 +327,11 @@ impl RobotConfig {
                 l.v_min, l.v_max
             ),
         )?;
-        for (n, v) in [
+        check_positive(&[
             ("limits.w_max", l.w_max),
             ("limits.a_max", l.a_max),
             ("limits.alpha_max", l.alpha_max),
-        ] {
-            check(
-                v.is_finite() && v > 0.0,
-                n,
-                format!("must be positive, got {v}"),
-            )?;
-        }
+        ])?;
         check(
             self.control_period_s > 0.0 && self.control_period_s < 10.0,
             "control_period_s",
@@ -400,8 +404,7 @@ mod tests {
 
     #[test]
     fn a_base_file_is_read_first_and_overlaid_table_by_table() {
-        let dir = std::env::temp_dir().join(format!("pixelnav-base-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = pixelnav_files::scratch_dir("base").unwrap();
         std::fs::write(
             dir.join("method.toml"),
             "[a]\nx = 1\ny = 2\n[a.inner]\nz = 3\n[b]\nw = 4\n",
@@ -461,8 +464,7 @@ mod tests {
 
     #[test]
     fn a_calibration_file_replaces_intrinsics_scaled_to_the_processing_size() {
-        let dir = std::env::temp_dir().join(format!("pixelnav-calib-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = pixelnav_files::scratch_dir("calib").unwrap();
         std::fs::write(
             dir.join("cam.yaml"),
             "image_width: 640\nimage_height: 480\ncamera_matrix:\n  rows: 3\n  cols: 3\n  \

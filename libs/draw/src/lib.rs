@@ -3,7 +3,7 @@
 
 mod font;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 pub type Colour = [u8; 3];
 
@@ -18,19 +18,8 @@ pub const GREY: Colour = [128, 128, 128];
 pub const MAGENTA: Colour = [220, 40, 200];
 pub const CYAN: Colour = [30, 200, 220];
 
-#[derive(Debug)]
-pub struct ImageError {
-    pub path: PathBuf,
-    pub reason: String,
-}
-
-impl std::fmt::Display for ImageError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}: {}", self.path.display(), self.reason)
-    }
-}
-
-impl std::error::Error for ImageError {}
+/// An image that could not be read or written, with its file: the files library's error.
+pub use pixelnav_files::FileError as ImageError;
 
 /// An RGB8 image, row-major, no padding.
 #[derive(Debug, Clone, PartialEq)]
@@ -364,7 +353,7 @@ mod tests {
 
     #[test]
     fn png_round_trip_and_clear_errors() {
-        let dir = std::env::temp_dir().join(format!("pixelnav-draw-{}", std::process::id()));
+        let dir = pixelnav_files::scratch_dir("draw").unwrap();
         let mut c = Canvas::new(40, 30, WHITE);
         c.line(0.0, 0.0, 39.0, 29.0, RED, 2);
         c.text(2, 2, "IoU 0.93", BLACK, 1);

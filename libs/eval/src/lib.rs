@@ -17,6 +17,7 @@ pub mod error;
 pub mod lag;
 pub mod method;
 pub mod metrics;
+pub mod named;
 pub mod plan;
 pub mod plot;
 pub mod report;
@@ -88,14 +89,7 @@ pub fn evaluate(
     let started = Instant::now();
     let mut runs: Vec<Run> = Vec::new();
     for space_name in &plan.spaces {
-        let space = space::prepare_space(
-            &settings.run.config.world(space_name),
-            &out.join(space_name),
-            &settings.run.robot,
-            &settings.run.method,
-            build_graph,
-            observer,
-        )?;
+        let space = space::prepare_space(&settings.run, space_name, out, build_graph, observer)?;
         let lag = lag::LagReference::of(&space)?;
         for &scenario in &plan.scenarios {
             for trial in 1..=plan.trials {
@@ -171,14 +165,7 @@ pub fn demo(
     observer: &mut dyn Observer,
 ) -> Result<Demo, EvalError> {
     pixelnav_inference::runtime::ensure(None)?;
-    let space = space::prepare_space(
-        &ctx.config.world(DEMO_SPACE),
-        &out.join(DEMO_SPACE),
-        &ctx.robot,
-        &ctx.method,
-        build_graph,
-        observer,
-    )?;
+    let space = space::prepare_space(ctx, DEMO_SPACE, out, build_graph, observer)?;
     let spec = RunSpec {
         space: DEMO_SPACE.into(),
         scenario: Scenario::Perturbation1,

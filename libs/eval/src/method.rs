@@ -1,13 +1,11 @@
 //! The methods the evaluation compares: PixelNav, its ablations and the blind baseline, by the
 //! names the command line and results.json use.
 
-use std::fmt;
 use std::path::{Path, PathBuf};
-use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
-use crate::EvalError;
+use crate::named::by_name;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(into = "&'static str", try_from = "String")]
@@ -90,42 +88,7 @@ impl Method {
     }
 }
 
-impl fmt::Display for Method {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-/// Serialized by name.
-impl From<Method> for &'static str {
-    fn from(x: Method) -> &'static str {
-        x.name()
-    }
-}
-
-impl TryFrom<String> for Method {
-    type Error = EvalError;
-
-    fn try_from(s: String) -> Result<Method, EvalError> {
-        s.parse()
-    }
-}
-
-impl FromStr for Method {
-    type Err = EvalError;
-
-    fn from_str(s: &str) -> Result<Method, EvalError> {
-        Method::ALL
-            .into_iter()
-            .find(|m| m.name() == s)
-            .ok_or_else(|| EvalError::Unknown {
-                option: "--methods",
-                what: "method",
-                given: s.to_string(),
-                known: Method::ALL.map(Method::name).join(", "),
-            })
-    }
-}
+by_name!(Method, option = "--methods", what = "method");
 
 #[cfg(test)]
 mod tests {

@@ -1,11 +1,11 @@
 //! What an evaluation runs: suites, spaces, scenarios, trials and methods.
 
-use std::fmt;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
+use crate::named::by_name;
 use crate::{EvalError, Method};
 
 /// The paper's three scenarios per space; a perturbation's obstacles are in the world file.
@@ -34,42 +34,7 @@ impl Scenario {
     }
 }
 
-impl fmt::Display for Scenario {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-/// Serialized by name.
-impl From<Scenario> for &'static str {
-    fn from(x: Scenario) -> &'static str {
-        x.name()
-    }
-}
-
-impl TryFrom<String> for Scenario {
-    type Error = EvalError;
-
-    fn try_from(s: String) -> Result<Scenario, EvalError> {
-        s.parse()
-    }
-}
-
-impl FromStr for Scenario {
-    type Err = EvalError;
-
-    fn from_str(s: &str) -> Result<Scenario, EvalError> {
-        Scenario::ALL
-            .into_iter()
-            .find(|x| x.name() == s)
-            .ok_or_else(|| EvalError::Unknown {
-                option: "--scenarios",
-                what: "scenario",
-                given: s.to_string(),
-                known: Scenario::ALL.map(Scenario::name).join(", "),
-            })
-    }
-}
+by_name!(Scenario, option = "--scenarios", what = "scenario");
 
 /// `paper`: both spaces, three scenarios, three trials, every method. `short`: Space 1,
 /// perturbation 1, one trial, PixelNav and the blind baseline (what CI runs).

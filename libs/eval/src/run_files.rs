@@ -196,8 +196,7 @@ mod tests {
         assert_eq!(teach.args[4..6], ["--path", "/runs/teach/odometry.tum"]);
         assert_eq!(names(Method::GtTraversability).services.len(), 6);
         // Written out and read back by the supervisor's loader: the same pipeline.
-        let dir = std::env::temp_dir().join(format!("pixelnav-eval-pipe-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = pixelnav_files::scratch_dir("eval-pipe").unwrap();
         let file = dir.join("pipeline.toml");
         write_toml(&file, &pixelnav).unwrap();
         let back = PipelineConfig::load(&file, &BTreeMap::new()).unwrap();
@@ -217,8 +216,7 @@ mod tests {
             Some(chosen.display().to_string().as_str())
         );
         let ablated = method_table(Method::NoObstacleCost, &chosen, &config).unwrap();
-        let dir = std::env::temp_dir().join(format!("pixelnav-eval-meth-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = pixelnav_files::scratch_dir("eval-meth").unwrap();
         let file = dir.join("method.toml");
         write_toml(&file, &ablated).unwrap();
         let resolved = pixelnav_config::load_table(&file).unwrap();

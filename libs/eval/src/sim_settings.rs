@@ -149,8 +149,7 @@ mod tests {
 
     #[test]
     fn settings_the_simulator_would_refuse_are_refused_with_the_file() {
-        let dir = std::env::temp_dir().join(format!("pixelnav-eval-sim-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = pixelnav_files::scratch_dir("eval-sim").unwrap();
         let bad = dir.join("sim.toml");
         std::fs::write(&bad, "[sim]\nlockstep = 3\n").unwrap();
         let e = TrialConditions::for_trial(1, 1, Method::PixelNav)

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use pixelnav_config::RobotConfig;
 use pixelnav_sim::world::World;
 
+use crate::run::RunContext;
 use crate::{EvalError, GraphBuilder, Observer};
 
 /// What the runs of a space read.
@@ -32,16 +33,17 @@ pub fn graph_file(dir: &Path) -> PathBuf {
     dir.join("graph.pnvg")
 }
 
-/// Teaches the route of `world` and builds its graph under `dir`, unless both are there from the
-/// same world file and method file.
+/// Teaches the route of world `space` (of `ctx`'s config folder) and builds its graph in
+/// `out/<space>`, unless both are there from the same world file and method file.
 pub fn prepare_space(
-    world: &Path,
-    dir: &Path,
-    robot: &Path,
-    method: &Path,
+    ctx: &RunContext,
+    space: &str,
+    out: &Path,
     build_graph: GraphBuilder,
     observer: &mut dyn Observer,
 ) -> Result<PreparedSpace, EvalError> {
+    let (world, dir) = (&ctx.config.world(space), &out.join(space));
+    let (robot, method) = (&ctx.robot, &ctx.method);
     let space = PreparedSpace::in_dir(world, dir);
     let stamp = dir.join("prepared.stamp");
     let read = |p: &Path| std::fs::read_to_string(p).map_err(EvalError::io(p));

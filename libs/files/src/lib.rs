@@ -7,19 +7,12 @@ use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 /// An I/O error with the file it happened on.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {reason}", path.display())]
 pub struct FileError {
     pub path: PathBuf,
     pub reason: String,
 }
-
-impl std::fmt::Display for FileError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}: {}", self.path.display(), self.reason)
-    }
-}
-
-impl std::error::Error for FileError {}
 
 fn error(path: &Path, what: &str, e: io::Error) -> FileError {
     FileError {
@@ -151,12 +144,21 @@ pub fn list_images(dir: &Path) -> Result<Vec<PathBuf>, FileError> {
     Ok(v)
 }
 
+/// A fresh, empty folder of this process under the system's temporary folder,
+/// `pixelnav-TAG-PID`: for tests and tools that need real files to work on.
+pub fn scratch_dir(tag: &str) -> Result<PathBuf, FileError> {
+    let dir = std::env::temp_dir().join(format!("pixelnav-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).map_err(|e| error(&dir, "cannot create", e))?;
+    Ok(dir)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn scratch(name: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("pixelnav-files-{}-{name}", std::process::id()));
+        let d = scratch_dir(&format!("files-{name}")).unwrap();
         let _ = std::fs::remove_dir_all(&d);
         d
     }

@@ -6,7 +6,8 @@
 //! - [`ground`]: pixels to ground points and back through the camera model, the depth of an
 //!   image row and the obstacle edges of a traversability mask, all from the base's centre;
 //! - [`resample`]: the bilinear resize of RGB8 frames;
-//! - [`route`]: the expert route with arc length, and pure pursuit along it.
+//! - [`route`]: the expert route with arc length, and pure pursuit along it;
+//! - [`vector`]: descriptors as unit vectors.
 
 pub mod ground;
 pub mod pixel;
@@ -14,8 +15,10 @@ pub mod plane;
 pub mod pose;
 pub mod resample;
 pub mod route;
+pub mod vector;
 
 pub use pixel::Pixel;
 pub use plane::{Vec2, wrap_angle};
 pub use pose::{Pose, Unicycle};
 pub use route::{Route, RouteProjection, pure_pursuit};
+pub use vector::normalize_l2;

@@ -37,11 +37,7 @@ impl Default for BuildParams {
 impl BuildParams {
     /// Values a graph cannot be built with, named by their key in `[graph]`.
     pub fn validate(&self) -> Result<(), FieldError> {
-        check(
-            self.rho.is_finite() && self.rho > 0.0,
-            "graph.rho",
-            format!("must be positive, got {}", self.rho),
-        )?;
+        pixelnav_config::check_positive(&[("graph.rho", self.rho)])?;
         check(
             self.phi_max_deg > 0.0 && self.phi_max_deg <= 180.0,
             "graph.phi_max_deg",

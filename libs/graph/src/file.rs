@@ -120,8 +120,7 @@ impl NodeFeatures {
     pub fn descriptors_f32(&self, dim: usize) -> Vec<f32> {
         let mut out: Vec<f32> = self.descriptors.iter().map(|v| *v as f32 / 127.0).collect();
         for d in out.chunks_mut(dim.max(1)) {
-            let n = d.iter().map(|v| v * v).sum::<f32>().sqrt().max(1e-12);
-            d.iter_mut().for_each(|v| *v /= n);
+            pixelnav_geometry::normalize_l2(d);
         }
         out
     }
@@ -275,16 +274,28 @@ impl Graph {
         if !features.is_empty() && features.len() != nodes.len() {
             return Err(BuildError::MixedFeatures);
         }
+        let meta = GraphMeta {
+            version: VERSION,
+            params,
+            runs: infos,
+            intrinsics,
+            descriptor_dim,
+            global_dim,
+            feature_model: feature_model.to_string(),
+        };
+        Ok(Graph::assemble(meta, nodes, edges, features, globals))
+    }
+
+    /// A graph from its parts, with the adjacency lists that searches walk.
+    fn assemble(
+        meta: GraphMeta,
+        nodes: Vec<Node>,
+        edges: Vec<Edge>,
+        features: Vec<NodeFeatures>,
+        globals: Vec<f32>,
+    ) -> Graph {
         let mut g = Graph {
-            meta: GraphMeta {
-                version: VERSION,
-                params,
-                runs: infos,
-                intrinsics,
-                descriptor_dim,
-                global_dim,
-                feature_model: feature_model.to_string(),
-            },
+            meta,
             nodes,
             edges,
             features,
@@ -292,7 +303,7 @@ impl Graph {
             adjacency: Vec::new(),
         };
         g.index();
-        Ok(g)
+        g
     }
 
     fn index(&mut self) {
@@ -568,16 +579,13 @@ impl Graph {
                 payload.len() - r.at
             )));
         }
-        let mut g = Graph {
-            meta: header.meta,
+        Ok(Graph::assemble(
+            header.meta,
             nodes,
             edges,
             features,
             globals,
-            adjacency: Vec::new(),
-        };
-        g.index();
-        Ok(g)
+        ))
     }
 }
 
@@ -650,7 +658,7 @@ mod tests {
 
     #[test]
     fn round_trip_and_every_kind_of_damage_is_reported() {
-        let dir = std::env::temp_dir().join(format!("pixelnav-graph-{}", std::process::id()));
+        let dir = pixelnav_files::scratch_dir("graph").unwrap();
         let g = small();
         assert!(g.edges.iter().all(|e| e.weight > 0.0));
         assert_eq!(g.components(), 1);

@@ -210,8 +210,7 @@ mod tests {
 
     #[test]
     fn writes_the_value_and_names_the_device_when_it_cannot() {
-        let dir = std::env::temp_dir().join(format!("pixelnav-host-tuning-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = pixelnav_files::scratch_dir("host-tuning").unwrap();
         let fake = dir.join("cpu_dma_latency");
         std::fs::write(&fake, b"").unwrap();
         let held = CpuWakeupLatency::hold_at(&fake, 20).unwrap();

@@ -162,8 +162,7 @@ mod tests {
 
     #[test]
     fn timestamps_come_from_tum_csv_or_plain_lists_and_must_not_go_back() {
-        let dir = std::env::temp_dir().join(format!("pixelnav-ts-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = pixelnav_files::scratch_dir("ts").unwrap();
         let f = dir.join("t");
         std::fs::write(&f, "# tum\n0.0 1 2 3 0 0 0 1\n0.1 1 2 3 0 0 0 1\n").unwrap();
         assert_eq!(read_timestamps(&f).unwrap(), [0.0, 0.1]);

@@ -17,7 +17,7 @@
 //! kernel's total to.
 
 use pixelnav_camera::GroundCamera;
-use pixelnav_config::{FieldError, check};
+use pixelnav_config::FieldError;
 use pixelnav_geometry::{Pose, Unicycle};
 use serde::de::IgnoredAny;
 use serde::{Deserialize, Serialize};
@@ -179,29 +179,23 @@ impl Critics {
 
     /// Values no critic can work with, named by their key.
     pub fn validate(&self) -> Result<(), FieldError> {
-        for (field, v) in [
+        pixelnav_config::check_non_negative(&[
             ("controller.cost.subgoal.weight", self.subgoal.weight),
             ("controller.cost.obstacles.weight", self.obstacles.weight),
             ("controller.cost.collision.weight", self.collision.weight),
             ("controller.cost.control.q[0]", self.control.q[0]),
             ("controller.cost.control.q[1]", self.control.q[1]),
-        ] {
-            check(
-                v.is_finite() && v >= 0.0,
-                field,
-                format!("must be >= 0, got {v}"),
-            )?;
-        }
-        check(
-            self.obstacles.r_safe_m.is_finite() && self.obstacles.r_safe_m > 0.0,
-            "controller.cost.obstacles.r_safe_m",
-            format!("must be positive, got {}", self.obstacles.r_safe_m),
-        )?;
-        check(
-            self.subgoal.min_depth_m.is_finite() && self.subgoal.min_depth_m > 0.0,
-            "controller.cost.subgoal.min_depth_m",
-            format!("must be positive, got {}", self.subgoal.min_depth_m),
-        )
+        ])?;
+        pixelnav_config::check_positive(&[
+            (
+                "controller.cost.obstacles.r_safe_m",
+                self.obstacles.r_safe_m,
+            ),
+            (
+                "controller.cost.subgoal.min_depth_m",
+                self.subgoal.min_depth_m,
+            ),
+        ])
     }
 }
 
@@ -244,9 +238,9 @@ const MOVED: [(&str, &str); 7] = [
 ];
 
 impl TryFrom<CostTable> for Critics {
-    type Error = String;
+    type Error = FieldError;
 
-    fn try_from(t: CostTable) -> Result<Critics, String> {
+    fn try_from(t: CostTable) -> Result<Critics, FieldError> {
         let present = [
             t.w_obst.is_some(),
             t.r_safe_m.is_some(),
@@ -258,8 +252,9 @@ impl TryFrom<CostTable> for Critics {
         ];
         if let Some(i) = present.iter().position(|p| *p) {
             let (key, to) = MOVED[i];
-            return Err(format!(
-                "controller.cost.{key}: the cost is one table per critic now; {key} moved to {to}"
+            return Err(FieldError::new(
+                format!("controller.cost.{key}"),
+                format!("the cost is one table per critic now; {key} moved to {to}"),
             ));
         }
         Ok(Critics {
@@ -365,14 +360,12 @@ pub fn breakdown(
 mod tests {
     use super::*;
 
-    fn parse(text: &str) -> Result<Critics, String> {
+    fn parse(text: &str) -> Result<Critics, pixelnav_config::ConfigError> {
         #[derive(Deserialize)]
         struct File {
             cost: Critics,
         }
-        pixelnav_config::parse::<File>("method.toml", text)
-            .map(|f| f.cost)
-            .map_err(|e| e.to_string())
+        pixelnav_config::parse::<File>("method.toml", text).map(|f| f.cost)
     }
 
     #[test]
@@ -394,7 +387,9 @@ mod tests {
             ("r_collision_m", "safety_margin_m"),
             ("q_ctrl", "[controller.cost.control] q"),
         ] {
-            let e = parse(&format!("[cost]\n{key} = 1.0\n")).unwrap_err();
+            let e = parse(&format!("[cost]\n{key} = 1.0\n"))
+                .unwrap_err()
+                .to_string();
             assert!(
                 e.contains("method.toml") && e.contains(key) && e.contains(to),
                 "{e}"

@@ -47,17 +47,16 @@ impl pixelnav_config::Section for ControllerConfig {
             format!("must be in (0, 0.5] metres, got {}", self.grid.cell_m),
         )?;
         let o = &self.obstacles;
-        check(
-            (0.0..=1.0).contains(&o.sample_fraction),
+        pixelnav_config::check_fraction(&[(
             "controller.obstacles.sample_fraction",
-            format!("must be in [0, 1], got {}", o.sample_fraction),
-        )?;
+            o.sample_fraction,
+        )])?;
         check(
             o.min_per_contour <= o.max_per_contour,
             "controller.obstacles.min_per_contour",
             "must not exceed max_per_contour",
         )?;
-        for (field, v) in [
+        pixelnav_config::check_non_negative(&[
             ("controller.obstacles.max_range_m", o.max_range_m),
             (
                 "controller.behaviour.subgoal_max_age_s",
@@ -71,13 +70,7 @@ impl pixelnav_config::Section for ControllerConfig {
                 "controller.behaviour.obstacle_memory_m",
                 self.behaviour.obstacle_memory_m,
             ),
-        ] {
-            check(
-                v.is_finite() && v >= 0.0,
-                field,
-                format!("must be >= 0, got {v}"),
-            )?;
-        }
+        ])?;
         Ok(())
     }
 }

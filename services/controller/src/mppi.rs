@@ -86,18 +86,12 @@ impl MppiConfig {
             "controller.mppi.samples",
             "samples and horizon must be at least 1",
         )?;
-        for (field, v) in [
+        pixelnav_config::check_positive(&[
             ("controller.mppi.dt_s", self.dt_s),
             ("controller.mppi.temperature", self.temperature),
             ("controller.mppi.noise_v", self.noise_v),
             ("controller.mppi.noise_w", self.noise_w),
-        ] {
-            check(
-                v.is_finite() && v > 0.0,
-                field,
-                format!("must be positive, got {v}"),
-            )?;
-        }
+        ])?;
         check(
             self.iterations > 0,
             "controller.mppi.iterations",
@@ -621,6 +615,26 @@ mod tests {
         }
     }
 
+    /// A control problem under the default limits, heading for `subgoal_px` at `(v0, w0)`.
+    fn problem<'a>(
+        camera: &'a GroundCamera,
+        critics: &'a Critics,
+        obstacles: &'a ObstacleGrid,
+        subgoal_px: (f32, f32),
+        (v0, w0): (f32, f32),
+    ) -> Problem<'a> {
+        static LIMITS: std::sync::OnceLock<Limits> = std::sync::OnceLock::new();
+        Problem {
+            camera,
+            subgoal_px: Some(subgoal_px),
+            obstacles,
+            critics,
+            limits: LIMITS.get_or_init(Limits::default),
+            v0,
+            w0,
+        }
+    }
+
     /// Runs one iteration on `obstacles` and returns, per sample, the fused kernel's cost and
     /// the scalar breakdown of the same controls (drawn around the nominal sequence before the
     /// update, which a few warm-up solves made non-trivial).
@@ -631,16 +645,7 @@ mod tests {
         let combined = ObstacleGrid::build(obstacles, &[obst, coll], 8.0, 0.05);
         let alone = ObstacleGrid::build(obstacles, &[obst], 8.0, 0.05);
         let near = ObstacleGrid::build(obstacles, &[coll], 8.0, 0.05);
-        let limits = Limits::default();
-        let problem = Problem {
-            camera: &camera,
-            subgoal_px: Some((210.0, 150.0)),
-            obstacles: &combined,
-            critics: &critics,
-            limits: &limits,
-            v0: 0.3,
-            w0: 0.1,
-        };
+        let problem = problem(&camera, &critics, &combined, (210.0, 150.0), (0.3, 0.1));
         let mut mppi = Mppi::new(MppiConfig {
             samples: 300,
             gamma,
@@ -720,16 +725,8 @@ mod tests {
         let critics = with_collision();
         let obstacles: Vec<(f32, f32)> = (0..20).map(|i| (2.0, -0.5 + i as f32 * 0.05)).collect();
         let grid = ObstacleGrid::build(&obstacles, &critics.obstacle_terms(CLEARANCE), 8.0, 0.05);
-        let limits = Limits::default();
-        let problem = Problem {
-            camera: &camera,
-            subgoal_px: Some((200.0, 140.0)),
-            obstacles: &grid,
-            critics: &critics,
-            limits: &limits,
-            v0: 0.2,
-            w0: 0.0,
-        };
+        let problem = problem(&camera, &critics, &grid, (200.0, 140.0), (0.2, 0.0));
+        let limits = problem.limits;
         for threads in [1, 2] {
             let cfg = MppiConfig {
                 samples: 1000,

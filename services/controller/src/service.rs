@@ -25,10 +25,6 @@ pub struct ControllerArgs {
     pub name: String,
 }
 
-pub fn load_config(path: &PathBuf) -> Result<ControllerConfig> {
-    Ok(pixelnav_config::load_validated(path)?)
-}
-
 struct Wiring<'a> {
     masks: &'a Subscriber<MaskHeader, [u8]>,
     subgoals: &'a Subscriber<(), SubgoalPixel>,
@@ -70,7 +66,10 @@ impl Task for Wiring<'_> {
 
 pub fn run(args: ControllerArgs) -> Result<()> {
     let robot = RobotConfig::load(&args.robot)?;
-    let stage = ControllerStage::new(load_config(&args.method)?, &robot)?;
+    let stage = ControllerStage::new(
+        pixelnav_config::load_validated::<ControllerConfig>(&args.method)?,
+        &robot,
+    )?;
     let node = Node::open(&args.pipeline, &args.name)?;
     let masks = node.bus().slice_subscriber(&topics::MASK)?;
     let subgoals = node.bus().subscriber(&topics::SUBGOAL_PIXEL)?;

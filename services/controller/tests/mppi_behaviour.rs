@@ -3,7 +3,9 @@
 //! obstacle in its way, respects the limits, and repeats itself for a seed.
 
 use pixelnav_camera::{GroundCamera, Intrinsics};
+use pixelnav_config::load_validated;
 use pixelnav_config::{Limits, RobotConfig};
+use pixelnav_controller::ControllerConfig;
 use pixelnav_controller::critics::Critics;
 use pixelnav_controller::mppi::{Mppi, MppiConfig, Problem};
 use pixelnav_controller::obstacles::ObstacleGrid;
@@ -34,7 +36,7 @@ fn closed_loop(cfg: MppiConfig, target: (f64, f64), obstacles: &[(f64, f64)], st
 
 fn shipped() -> pixelnav_controller::ControllerConfig {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/method.toml");
-    pixelnav_controller::service::load_config(&path.into()).expect("config/method.toml")
+    load_validated::<ControllerConfig>(path).expect("config/method.toml")
 }
 
 /// The critics of the shipped config/method.toml.
@@ -180,27 +182,18 @@ fn never_exceeds_the_limits() {
 #[test]
 fn same_seed_same_commands_and_thread_count_does_not_matter() {
     let wall: Vec<(f64, f64)> = (0..=10).map(|i| (2.0, -0.3 + i as f64 * 0.06)).collect();
-    let a = closed_loop(shipped_mppi(), (5.0, 0.5), &wall, 20);
-    let b = closed_loop(shipped_mppi(), (5.0, 0.5), &wall, 20);
+    let run = |cfg: MppiConfig| closed_loop(cfg, (5.0, 0.5), &wall, 20);
+    let a = run(shipped_mppi());
+    let b = run(shipped_mppi());
     assert_eq!(a.commands, b.commands);
-    let threaded = closed_loop(
-        MppiConfig {
-            threads: 2,
-            ..shipped_mppi()
-        },
-        (5.0, 0.5),
-        &wall,
-        20,
-    );
+    let threaded = run(MppiConfig {
+        threads: 2,
+        ..shipped_mppi()
+    });
     assert_eq!(a.commands, threaded.commands);
-    let other = closed_loop(
-        MppiConfig {
-            seed: 99,
-            ..shipped_mppi()
-        },
-        (5.0, 0.5),
-        &wall,
-        20,
-    );
+    let other = run(MppiConfig {
+        seed: 99,
+        ..shipped_mppi()
+    });
     assert_ne!(a.commands, other.commands);
 }

@@ -111,8 +111,7 @@ pub fn sample_descriptors(
             let p = &desc[c * plane..(c + 1) * plane];
             *v = wts[0] * p[idx[0]] + wts[1] * p[idx[1]] + wts[2] * p[idx[2]] + wts[3] * p[idx[3]];
         }
-        let n = d.iter().map(|v| v * v).sum::<f32>().sqrt().max(1e-12);
-        d.iter_mut().for_each(|v| *v /= n);
+        pixelnav_geometry::normalize_l2(d);
     }
     out
 }

@@ -64,8 +64,7 @@ pub fn gem(map: &[f32], dim: usize, w: usize, h: usize, cfg: &GlobalConfig) -> V
             }
         }
     }
-    let norm = out.iter().map(|v| v * v).sum::<f32>().sqrt().max(1e-12);
-    out.iter_mut().for_each(|v| *v /= norm);
+    pixelnav_geometry::normalize_l2(&mut out);
     out
 }
 

@@ -57,12 +57,8 @@ impl pixelnav_config::Section for FeaturesConfig {
 
     /// Values the extractor cannot work with, named by their key in `[features]`.
     fn validate(&self) -> Result<(), pixelnav_config::FieldError> {
-        use pixelnav_config::check;
-        check(
-            (0.0..=1.0).contains(&self.threshold),
-            "features.threshold",
-            format!("must be a score in [0, 1], got {}", self.threshold),
-        )?;
+        use pixelnav_config::{check, check_fraction, check_positive};
+        check_fraction(&[("features.threshold", self.threshold.into())])?;
         check(
             self.max_keypoints >= 1,
             "features.max_keypoints",
@@ -76,11 +72,7 @@ impl pixelnav_config::Section for FeaturesConfig {
                 self.max_keypoints, self.min_keypoints
             ),
         )?;
-        check(
-            self.global.p.is_finite() && self.global.p > 0.0,
-            "features.global.p",
-            format!("the GeM exponent must be positive, got {}", self.global.p),
-        )?;
+        check_positive(&[("features.global.p", self.global.p.into())])?;
         check(
             self.global.std.iter().all(|s| s.is_finite() && *s > 0.0),
             "features.global.std",

@@ -21,10 +21,6 @@ pub struct FeaturesArgs {
     pub name: String,
 }
 
-pub fn load_config(path: &PathBuf) -> Result<FeaturesConfig> {
-    Ok(pixelnav_config::load_validated(path)?)
-}
-
 struct Wiring<'a> {
     frames: &'a Subscriber<FrameHeader, [u8]>,
     features: Publisher<FeaturesHeader, [FeaturePoint]>,
@@ -56,7 +52,9 @@ impl Task for Wiring<'_> {
 }
 
 pub fn run(args: FeaturesArgs) -> Result<()> {
-    let stage = FeaturesStage::new(load_config(&args.method)?)?;
+    let stage = FeaturesStage::new(pixelnav_config::load_validated::<FeaturesConfig>(
+        &args.method,
+    )?)?;
     let node = Node::open(&args.pipeline, &args.name)?;
     let frames = node.bus().slice_subscriber(&topics::FRAME)?;
     let mut wiring = Wiring {

@@ -21,6 +21,16 @@ fn extractor() -> Extractor {
     Extractor::new(cfg).expect("load the shipped ALIKED model")
 }
 
+/// A view of Space 1 from near the start of its route, ONNX Runtime ready.
+fn space1_view() -> pixelnav_sim::render::Rendered {
+    pixelnav_inference::runtime::ensure(None).expect("ONNX Runtime set-up");
+    let robot = RobotConfig::load(repo("config/robot.toml")).unwrap();
+    let world = World::load(repo("config/worlds/space1.toml")).unwrap();
+    Renderer::new(robot.camera)
+        .unwrap()
+        .render(&world, Pose::new(1.0, 0.0, 0.0))
+}
+
 #[test]
 fn keypoints_and_descriptors_on_a_textured_view_match_a_nearby_view() {
     let robot = RobotConfig::load(repo("config/robot.toml")).unwrap();
@@ -78,12 +88,7 @@ fn a_model_with_the_wrong_outputs_is_a_clear_error() {
 
 #[test]
 fn the_shipped_disk_model_works_through_the_same_interface() {
-    pixelnav_inference::runtime::ensure(None).expect("ONNX Runtime set-up");
-    let robot = RobotConfig::load(repo("config/robot.toml")).unwrap();
-    let world = World::load(repo("config/worlds/space1.toml")).unwrap();
-    let a = Renderer::new(robot.camera)
-        .unwrap()
-        .render(&world, Pose::new(1.0, 0.0, 0.0));
+    let a = space1_view();
     let mut ex = Extractor::new(FeaturesConfig {
         model: repo("models/disk-240x320.onnx"),
         ..FeaturesConfig::default()
@@ -102,12 +107,7 @@ fn the_shipped_disk_model_works_through_the_same_interface() {
 fn a_separate_global_descriptor_model_is_pooled_with_gem() {
     // The DINOv2 path (AnyLoc) with a model that has the same interface: here the ALIKED file,
     // whose `descriptors` output stands in for DINOv2's patch features.
-    pixelnav_inference::runtime::ensure(None).expect("ONNX Runtime set-up");
-    let robot = RobotConfig::load(repo("config/robot.toml")).unwrap();
-    let world = World::load(repo("config/worlds/space1.toml")).unwrap();
-    let a = Renderer::new(robot.camera)
-        .unwrap()
-        .render(&world, Pose::new(1.0, 0.0, 0.0));
+    let a = space1_view();
     let mut cfg = FeaturesConfig {
         model: repo("models/aliked-n16-240x320.onnx"),
         ..FeaturesConfig::default()

@@ -92,39 +92,20 @@ impl pixelnav_config::Section for LocalizerConfig {
     /// Values the filter cannot work with, named by their key in `[localizer]`.
     fn validate(&self) -> Result<(), pixelnav_config::FieldError> {
         use pixelnav_config::check;
-        check(
-            self.rate_hz.is_finite() && self.rate_hz > 0.0,
-            "localizer.rate_hz",
-            format!("must be a positive rate, got {}", self.rate_hz),
-        )?;
-        check(
-            self.temperature.is_finite() && self.temperature > 0.0,
-            "localizer.temperature",
-            format!("must be positive, got {}", self.temperature),
-        )?;
+        pixelnav_config::check_positive(&[
+            ("localizer.rate_hz", self.rate_hz),
+            ("localizer.temperature", self.temperature),
+        ])?;
         check(
             self.subgoal_offset >= 1,
             "localizer.subgoal_offset",
             "must be at least 1 (the subgoal lies ahead)",
         )?;
-        check(
-            (0.0..=1.0).contains(&self.lost_confidence),
-            "localizer.lost_confidence",
-            format!(
-                "must be a probability in [0, 1], got {}",
-                self.lost_confidence
-            ),
-        )?;
-        for (field, v) in [
+        pixelnav_config::check_fraction(&[("localizer.lost_confidence", self.lost_confidence)])?;
+        pixelnav_config::check_non_negative(&[
             ("localizer.jump_reach_m", self.jump_reach_m),
             ("localizer.odometry_sigma_m", self.odometry_sigma_m),
-        ] {
-            check(
-                v.is_finite() && v >= 0.0,
-                field,
-                format!("must be 0 (off) or a positive distance, got {v}"),
-            )?;
-        }
+        ])?;
         Ok(())
     }
 }
@@ -158,8 +139,7 @@ pub struct NodeIndex {
 /// `v - mean`, L2-normalised.
 fn centred(v: &[f32], mean: &[f32]) -> Vec<f32> {
     let mut c: Vec<f32> = v.iter().zip(mean).map(|(a, m)| a - m).collect();
-    let n = c.iter().map(|x| x * x).sum::<f32>().sqrt().max(1e-12);
-    c.iter_mut().for_each(|x| *x /= n);
+    pixelnav_geometry::normalize_l2(&mut c);
     c
 }
 
@@ -581,6 +561,15 @@ mod tests {
         Graph::build(vec![run], pixelnav_graph::BuildParams::default(), None, "").unwrap()
     }
 
+    /// A localizer on `g` heading for node 39, its jumps gated at `jump_reach_m`.
+    fn gated_localizer(g: &Graph, jump_reach_m: f64) -> Localizer<'_> {
+        let cfg = LocalizerConfig {
+            jump_reach_m,
+            ..LocalizerConfig::default()
+        };
+        Localizer::new(g, cfg, 39).unwrap()
+    }
+
     /// Node `i`'s global descriptor: the view from where it was taught.
     fn view(g: &Graph, i: usize) -> Vec<f32> {
         g.globals[i * g.meta.global_dim..(i + 1) * g.meta.global_dim].to_vec()
@@ -601,11 +590,7 @@ mod tests {
         assert_eq!(along_run_m(&g)[30], 30.0);
         let view = |i: usize| view(&g, i);
         let run = |reach: f64, placed: bool| {
-            let cfg = LocalizerConfig {
-                jump_reach_m: reach,
-                ..LocalizerConfig::default()
-            };
-            let mut loc = Localizer::new(&g, cfg, 39).unwrap();
+            let mut loc = gated_localizer(&g, reach);
             for i in 0..6 {
                 loc.drove(1.0);
                 assert_eq!(loc.update(&view(i)).node, i);
@@ -669,11 +654,7 @@ mod tests {
         // A corridor: the view where the robot was put down still resembles where it was.
         let put_down = mix(&g, (15, 1.0), (5, 0.8));
         let run = |placed: bool| {
-            let cfg = LocalizerConfig {
-                jump_reach_m: 2.0,
-                ..LocalizerConfig::default()
-            };
-            let mut loc = Localizer::new(&g, cfg, 39).unwrap();
+            let mut loc = gated_localizer(&g, 2.0);
             for i in 0..6 {
                 loc.drove(1.0);
                 loc.update(&view(i));
@@ -693,11 +674,7 @@ mod tests {
         let view = |i: usize| view(&g, i);
         let blend = mix(&g, (5, 0.55), (30, 0.45));
         let run = |reach: f64| {
-            let cfg = LocalizerConfig {
-                jump_reach_m: reach,
-                ..LocalizerConfig::default()
-            };
-            let mut loc = Localizer::new(&g, cfg, 39).unwrap();
+            let mut loc = gated_localizer(&g, reach);
             assert_eq!(loc.update(&blend).node, 5, "the first view is ambiguous");
             loc.drove(0.05);
             loc.update(&view(30)).node

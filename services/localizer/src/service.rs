@@ -23,10 +23,6 @@ pub struct LocalizerArgs {
     pub method: PathBuf,
 }
 
-pub fn load_config(path: &PathBuf) -> Result<LocalizerConfig> {
-    Ok(pixelnav_config::load_validated(path)?)
-}
-
 /// The default goal: the last node of the first taught run.
 pub fn default_goal(g: &Graph) -> usize {
     g.nodes.iter().rposition(|n| n.run == 0).unwrap_or(0)
@@ -64,7 +60,7 @@ impl Task for Wiring<'_, '_> {
 }
 
 pub fn run(args: LocalizerArgs) -> Result<()> {
-    let cfg = load_config(&args.method)?;
+    let cfg = pixelnav_config::load_validated::<LocalizerConfig>(&args.method)?;
     let graph = Graph::load(&args.graph)?;
     let goal = args.goal.unwrap_or_else(|| default_goal(&graph));
     let stage = LocalizerStage::new(&graph, cfg, goal)?;

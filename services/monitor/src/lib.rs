@@ -257,18 +257,9 @@ pub fn plot(
 ) -> Result<(), pixelnav_draw::ImageError> {
     let (w, h, m) = (900u32, 500u32, 60.0f64);
     let mut c = Canvas::new(w, h, pixelnav_draw::WHITE);
-    let max_ns = curves
-        .iter()
-        .flat_map(|(_, p)| p.iter().map(|x| x.0))
-        .max()
-        .unwrap_or(1000)
-        .max(1000) as f64;
-    let min_ns = curves
-        .iter()
-        .flat_map(|(_, p)| p.iter().map(|x| x.0))
-        .min()
-        .unwrap_or(1)
-        .max(1) as f64;
+    let latencies = || curves.iter().flat_map(|(_, p)| p.iter().map(|x| x.0));
+    let max_ns = latencies().max().unwrap_or(1000).max(1000) as f64;
+    let min_ns = latencies().min().unwrap_or(1).max(1) as f64;
     let (lo, hi) = (
         min_ns.log10().floor(),
         max_ns.log10().ceil().max(min_ns.log10().floor() + 1.0),

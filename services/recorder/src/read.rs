@@ -79,12 +79,12 @@ pub fn read_session(dir: &Path) -> Result<Vec<Recorded>, SessionError> {
         }
         let mut traces_of_topic = of_topic.peekable();
         for (i, row) in rows {
-            let bad = |why: String| err(&path, format!("line {}: {why}", i + 2));
+            let bad = |why: &dyn std::fmt::Display| err(&path, format!("line {}: {why}", i + 2));
             let trace = traces_of_topic
                 .next()
-                .ok_or_else(|| bad(format!("no {topic} line left in traces.jsonl")))?;
+                .ok_or_else(|| bad(&format!("no {topic} line left in traces.jsonl")))?;
             let f: Vec<&str> = row.split(',').collect();
-            let message = parse_row(dir, topic, &f, trace).map_err(bad)?;
+            let message = parse_row(dir, topic, &f, trace).map_err(|e| bad(&e))?;
             let published_ns = trace.last().map_or(trace.capture_ns, |s| s.published_ns);
             out.push(Recorded {
                 published_ns,
@@ -107,13 +107,22 @@ fn err(file: &Path, reason: impl ToString) -> SessionError {
     }
 }
 
-fn field<T: std::str::FromStr>(f: &[&str], i: usize, name: &str) -> Result<T, String> {
-    f.get(i)
-        .and_then(|s| s.parse().ok())
-        .ok_or_else(|| format!("column {name} is missing or not a number"))
+/// Why one CSV row is not a message.
+#[derive(Debug, thiserror::Error)]
+enum RowError {
+    #[error("column {0} is missing or not a number")]
+    Column(&'static str),
+    #[error("{}: {reason}", file.display())]
+    Mask { file: PathBuf, reason: String },
 }
 
-fn parse_row(dir: &Path, topic: &str, f: &[&str], trace: Trace) -> Result<Message, String> {
+fn field<T: std::str::FromStr>(f: &[&str], i: usize, name: &'static str) -> Result<T, RowError> {
+    f.get(i)
+        .and_then(|s| s.parse().ok())
+        .ok_or(RowError::Column(name))
+}
+
+fn parse_row(dir: &Path, topic: &str, f: &[&str], trace: Trace) -> Result<Message, RowError> {
     Ok(match topic {
         // frame_id,capture_s,width,height,threshold,source,file
         "mask" => {
@@ -124,16 +133,19 @@ fn parse_row(dir: &Path, topic: &str, f: &[&str], trace: Trace) -> Result<Messag
                 threshold: field(f, 4, "threshold")?,
                 source: field(f, 5, "source")?,
             };
-            let file = dir.join(f.get(6).ok_or("column file is missing")?);
-            let image = image::open(&file).map_err(|e| format!("{}: {e}", file.display()))?;
-            let mask = image.into_luma8();
+            let file = dir.join(f.get(6).ok_or(RowError::Column("file"))?);
+            let mask = match image::open(&file) {
+                Ok(image) => image.into_luma8(),
+                Err(e) => {
+                    return Err(RowError::Mask {
+                        file,
+                        reason: e.to_string(),
+                    });
+                }
+            };
             if mask.dimensions() != (header.width, header.height) {
-                return Err(format!(
-                    "{}: not {}x{}",
-                    file.display(),
-                    header.width,
-                    header.height
-                ));
+                let reason = format!("not {}x{}", header.width, header.height);
+                return Err(RowError::Mask { file, reason });
             }
             Message::Mask {
                 header,

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use crossbeam_channel::{Sender, TrySendError, bounded};
 use pixelnav_files::{AppendLog, FileError, write_atomically};
 use pixelnav_graph::tum::{PlanarPose, camera_convention_line};
-use pixelnav_types::{Command, FrameHeader, MaskHeader, Odometry, Subgoal, SubgoalPixel};
+use pixelnav_types::{Command, FrameHeader, MaskHeader, Odometry, Subgoal, SubgoalPixel, Trace};
 
 use crate::traces::trace_json;
 
@@ -293,22 +293,34 @@ impl SessionWriter {
             .end_to_end_ns()
             .map(|n| n as f64 / 1e6)
             .unwrap_or(f64::NAN);
-        self.commands_csv.line(&format!(
+        let row = format!(
             "{t:.6},{},{:.4},{:.4},{},{},{e2e:.3}",
             m.trace.frame_id, m.v, m.w, m.idle, m.goal_reached
-        ))?;
-        self.traces.line(&trace_json("command", &m.trace))?;
+        );
+        row_and_trace(
+            &mut self.commands_csv,
+            &mut self.traces,
+            "command",
+            &m.trace,
+            &row,
+        )?;
         self.c.commands += 1;
         Ok(())
     }
 
     pub fn on_subgoal(&mut self, s: &Subgoal) -> Result<(), RecordError> {
         let t = self.rel(s.trace.capture_ns);
-        self.subgoals_csv.line(&format!(
+        let row = format!(
             "{t:.6},{},{},{},{},{:.4},{}",
             s.trace.frame_id, s.localized_node, s.subgoal_node, s.goal_node, s.confidence, s.state
-        ))?;
-        self.traces.line(&trace_json("subgoal", &s.trace))?;
+        );
+        row_and_trace(
+            &mut self.subgoals_csv,
+            &mut self.traces,
+            "subgoal",
+            &s.trace,
+            &row,
+        )?;
         self.c.subgoals += 1;
         Ok(())
     }
@@ -318,11 +330,11 @@ impl SessionWriter {
     pub fn on_subgoal_pixel(&mut self, p: &SubgoalPixel) -> Result<(), RecordError> {
         let t = self.rel(p.trace.capture_ns);
         if let Some(csv) = &mut self.subgoal_pixels_csv {
-            csv.line(&format!(
+            let row = format!(
                 "{t:.6},{},{},{},{},{},{},{}",
                 p.trace.frame_id, p.valid, p.u, p.v, p.alpha, p.goal_reached, p.status
-            ))?;
-            self.traces.line(&trace_json("subgoal_pixel", &p.trace))?;
+            );
+            row_and_trace(csv, &mut self.traces, "subgoal_pixel", &p.trace, &row)?;
             self.c.subgoal_pixels += 1;
         }
         Ok(())
@@ -391,4 +403,17 @@ impl SessionWriter {
             self.dir.display()
         ))
     }
+}
+/// One CSV row and its trace line, always together: [`crate::read::read_session`] pairs the n-th row of
+/// a topic with the n-th trace line of that topic.
+fn row_and_trace(
+    csv: &mut AppendLog,
+    traces: &mut AppendLog,
+    topic: &str,
+    trace: &Trace,
+    row: &str,
+) -> Result<(), RecordError> {
+    csv.line(row)?;
+    traces.line(&trace_json(topic, trace))?;
+    Ok(())
 }

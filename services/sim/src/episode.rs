@@ -347,18 +347,7 @@ impl Episode {
 mod tests {
     use super::*;
 
-    const WORLD: &str = r#"
-name = "w"
-[[walls]]
-points = [[-1, -2], [20, -2], [20, 2], [-1, 2]]
-closed = true
-texture = "plain"
-[route]
-waypoints = [[0, 0], [10, 0]]
-[[perturbations]]
-name = "p"
-obstacles = [{ name = "t", shape = "box", center = [5, 0], size = [0.6, 0.6], height_m = 1, texture = "crate" }]
-"#;
+    const WORLD: &str = include_str!("../testdata/corridor-with-target.toml");
 
     #[test]
     fn collisions_split_direct_indirect_and_target_then_intervene_past_the_obstacle() {

@@ -97,22 +97,7 @@ impl Physics {
 mod tests {
     use super::*;
 
-    const CORRIDOR: &str = r#"
-name = "corridor"
-[[walls]]
-points = [[-1, -1], [20, -1], [20, 1], [-1, 1]]
-closed = true
-texture = "plain"
-[[obstacles]]
-name = "box"
-shape = "box"
-center = [5, 0]
-size = [1, 1.8]
-height_m = 1
-texture = "crate"
-[route]
-waypoints = [[0, 0], [10, 0]]
-"#;
+    const CORRIDOR: &str = include_str!("../testdata/corridor-with-box.toml");
 
     #[test]
     fn limits_bound_speed_and_acceleration() {

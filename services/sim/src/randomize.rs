@@ -127,7 +127,8 @@ mod tests {
     use crate::render::tests::ROOM;
     use pixelnav_camera::{GroundCamera, Intrinsics};
 
-    fn room_and_camera() -> (World, Renderer) {
+    /// The test room, a small camera, and the room as that camera sees it from `pose`.
+    fn room_seen_from(pose: Pose) -> (World, Renderer, Rendered) {
         let world = World::parse("room", ROOM).unwrap();
         let r = Renderer::new(GroundCamera {
             intrinsics: Intrinsics::from_hfov(160, 120, 90.0),
@@ -135,7 +136,8 @@ mod tests {
             forward_offset_m: 0.0,
         })
         .unwrap();
-        (world, r)
+        let plain = r.render(&world, pose);
+        (world, r, plain)
     }
 
     /// Pixels of `img` that differ from `plain`, by `plain`'s ground-truth class: [not floor, floor].
@@ -154,9 +156,8 @@ mod tests {
 
     #[test]
     fn patches_change_the_floor_in_view_and_never_the_mask() {
-        let (world, r) = room_and_camera();
         let pose = Pose::new(0.0, 0.0, 0.0);
-        let plain = r.render(&world, pose);
+        let (world, r, plain) = room_seen_from(pose);
         let cfg = FloorPatches {
             max: 4,
             ..FloorPatches::default()
@@ -182,9 +183,8 @@ mod tests {
 
     #[test]
     fn a_whole_floor_replaces_the_world_floor_and_never_the_mask() {
-        let (world, r) = room_and_camera();
         let pose = Pose::new(0.0, 0.0, 0.3);
-        let plain = r.render(&world, pose);
+        let (world, r, plain) = room_seen_from(pose);
         let cfg = FloorPatches {
             max: 0,
             whole_floor_p: 1.0,

@@ -227,23 +227,7 @@ pub(crate) mod tests {
     }
 
     /// A closed room with one pillar beside a straight route (also used by other modules' tests).
-    pub(crate) const ROOM: &str = r#"
-name = "test-room"
-floor = "tiles"
-[[walls]]
-points = [[-2, -3], [12, -3], [12, 3], [-2, 3]]
-closed = true
-texture = "plain:white"
-[[obstacles]]
-name = "pillar"
-shape = "box"
-center = [6, 0]
-size = [0.6, 0.6]
-height_m = 1.0
-texture = "plain:red"
-[route]
-waypoints = [[0, 0], [10, 0]]
-"#;
+    pub(crate) const ROOM: &str = include_str!("../testdata/room-with-pillar.toml");
 
     #[test]
     fn a_floor_point_renders_where_the_camera_model_projects_it() {

@@ -533,25 +533,7 @@ impl World {
 mod tests {
     use super::*;
 
-    const SMALL: &str = r#"
-name = "box-room"
-[[walls]]
-points = [[0, 0], [10, 0], [10, 4], [0, 4]]
-closed = true
-texture = "posters"
-[[obstacles]]
-name = "crate"
-shape = "box"
-center = [5, 2]
-size = [1, 1]
-height_m = 0.8
-texture = "crate"
-[route]
-waypoints = [[1, 2], [9, 2]]
-[[perturbations]]
-name = "p1"
-obstacles = [{ name = "bin", shape = "cylinder", center = [7, 2], radius = 0.3, height_m = 0.9, texture = "plain:red" }]
-"#;
+    const SMALL: &str = include_str!("../testdata/box-room.toml");
 
     #[test]
     fn loads_geometry_and_route() {

@@ -100,10 +100,12 @@ impl<'de> Deserialize<'de> for SubgoalConfig {
 fn extension<T: DeserializeOwned + Default>(
     table: &mut toml::Table,
     name: &str,
-) -> Result<T, String> {
+) -> Result<T, pixelnav_config::FieldError> {
     match table.remove(name) {
         None => Ok(T::default()),
-        Some(v) => T::deserialize(v).map_err(|e| format!("[subgoal.{name}]: {}", e.message())),
+        Some(v) => T::deserialize(v).map_err(|e| {
+            pixelnav_config::FieldError::new(format!("[subgoal.{name}]"), e.message())
+        }),
     }
 }
 
@@ -137,9 +139,7 @@ mod tests {
 
     /// A method file of `text` in a fresh temporary folder, and its `[subgoal]` as loaded.
     fn load_text(tag: &str, text: &str) -> Result<SubgoalConfig, SubgoalError> {
-        let dir =
-            std::env::temp_dir().join(format!("pixelnav-subgoal-{tag}-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = pixelnav_files::scratch_dir(&format!("subgoal-{tag}")).unwrap();
         let file = dir.join("method.toml");
         std::fs::write(&file, text).unwrap();
         let out = load_config(&file);

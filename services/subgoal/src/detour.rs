@@ -53,18 +53,13 @@ impl DetourConfig {
     }
 
     pub fn validate(&self) -> Result<(), pixelnav_config::FieldError> {
-        use pixelnav_config::check;
         pixelnav_config::check_non_negative(&[
             ("subgoal.detour.max_deg", self.max_deg),
             ("subgoal.detour.ray_clearance_m", self.clearance_m()),
             ("subgoal.detour.min_depth_m", self.min_depth_m),
             ("subgoal.detour.past_m", self.past_m),
         ])?;
-        check(
-            self.step_deg.is_finite() && self.step_deg > 0.0,
-            "subgoal.detour.step_deg",
-            format!("must be positive, got {}", self.step_deg),
-        )
+        pixelnav_config::check_positive(&[("subgoal.detour.step_deg", self.step_deg)])
     }
 }
 

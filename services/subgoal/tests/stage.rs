@@ -50,9 +50,9 @@ fn scene() -> Scene {
             8.0 * (r.next() - 0.5),
             0.1 + 2.0 * r.next(),
         ]);
-        let d: Vec<f32> = (0..DIM).map(|_| (r.next() - 0.5) as f32).collect();
-        let n = d.iter().map(|v| v * v).sum::<f32>().sqrt();
-        descriptors.push(d.iter().map(|v| v / n).collect());
+        let mut d: Vec<f32> = (0..DIM).map(|_| (r.next() - 0.5) as f32).collect();
+        pixelnav_geometry::normalize_l2(&mut d);
+        descriptors.push(d);
     }
     Scene {
         points,

@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use pixelnav_config::ConfigError;
+use pixelnav_config::{ConfigError, FieldError, check};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -173,27 +173,29 @@ impl PipelineConfig {
         if let Some(p) = overrides.get("pipeline") {
             cfg.pipeline = p.clone();
         }
-        cfg.resolve().map_err(|r| ConfigError::new(path, r))?;
+        cfg.resolve()
+            .map_err(|e| ConfigError::new(path, e.to_string()))?;
         Ok(cfg)
     }
 
     /// Substitutes variables and checks names and limits.
-    pub fn resolve(&mut self) -> Result<(), String> {
-        pixelnav_types::PipelineName::new(&self.pipeline).map_err(|e| format!("pipeline: {e}"))?;
+    pub fn resolve(&mut self) -> Result<(), FieldError> {
+        pixelnav_types::PipelineName::new(&self.pipeline)
+            .map_err(|e| FieldError::new("pipeline", e.to_string()))?;
         let mut vars = self.vars.clone();
         vars.insert("pipeline".into(), self.pipeline.clone());
-        let subst = |s: &str, field: &str| -> Result<String, String> {
+        let subst = |s: &str, field: &str| -> Result<String, FieldError> {
             let mut out = String::new();
             let mut rest = s;
             while let Some(i) = rest.find('{') {
                 out.push_str(&rest[..i]);
                 let end = rest[i..]
                     .find('}')
-                    .ok_or_else(|| format!("{field}: unclosed '{{' in {s:?}"))?;
+                    .ok_or_else(|| FieldError::new(field, format!("unclosed '{{' in {s:?}")))?;
                 let key = &rest[i + 1..i + end];
-                let val = vars
-                    .get(key)
-                    .ok_or_else(|| format!("{field}: unknown variable {{{key}}} in {s:?}"))?;
+                let val = vars.get(key).ok_or_else(|| {
+                    FieldError::new(field, format!("unknown variable {{{key}}} in {s:?}"))
+                })?;
                 out.push_str(val);
                 rest = &rest[i + end + 1..];
             }
@@ -203,48 +205,57 @@ impl PipelineConfig {
         let mut names = std::collections::HashSet::new();
         for (i, s) in self.services.iter_mut().enumerate() {
             let f = format!("service[{i}] ({})", s.name);
-            if s.name.is_empty() || !names.insert(s.name.clone()) {
-                return Err(format!("{f}: names must be unique and non-empty"));
-            }
-            s.command = subst(&s.command, &format!("{f}.command"))?;
+            let field = |key: &str| format!("{f}.{key}");
+            check(
+                !s.name.is_empty() && names.insert(s.name.clone()),
+                &field("name"),
+                "names must be unique and non-empty",
+            )?;
+            s.command = subst(&s.command, &field("command"))?;
             for a in s.args.iter_mut() {
-                *a = subst(a, &format!("{f}.args"))?;
+                *a = subst(a, &field("args"))?;
             }
             for v in s.env.values_mut() {
-                *v = subst(v, &format!("{f}.env"))?;
+                *v = subst(v, &field("env"))?;
             }
-            if !(s.backoff.initial_s >= 0.0
-                && s.backoff.factor >= 1.0
-                && s.backoff.max_s >= s.backoff.initial_s)
-            {
-                return Err(format!(
-                    "{f}.backoff: need initial_s >= 0, factor >= 1, max_s >= initial_s"
-                ));
-            }
-            if s.intensity.restarts == 0 || s.intensity.window_s <= 0.0 {
-                return Err(format!(
-                    "{f}.intensity: restarts and window_s must be positive"
-                ));
-            }
+            let b = &s.backoff;
+            check(
+                b.initial_s >= 0.0 && b.factor >= 1.0 && b.max_s >= b.initial_s,
+                &field("backoff"),
+                "need initial_s >= 0, factor >= 1, max_s >= initial_s",
+            )?;
+            check(
+                s.intensity.restarts > 0 && s.intensity.window_s > 0.0,
+                &field("intensity"),
+                "restarts and window_s must be positive",
+            )?;
             if !s.cpus.is_empty() {
-                pixelnav_host_tuning::CpuSet::new(&s.cpus).map_err(|e| format!("{f}.cpus: {e}"))?;
+                pixelnav_host_tuning::CpuSet::new(&s.cpus)
+                    .map_err(|e| FieldError::new(field("cpus"), e.to_string()))?;
             }
-            if s.ready_timeout_s <= 0.0 || s.liveness_timeout_s < 0.0 {
-                return Err(format!(
-                    "{f}: ready_timeout_s must be positive, liveness_timeout_s >= 0"
-                ));
-            }
+            check(
+                s.ready_timeout_s > 0.0 && s.liveness_timeout_s >= 0.0,
+                &f,
+                "ready_timeout_s must be positive, liveness_timeout_s >= 0",
+            )?;
         }
-        if self.services.is_empty() {
-            return Err("no [[service]] entries".into());
-        }
-        Ok(())
+        check(
+            !self.services.is_empty(),
+            "service",
+            "no [[service]] entries",
+        )
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Why `resolve` refuses this pipeline file.
+    fn refused(text: &str) -> String {
+        let mut bad: PipelineConfig = pixelnav_config::parse("p.toml", text).unwrap();
+        bad.resolve().unwrap_err().to_string()
+    }
 
     #[test]
     fn variables_are_substituted_and_errors_name_the_field() {
@@ -261,9 +272,7 @@ args = ["service", "sim", "--pipeline", "{pipeline}", "--world", "{world}"]
         assert_eq!(c.services[0].args[3], "p1");
         assert_eq!(c.services[0].args[5], "w.toml");
         assert_eq!(c.services[0].restart, RestartPolicy::OnFailure);
-        let mut bad: PipelineConfig =
-            pixelnav_config::parse("p.toml", &text.replace("{world}", "{nope}")).unwrap();
-        let e = bad.resolve().unwrap_err();
+        let e = refused(&text.replace("{world}", "{nope}"));
         assert!(
             e.contains("service[0] (sim).args") && e.contains("{nope}"),
             "{e}"
@@ -283,9 +292,7 @@ cpus = [CPUS]
             pixelnav_config::parse("p.toml", &text.replace("CPUS", "0")).unwrap();
         ok.resolve().unwrap();
         assert_eq!(ok.services[0].cpus, vec![0]);
-        let mut bad: PipelineConfig =
-            pixelnav_config::parse("p.toml", &text.replace("CPUS", "4096")).unwrap();
-        let e = bad.resolve().unwrap_err();
+        let e = refused(&text.replace("CPUS", "4096"));
         assert!(
             e.contains("service[0] (relay).cpus") && e.contains("CPU 4096 is not online"),
             "{e}"

@@ -79,8 +79,7 @@ mod tests {
 
     #[test]
     fn ready_watchdog_and_stopping_reach_the_notify_socket() {
-        let dir = std::env::temp_dir().join(format!("pixelnav-notify-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = pixelnav_files::scratch_dir("notify").unwrap();
         let path = dir.join("notify.sock");
         let _ = std::fs::remove_file(&path);
         let systemd = UnixDatagram::bind(&path).unwrap();

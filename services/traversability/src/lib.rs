@@ -64,12 +64,8 @@ impl pixelnav_config::Section for TraversabilityConfig {
 
     /// Values the segmenter cannot work with, named by their key in `[traversability]`.
     fn validate(&self) -> Result<(), pixelnav_config::FieldError> {
-        use pixelnav_config::check;
-        check(
-            (0.0..=1.0).contains(&self.threshold),
-            "traversability.threshold",
-            format!("must be a probability in [0, 1], got {}", self.threshold),
-        )?;
+        use pixelnav_config::{check, check_fraction};
+        check_fraction(&[("traversability.threshold", self.threshold.into())])?;
         check(
             !self.traversable_classes.is_empty(),
             "traversability.traversable_classes",

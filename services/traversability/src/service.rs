@@ -22,10 +22,6 @@ pub struct TraversabilityArgs {
     pub model: Option<PathBuf>,
 }
 
-pub fn load_config(path: &PathBuf) -> Result<TraversabilityConfig> {
-    Ok(pixelnav_config::load_validated(path)?)
-}
-
 struct Wiring<'a> {
     frames: &'a Subscriber<FrameHeader, [u8]>,
     masks: Publisher<MaskHeader, [u8]>,
@@ -53,7 +49,7 @@ impl Task for Wiring<'_> {
 }
 
 pub fn run(args: TraversabilityArgs) -> Result<()> {
-    let mut cfg = load_config(&args.method)?;
+    let mut cfg = pixelnav_config::load_validated::<TraversabilityConfig>(&args.method)?;
     if let Some(m) = &args.model {
         cfg.model = m.clone();
     }

@@ -14,6 +14,8 @@ use pixelnav_twoview::matching::{MatchConfig, mutual_nearest};
 use pixelnav_twoview::{TwoViewConfig, estimate_relative_pose};
 
 use crate::progress::Progress;
+use pixelnav_config::load_validated;
+use pixelnav_features::FeaturesConfig;
 
 #[derive(Subcommand)]
 pub enum GraphCommand {
@@ -158,7 +160,7 @@ fn build(a: BuildArgs) -> Result<()> {
         bail!("nothing to build from: give --teach DIR or --images DIR --trajectory FILE");
     }
     let robot = RobotConfig::load(&a.robot)?;
-    let features_cfg = pixelnav_features::service::load_config(&a.method)?;
+    let features_cfg = load_validated::<FeaturesConfig>(&a.method)?;
     let mut extractor = if a.no_features {
         None
     } else {
@@ -261,20 +263,12 @@ fn loop_closures(g: &Graph, robot: &RobotConfig) -> Vec<(u32, u32)> {
         for (j, _) in cands.into_iter().take(CANDIDATES) {
             let dj = g.features[j].descriptors_f32(dim);
             let m = mutual_nearest(&di, &dj, dim, &MatchConfig::default());
-            let p1: Vec<(f64, f64)> = m
-                .iter()
-                .map(|m| {
-                    let k = g.features[i].keypoints[m.a];
-                    (k[0] as f64, k[1] as f64)
-                })
-                .collect();
-            let p2: Vec<(f64, f64)> = m
-                .iter()
-                .map(|m| {
-                    let k = g.features[j].keypoints[m.b];
-                    (k[0] as f64, k[1] as f64)
-                })
-                .collect();
+            let point = |node: usize, k: usize| {
+                let [x, y, _] = g.features[node].keypoints[k];
+                (x as f64, y as f64)
+            };
+            let p1: Vec<(f64, f64)> = m.iter().map(|m| point(i, m.a)).collect();
+            let p2: Vec<(f64, f64)> = m.iter().map(|m| point(j, m.b)).collect();
             if let Some(pose) = estimate_relative_pose(
                 &robot.camera.intrinsics,
                 &p1,

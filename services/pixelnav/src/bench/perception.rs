@@ -7,16 +7,20 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use pixelnav_config::RobotConfig;
+use pixelnav_config::load_validated;
 use pixelnav_features::Extractor;
+use pixelnav_features::FeaturesConfig;
 use pixelnav_graph::file::RunInput;
 use pixelnav_graph::{Graph, NodeFeatures};
 use pixelnav_latency::{LatencyRecorder, LatencySummary};
 use pixelnav_localizer::Localizer;
+use pixelnav_localizer::LocalizerConfig;
 use pixelnav_sim::render::{Pose, Renderer};
 use pixelnav_sim::world::World;
 use pixelnav_subgoal::detour::{self, DetourConfig};
 use pixelnav_subgoal::{Features, FloorView, Frame, SubgoalConfig, SubgoalStage};
 use pixelnav_traversability::Segmenter;
+use pixelnav_traversability::TraversabilityConfig;
 use pixelnav_types::{Odometry, Subgoal};
 use serde_json::json;
 
@@ -54,12 +58,12 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
         .collect();
     let frames: Vec<Vec<u8>> = poses.iter().map(|p| r.render(&world, *p).rgb).collect();
 
-    let tcfg = pixelnav_traversability::service::load_config(&a.inputs.method)?;
+    let tcfg = load_validated::<TraversabilityConfig>(&a.inputs.method)?;
     let mut seg = Segmenter::new(tcfg.clone())?;
-    let fcfg = pixelnav_features::service::load_config(&a.inputs.method)?;
+    let fcfg = load_validated::<FeaturesConfig>(&a.inputs.method)?;
     let mut ex = Extractor::new(fcfg.clone())?;
     let scfg = pixelnav_subgoal::load_config(&a.inputs.method)?.for_robot(&robot);
-    let lcfg = pixelnav_localizer::service::load_config(&a.inputs.method)?;
+    let lcfg = load_validated::<LocalizerConfig>(&a.inputs.method)?;
 
     let (mut t_trav, mut t_feat, mut t_sub, mut t_loc) = Default::default();
     let mut masks = Vec::new();
@@ -231,34 +235,20 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
     let ref_trav = reference(&tcfg.model, "pixel_values", trav_in, 3, h, w)?;
     let ref_feat = reference(&fcfg.model, "image", feat_in, 3, ex.height, ex.width)?;
 
-    let rows = [
-        ("traversability (frame -> mask)", t_trav.summary(), ref_trav),
-        (
-            "features (frame -> keypoints, global)",
-            t_feat.summary(),
-            ref_feat,
-        ),
-        (
-            "subgoal (match, essential, ray)",
-            t_sub.summary(),
-            serde_json::Value::Null,
-        ),
-        (
-            "  the same, the paper's steps alone",
-            t_sub_paper.summary(),
-            serde_json::Value::Null,
-        ),
-        (
-            "subgoal ray, every detour ray searched",
-            t_detour.summary(),
-            serde_json::Value::Null,
-        ),
-        (
-            "localizer (one update)",
-            t_loc.summary(),
-            serde_json::Value::Null,
-        ),
+    let stages = [
+        ("traversability (frame -> mask)", &t_trav),
+        ("features (frame -> keypoints, global)", &t_feat),
+        ("subgoal (match, essential, ray)", &t_sub),
+        ("  the same, the paper's steps alone", &t_sub_paper),
+        ("subgoal ray, every detour ray searched", &t_detour),
+        ("localizer (one update)", &t_loc),
     ];
+    // The two model stages have the bare model as reference; ONNX Runtime alone runs no other.
+    let mut references = [ref_trav, ref_feat].into_iter();
+    let rows: Vec<_> = stages
+        .iter()
+        .map(|(name, t)| (*name, t.summary(), references.next().unwrap_or_default()))
+        .collect();
     let (search, per_ray) = (t_detour.summary(), t_detour_per_ray.summary());
     let report = json!({
         "width": w, "height": h, "frames": a.frames, "threads": 1,

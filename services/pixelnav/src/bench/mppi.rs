@@ -8,6 +8,8 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use pixelnav_config::RobotConfig;
+use pixelnav_config::load_validated;
+use pixelnav_controller::ControllerConfig;
 use pixelnav_controller::mppi::{Mppi, MppiConfig, Problem};
 use pixelnav_controller::obstacles::sample_obstacle_points;
 use pixelnav_controller::{PlanInput, Planner};
@@ -36,7 +38,7 @@ fn python(args: &MppiArgs) -> Result<PathBuf> {
 
 pub fn run(args: MppiArgs) -> Result<()> {
     let robot = RobotConfig::load(&args.inputs.robot)?;
-    let shipped = pixelnav_controller::service::load_config(&args.inputs.method)?;
+    let shipped = load_validated::<ControllerConfig>(&args.inputs.method)?;
     let world = World::load(&args.inputs.world)?;
     // A real obstacle set: the ground-truth mask of a view down the first corridor.
     let (p, h) = world.route.at(2.0);

@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Result, bail};
 use clap::Subcommand;
-use pixelnav_bus::{Bus, EventLoop, Exit, Flow, Source};
+use pixelnav_bus::{Bus, EventLoop, Exit, Flow, Received, Source, Subscriber};
 use pixelnav_types::{FrameHeader, PipelineName, Trace, monotonic_ns, topics};
 use serde::Serialize;
 
@@ -170,6 +170,31 @@ fn publish_test(
     Ok(())
 }
 
+/// Calls `on_frame` for every frame `sub` receives until it returns [`Flow::Stop`], no frame has
+/// come for `idle`, or a signal stops the process ([`Exit::Shutdown`]).
+pub fn receive_until_idle(
+    sub: &Subscriber<FrameHeader, [u8]>,
+    idle: Duration,
+    mut on_frame: impl FnMut(Received<FrameHeader, [u8]>) -> Result<Flow>,
+) -> Result<Exit> {
+    let mut last_seen = Instant::now();
+    let sources: [&dyn Source; 1] = [sub];
+    EventLoop::new()
+        .tick(Duration::from_millis(100))
+        .run(&sources, |wake| -> Result<Flow> {
+            if wake.tick && last_seen.elapsed() > idle {
+                return Ok(Flow::Stop);
+            }
+            while let Some(sample) = sub.receive()? {
+                last_seen = Instant::now();
+                if on_frame(sample)? == Flow::Stop {
+                    return Ok(Flow::Stop);
+                }
+            }
+            Ok(Flow::Continue)
+        })
+}
+
 fn receive_test(pipeline: &str, count: u64, idle_timeout_s: f64) -> Result<()> {
     let bus = Bus::open(&PipelineName::new(pipeline)?, "bus-receive-test")?;
     let sub = bus.slice_subscriber(&topics::FRAME)?;
@@ -184,50 +209,40 @@ fn receive_test(pipeline: &str, count: u64, idle_timeout_s: f64) -> Result<()> {
         last_id: None,
     };
     let idle = Duration::from_secs_f64(idle_timeout_s);
-    let mut last_seen = Instant::now();
     let mut out = std::io::stdout().lock();
-    let sources: [&dyn Source; 1] = [&sub];
-    let exit = EventLoop::new().tick(Duration::from_millis(100)).run(
-        &sources,
-        |wake| -> Result<Flow> {
-            if wake.tick && last_seen.elapsed() > idle {
-                return Ok(Flow::Stop);
-            }
-            while let Some(sample) = sub.receive()? {
-                let h = *sample.user_header();
-                let id = h.trace.frame_id;
-                let payload = sample.payload();
-                let ok = payload.len() == h.payload_len()
-                    && frame_pattern::check(id ^ ((h.camera_id as u64) << 40), payload);
-                if !ok {
-                    s.corrupt += 1;
-                }
-                if let Some(prev) = s.last_id
-                    && id > prev + 1
-                {
-                    s.skipped += id - prev - 1;
-                }
-                s.first_id.get_or_insert(id);
-                s.last_id = Some(id);
-                if !s.camera_ids.contains(&h.camera_id) {
-                    s.camera_ids.push(h.camera_id);
-                }
-                s.received += 1;
-                last_seen = Instant::now();
-                writeln!(
-                    out,
-                    "frame {id} camera {} {}",
-                    h.camera_id,
-                    if ok { "ok" } else { "corrupt" }
-                )?;
-                out.flush()?;
-                if s.received >= count {
-                    return Ok(Flow::Stop);
-                }
-            }
-            Ok(Flow::Continue)
-        },
-    )?;
+    let exit = receive_until_idle(&sub, idle, |sample| {
+        let h = *sample.user_header();
+        let id = h.trace.frame_id;
+        let payload = sample.payload();
+        let ok = payload.len() == h.payload_len()
+            && frame_pattern::check(id ^ ((h.camera_id as u64) << 40), payload);
+        if !ok {
+            s.corrupt += 1;
+        }
+        if let Some(prev) = s.last_id
+            && id > prev + 1
+        {
+            s.skipped += id - prev - 1;
+        }
+        s.first_id.get_or_insert(id);
+        s.last_id = Some(id);
+        if !s.camera_ids.contains(&h.camera_id) {
+            s.camera_ids.push(h.camera_id);
+        }
+        s.received += 1;
+        writeln!(
+            out,
+            "frame {id} camera {} {}",
+            h.camera_id,
+            if ok { "ok" } else { "corrupt" }
+        )?;
+        out.flush()?;
+        Ok(if s.received >= count {
+            Flow::Stop
+        } else {
+            Flow::Continue
+        })
+    })?;
     writeln!(out, "{}", serde_json::to_string(&s)?)?;
     if exit == Exit::Shutdown {
         eprintln!("receive-test: stopped by signal");

@@ -11,8 +11,9 @@ use std::path::PathBuf;
 use std::process::{Child, ChildStdout, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use crate::bus_tools::receive_until_idle;
 use anyhow::{Context, Result, anyhow, bail};
-use pixelnav_bus::{Bus, EventLoop, Exit, Flow, Source};
+use pixelnav_bus::{Bus, Exit, Flow};
 use pixelnav_latency::{LatencyRecorder, LatencySummary};
 use pixelnav_types::{FrameHeader, PipelineName, Stage, Topic, Trace, monotonic_ns};
 use serde::{Deserialize, Serialize};
@@ -77,6 +78,19 @@ struct PeerReport {
     /// was gone or another.
     corrupt: u64,
     latency: LatencySummary,
+}
+
+impl PeerReport {
+    /// The peer's last stdout line, which the benchmark reads back.
+    fn print(received: u64, corrupt: u64, rec: &LatencyRecorder) -> Result<()> {
+        let report = PeerReport {
+            received,
+            corrupt,
+            latency: rec.summary(),
+        };
+        println!("{}", serde_json::to_string(&report)?);
+        Ok(())
+    }
 }
 
 #[derive(Serialize, Debug)]
@@ -222,11 +236,9 @@ pub fn run(args: IpcArgs) -> Result<()> {
 }
 
 /// Pins this process, and so the peers it spawns, to the CPUs of `list` ("1", "0-1").
-fn pin_to(list: &str) -> Result<Vec<usize>, String> {
+fn pin_to(list: &str) -> Result<Vec<usize>> {
     let cpus = pixelnav_host_tuning::parse_cpus_arg(list)?;
-    pixelnav_host_tuning::CpuSet::new(&cpus)?
-        .apply_to_current_process()
-        .map_err(|e| e.to_string())?;
+    pixelnav_host_tuning::CpuSet::new(&cpus)?.apply_to_current_process()?;
     Ok(cpus)
 }
 
@@ -542,52 +554,42 @@ fn iceoryx2_peer(args: &PeerArgs) -> Result<()> {
     let mut rec = LatencyRecorder::new();
     let mut received = 0u64;
     let mut corrupt = 0u64;
-    let mut last_seen = Instant::now();
     let last_id = args.frames.saturating_sub(1);
-    let sources: [&dyn Source; 1] = [&input];
-    let exit = EventLoop::new().tick(Duration::from_millis(250)).run(
-        &sources,
-        |wake| -> Result<Flow> {
-            if wake.tick && last_seen.elapsed() > IDLE_TIMEOUT {
-                return Ok(Flow::Stop);
+    let exit = receive_until_idle(&input, IDLE_TIMEOUT, |sample| {
+        let header = *sample.user_header();
+        let payload = sample.payload();
+        let frame_id = header.trace.frame_id;
+        let mut intact = leading_id(payload) == frame_id;
+        if let Some(window) = frames.as_mut() {
+            // The frame the message names, read where its first publisher wrote it.
+            intact &= window
+                .find(frame_id)?
+                .is_some_and(|frame| leading_id(frame.payload()) == frame_id);
+        }
+        let now = monotonic_ns();
+        if !intact {
+            corrupt += 1;
+        }
+        received += 1;
+        match &output {
+            Some(out) => {
+                let mut h = header;
+                h.trace.push(Stage::Relay, now, monotonic_ns());
+                let n = if args.out_bytes == 0 {
+                    payload.len()
+                } else {
+                    args.out_bytes.min(payload.len())
+                };
+                out.send_copy(h, &payload[..n])?;
             }
-            while let Some(sample) = input.receive()? {
-                let header = *sample.user_header();
-                let payload = sample.payload();
-                let frame_id = header.trace.frame_id;
-                let mut intact = leading_id(payload) == frame_id;
-                if let Some(window) = frames.as_mut() {
-                    // The frame the message names, read where its first publisher wrote it.
-                    intact &= window
-                        .find(frame_id)?
-                        .is_some_and(|frame| leading_id(frame.payload()) == frame_id);
-                }
-                let now = monotonic_ns();
-                if !intact {
-                    corrupt += 1;
-                }
-                received += 1;
-                last_seen = Instant::now();
-                match &output {
-                    Some(out) => {
-                        let mut h = header;
-                        h.trace.push(Stage::Relay, now, monotonic_ns());
-                        let n = if args.out_bytes == 0 {
-                            payload.len()
-                        } else {
-                            args.out_bytes.min(payload.len())
-                        };
-                        out.send_copy(h, &payload[..n])?;
-                    }
-                    None => rec.record_ns(now.saturating_sub(header.trace.capture_ns)),
-                }
-                if header.trace.frame_id >= last_id {
-                    return Ok(Flow::Stop);
-                }
-            }
-            Ok(Flow::Continue)
-        },
-    )?;
+            None => rec.record_ns(now.saturating_sub(header.trace.capture_ns)),
+        }
+        Ok(if frame_id >= last_id {
+            Flow::Stop
+        } else {
+            Flow::Continue
+        })
+    })?;
     if exit == Exit::Shutdown {
         return Ok(());
     }
@@ -595,13 +597,7 @@ fn iceoryx2_peer(args: &PeerArgs) -> Result<()> {
     if output.is_some() {
         std::thread::sleep(Duration::from_millis(500));
     }
-    let report = PeerReport {
-        received,
-        corrupt,
-        latency: rec.summary(),
-    };
-    println!("{}", serde_json::to_string(&report)?);
-    Ok(())
+    PeerReport::print(received, corrupt, &rec)
 }
 
 /// The frame id a benchmark payload starts with (0 for a payload too short to hold one).
@@ -637,11 +633,5 @@ fn uds_peer(args: &PeerArgs) -> Result<()> {
         }
         received += 1;
     }
-    let report = PeerReport {
-        received,
-        corrupt,
-        latency: rec.summary(),
-    };
-    println!("{}", serde_json::to_string(&report)?);
-    Ok(())
+    PeerReport::print(received, corrupt, &rec)
 }

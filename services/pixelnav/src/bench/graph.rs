@@ -80,8 +80,7 @@ pub fn run(a: GraphBenchArgs) -> Result<()> {
     let mut globals = vec![0f32; a.nodes * a.dim];
     for g in globals.chunks_mut(a.dim) {
         g.iter_mut().for_each(|v| *v = r() as f32);
-        let n = g.iter().map(|v| v * v).sum::<f32>().sqrt();
-        g.iter_mut().for_each(|v| *v /= n);
+        pixelnav_geometry::normalize_l2(g);
     }
     let index = NodeIndex::new(&globals, a.dim);
     let (mut fast, mut plain) = (LatencyRecorder::new(), LatencyRecorder::new());

@@ -9,6 +9,9 @@ use clap::Parser;
 use pixelnav_supervisor::config::PipelineConfig;
 
 use crate::service_cmd::ServiceCommand;
+use pixelnav_config::load_validated;
+use pixelnav_features::FeaturesConfig;
+use pixelnav_traversability::TraversabilityConfig;
 
 /// A service's command line, parsed as the service will parse it.
 #[derive(Parser)]
@@ -112,8 +115,8 @@ impl Service<'_> {
             ServiceCommand::Subgoal(a) => self.file(METHOD_FILE, &a.method, RESTORE_CONFIG),
             ServiceCommand::Features(a) => {
                 self.file(METHOD_FILE, &a.method, RESTORE_CONFIG)?;
-                let cfg = pixelnav_features::service::load_config(&a.method)
-                    .map_err(|e| self.method(e))?;
+                let cfg =
+                    load_validated::<FeaturesConfig>(&a.method).map_err(|e| self.method(e))?;
                 self.file(MODEL, &cfg.model, MAKE_MODEL)?;
                 if let Some(global) = &cfg.global.model {
                     self.file(MODEL, global, MAKE_MODEL)?;
@@ -122,7 +125,7 @@ impl Service<'_> {
             }
             ServiceCommand::Traversability(a) => {
                 self.file(METHOD_FILE, &a.method, RESTORE_CONFIG)?;
-                let cfg = pixelnav_traversability::service::load_config(&a.method)
+                let cfg = load_validated::<TraversabilityConfig>(&a.method)
                     .map_err(|e| self.method(e))?;
                 self.file(MODEL, a.model.as_ref().unwrap_or(&cfg.model), MAKE_MODEL)?;
                 self.runtime(cfg.inference.library.as_deref())
@@ -168,11 +171,11 @@ impl Service<'_> {
         )
     }
 
-    fn method(&self, e: anyhow::Error) -> MissingInput {
+    fn method(&self, e: impl std::fmt::Display) -> MissingInput {
         MissingInput::Method {
             config: self.config.to_path_buf(),
             service: self.name.to_string(),
-            reason: format!("{e:#}"),
+            reason: e.to_string(),
         }
     }
 }

@@ -6,7 +6,11 @@ use anyhow::{Context, Result, bail};
 use clap::Subcommand;
 use pixelnav_camera::GroundCamera;
 use pixelnav_config::RobotConfig;
+use pixelnav_config::load_validated;
+use pixelnav_controller::ControllerConfig;
 use pixelnav_draw::{Canvas, TopView};
+use pixelnav_features::FeaturesConfig;
+use pixelnav_traversability::TraversabilityConfig;
 use serde_json::json;
 
 #[derive(Subcommand)]
@@ -196,7 +200,7 @@ pub fn mask_for(img: &Canvas, mask: Option<&Path>, method: &Path) -> Result<Vec<
                 .collect())
         }
         None => {
-            let cfg = pixelnav_traversability::service::load_config(&method.to_path_buf())?;
+            let cfg = load_validated::<TraversabilityConfig>(method)?;
             pixelnav_inference::runtime::ensure(cfg.inference.library.as_deref())?;
             let mut seg = pixelnav_traversability::Segmenter::new(cfg)?;
             Ok(seg.mask(&img.rgb, img.width as usize, img.height as usize)?)
@@ -222,7 +226,7 @@ fn emit(common: &Common, picture: Option<Canvas>, report: serde_json::Value) -> 
 fn controller(a: ControllerArgs) -> Result<()> {
     use pixelnav_controller::{PlanInput, Planner};
     let robot = RobotConfig::load(&a.common.robot)?;
-    let cfg = pixelnav_controller::service::load_config(&a.common.method)?;
+    let cfg = load_validated::<ControllerConfig>(&a.common.method)?;
     let img = Canvas::load(&a.image)?;
     let (w, h) = (img.width as usize, img.height as usize);
     let mask = mask_for(&img, a.mask.as_deref(), &a.common.method)?;
@@ -349,7 +353,7 @@ fn controller(a: ControllerArgs) -> Result<()> {
 
 /// Features of one image with the shipped extractor.
 pub fn extractor(method: &Path) -> Result<pixelnav_features::Extractor> {
-    let cfg = pixelnav_features::service::load_config(&method.to_path_buf())?;
+    let cfg = load_validated::<FeaturesConfig>(method)?;
     pixelnav_inference::runtime::ensure(cfg.inference.library.as_deref())?;
     Ok(pixelnav_features::Extractor::new(cfg)?)
 }
@@ -388,25 +392,36 @@ pub fn two_view(
     ))
 }
 
-fn match_cmd(a: MatchArgs) -> Result<()> {
-    let robot = RobotConfig::load(&a.common.robot)?;
-    let ia = Canvas::load(&a.image_a)?;
-    let ib = Canvas::load(&a.image_b)?;
+/// Two images of one camera (so of one size), for the commands that match them.
+fn two_views(a: &Path, b: &Path) -> Result<(Canvas, Canvas)> {
+    let (ia, ib) = (Canvas::load(a)?, Canvas::load(b)?);
     if (ia.width, ia.height) != (ib.width, ib.height) {
         bail!(
             "{} is {}x{} but {} is {}x{}: two views of one camera must have the same size",
-            a.image_a.display(),
+            a.display(),
             ia.width,
             ia.height,
-            a.image_b.display(),
+            b.display(),
             ib.width,
             ib.height
         );
     }
+    Ok((ia, ib))
+}
+
+fn features_of(
+    ex: &mut pixelnav_features::Extractor,
+    img: &Canvas,
+) -> Result<pixelnav_features::FrameFeatures> {
+    Ok(ex.extract(&img.rgb, img.width as usize, img.height as usize)?)
+}
+
+fn match_cmd(a: MatchArgs) -> Result<()> {
+    let robot = RobotConfig::load(&a.common.robot)?;
+    let (ia, ib) = two_views(&a.image_a, &a.image_b)?;
     let k = a.intrinsics.resolve(&robot, ia.width, ia.height)?;
     let mut ex = extractor(&a.common.method)?;
-    let fa = ex.extract(&ia.rgb, ia.width as usize, ia.height as usize)?;
-    let fb = ex.extract(&ib.rgb, ib.width as usize, ib.height as usize)?;
+    let (fa, fb) = (features_of(&mut ex, &ia)?, features_of(&mut ex, &ib)?);
     let pixelnav_subgoal::paper::TwoView { matches, pose } =
         two_view(&k, &fa, &fb, &a.common.method)?;
     let inlier = |i: usize| pose.as_ref().is_some_and(|p| p.inliers[i]);
@@ -478,20 +493,11 @@ fn match_cmd(a: MatchArgs) -> Result<()> {
 
 fn subgoal_cmd(a: SubgoalArgs) -> Result<()> {
     let robot = RobotConfig::load(&a.common.robot)?;
-    let img = Canvas::load(&a.image)?;
-    let sub = Canvas::load(&a.subgoal_image)?;
-    if (img.width, img.height) != (sub.width, sub.height) {
-        bail!(
-            "{} and {} differ in size: both must come from the same camera",
-            a.image.display(),
-            a.subgoal_image.display()
-        );
-    }
+    let (img, sub) = two_views(&a.image, &a.subgoal_image)?;
     let k = a.intrinsics.resolve(&robot, img.width, img.height)?;
     let mask = mask_for(&img, a.mask.as_deref(), &a.common.method)?;
     let mut ex = extractor(&a.common.method)?;
-    let fa = ex.extract(&img.rgb, img.width as usize, img.height as usize)?;
-    let fb = ex.extract(&sub.rgb, sub.width as usize, sub.height as usize)?;
+    let (fa, fb) = (features_of(&mut ex, &img)?, features_of(&mut ex, &sub)?);
     let cfg = pixelnav_subgoal::load_config(&a.common.method)?.for_robot(&robot);
     // The stage the service runs, with the subgoal image as its one node and no odometry.
     let route = pixelnav_subgoal::OneImage {
@@ -636,7 +642,7 @@ fn traversability_cmd(a: TraversabilityArgs) -> Result<()> {
         [240, 240, 240],
         1,
     );
-    let cfg = pixelnav_traversability::service::load_config(&a.common.method)?;
+    let cfg = load_validated::<TraversabilityConfig>(&a.common.method)?;
     let report = json!({
         "image": a.image.display().to_string(),
         "model": cfg.model.display().to_string(),
@@ -662,7 +668,7 @@ fn localize_cmd(a: LocalizeArgs) -> Result<()> {
     }
     let img = Canvas::load(&a.image)?;
     let mut ex = extractor(&a.common.method)?;
-    let f = ex.extract(&img.rgb, img.width as usize, img.height as usize)?;
+    let f = features_of(&mut ex, &img)?;
     if f.global.len() != graph.meta.global_dim {
         bail!(
             "the image's global descriptor has {} dimensions, the graph's {}: use the [features] settings the graph was built with",

@@ -123,7 +123,7 @@ mod tests {
     /// in a flag would otherwise show only on the robot.
     #[test]
     fn the_shipped_pipeline_files_start_valid_commands() {
-        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+        let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
         for file in ["config/pipeline.toml", "config/robot-pipeline.toml"] {
             let cfg = pixelnav_supervisor::config::PipelineConfig::load(
                 &root.join(file),
