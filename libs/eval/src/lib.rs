@@ -82,7 +82,6 @@ pub fn evaluate(
     build_graph: GraphBuilder,
     observer: &mut dyn Observer,
 ) -> Result<Evaluation, EvalError> {
-    pixelnav_inference::runtime::ensure(None)?;
     let out = &settings.out;
     std::fs::create_dir_all(out).map_err(EvalError::io(out))?;
     let total = plan.total_runs();
@@ -164,7 +163,6 @@ pub fn demo(
     build_graph: GraphBuilder,
     observer: &mut dyn Observer,
 ) -> Result<Demo, EvalError> {
-    pixelnav_inference::runtime::ensure(None)?;
     let space = space::prepare_space(ctx, DEMO_SPACE, out, build_graph, observer)?;
     let spec = RunSpec {
         space: DEMO_SPACE.into(),

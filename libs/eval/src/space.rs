@@ -42,6 +42,9 @@ pub fn prepare_space(
     build_graph: GraphBuilder,
     observer: &mut dyn Observer,
 ) -> Result<PreparedSpace, EvalError> {
+    // The graph's features, and then every run's perception, need ONNX Runtime (installed once
+    // per machine from the registry package).
+    pixelnav_inference::runtime::ensure(None)?;
     let (world, dir) = (&ctx.config.world(space), &out.join(space));
     let (robot, method) = (&ctx.robot, &ctx.method);
     let space = PreparedSpace::in_dir(world, dir);
