@@ -91,7 +91,14 @@ pub fn load_section<T: DeserializeOwned + Default>(
     name: &str,
 ) -> Result<T, ConfigError> {
     let path = path.as_ref();
-    let table = load_table(path)?;
+    section_of(path, &load_table(path)?, name)
+}
+
+fn section_of<T: DeserializeOwned + Default>(
+    path: &Path,
+    table: &toml::Table,
+    name: &str,
+) -> Result<T, ConfigError> {
     match table.get(name) {
         None => Ok(T::default()),
         Some(v) => T::deserialize(v.clone())
@@ -180,7 +187,12 @@ pub trait Section: DeserializeOwned + Default {
 /// names the file, the key and the reason.
 pub fn load_validated<T: Section>(path: impl AsRef<Path>) -> Result<T, ConfigError> {
     let path = path.as_ref();
-    let section: T = load_section(path, T::NAME)?;
+    validated_section(path, &load_table(path)?)
+}
+
+/// Section `T` of a method table already read from `path`, validated.
+pub fn validated_section<T: Section>(path: &Path, table: &toml::Table) -> Result<T, ConfigError> {
+    let section: T = section_of(path, table, T::NAME)?;
     section
         .validate()
         .map_err(|e| ConfigError::new(path, e.to_string()))?;
@@ -275,7 +287,12 @@ impl RobotConfig {
         let path = path.as_ref();
         let text = std::fs::read_to_string(path)
             .map_err(|e| ConfigError::new(path, format!("cannot read: {e}")))?;
-        let mut table: toml::Table = parse(path, &text)?;
+        RobotConfig::parse(path, &text)
+    }
+
+    /// A robot file's text, read from `path` (a calibration file it names is relative to it).
+    pub fn parse(path: &Path, text: &str) -> Result<RobotConfig, ConfigError> {
+        let mut table: toml::Table = parse(path, text)?;
         if let Some(toml::Value::Table(camera)) = table.get_mut("camera") {
             resolve_calibration(path, camera)?;
         }

@@ -462,20 +462,23 @@ impl Graph {
 
     /// Writes the graph atomically.
     pub fn save(&self, path: &Path) -> Result<(), GraphError> {
-        let payload = self.payload();
-        let mut bytes = Vec::with_capacity(payload.len() + 52);
-        bytes.extend_from_slice(MAGIC);
-        put_u32(&mut bytes, VERSION);
-        bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-        bytes.extend_from_slice(&Sha256::digest(&payload));
-        bytes.extend_from_slice(&payload);
-        pixelnav_files::write_atomically(path, &bytes)
+        pixelnav_files::write_atomically(path, &self.to_bytes())
             .map_err(|e| GraphError::new(&e.path, e.reason))
+    }
+
+    /// The file's bytes: [`seal`] around the payload.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        seal(&self.payload())
     }
 
     pub fn load(path: &Path) -> Result<Graph, GraphError> {
         let bytes =
             std::fs::read(path).map_err(|e| GraphError::new(path, format!("cannot read: {e}")))?;
+        Graph::from_bytes(path, &bytes)
+    }
+
+    /// A graph file's bytes, read from `path` (named in errors).
+    pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<Graph, GraphError> {
         let err = |r: String| GraphError::new(path, r);
         let short = |t: Truncated| err(t.to_string());
         if bytes.len() < 52 || &bytes[..8] != MAGIC {
@@ -508,7 +511,9 @@ impl Graph {
         }
         let header: Header = serde_json::from_slice(r.bytes().map_err(short)?)
             .map_err(|e| err(format!("bad header: {e}")))?;
-        let mut nodes = Vec::with_capacity(header.nodes);
+        // Every count is checked against the bytes left before anything is reserved for it: a
+        // damaged count must not ask for memory the file does not back.
+        let mut nodes = Vec::with_capacity(r.room_for(header.nodes, NODE_BYTES).map_err(short)?);
         for _ in 0..header.nodes {
             let run = r.u32().map_err(short)?;
             let frame = r.u32().map_err(short)?;
@@ -525,7 +530,7 @@ impl Graph {
                 phi,
             });
         }
-        let mut edges = Vec::with_capacity(header.edges);
+        let mut edges = Vec::with_capacity(r.room_for(header.edges, EDGE_BYTES).map_err(short)?);
         for _ in 0..header.edges {
             let a = r.u32().map_err(short)?;
             let b = r.u32().map_err(short)?;
@@ -548,6 +553,7 @@ impl Graph {
         if header.features {
             for _ in 0..nodes.len() {
                 let k = r.u32().map_err(short)? as usize;
+                let k = r.room_for(k, dim.saturating_add(12)).map_err(short)?;
                 let mut keypoints = Vec::with_capacity(k);
                 for _ in 0..k {
                     keypoints.push([
@@ -565,7 +571,10 @@ impl Graph {
         }
         let gdim = header.meta.global_dim;
         let gbytes = if header.features {
-            r.take(nodes.len() * gdim * 4).map_err(short)?
+            let n = r
+                .room_for(nodes.len(), gdim.saturating_mul(4))
+                .map_err(short)?;
+            r.take(n * gdim * 4).map_err(short)?
         } else {
             &[][..]
         };
@@ -589,6 +598,17 @@ impl Graph {
     }
 }
 
+/// A graph file around `payload`: magic, version, the payload's length and SHA-256, the payload.
+pub fn seal(payload: &[u8]) -> Vec<u8> {
+    let mut bytes = Vec::with_capacity(payload.len() + 52);
+    bytes.extend_from_slice(MAGIC);
+    put_u32(&mut bytes, VERSION);
+    bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    bytes.extend_from_slice(&Sha256::digest(payload));
+    bytes.extend_from_slice(payload);
+    bytes
+}
+
 fn put_u32(w: &mut Vec<u8>, v: u32) {
     w.extend_from_slice(&v.to_le_bytes());
 }
@@ -606,6 +626,10 @@ struct Reader<'a> {
     b: &'a [u8],
     at: usize,
 }
+
+/// The fewest bytes a node (run, frame, x, y, phi, image length) and an edge take in the file.
+const NODE_BYTES: usize = 4 + 4 + 8 + 8 + 8 + 4;
+const EDGE_BYTES: usize = 16;
 
 impl<'a> Reader<'a> {
     fn take(&mut self, n: usize) -> Result<&'a [u8], Truncated> {
@@ -631,6 +655,19 @@ impl<'a> Reader<'a> {
             self.take(8)?.try_into().expect("8 bytes"),
         ))
     }
+    /// `n`, if the bytes left can hold `n` items of `each` bytes.
+    fn room_for(&self, n: usize, each: usize) -> Result<usize, Truncated> {
+        let needed = n.saturating_mul(each);
+        if needed <= self.b.len() - self.at {
+            Ok(n)
+        } else {
+            Err(Truncated {
+                needed,
+                offset: self.at,
+            })
+        }
+    }
+
     fn bytes(&mut self) -> Result<&'a [u8], Truncated> {
         let n = self.u32()? as usize;
         self.take(n)

@@ -24,7 +24,12 @@ pub fn yuyv_to_rgb(
     out: &mut Vec<u8>,
 ) -> Result<(), DecodeError> {
     let (w, h, stride) = (width as usize, height as usize, stride as usize);
-    if !w.is_multiple_of(2) || stride < 2 * w || src.len() < stride * h.saturating_sub(1) + 2 * w {
+    if w == 0
+        || h == 0
+        || !w.is_multiple_of(2)
+        || stride < 2 * w
+        || src.len() < stride * (h - 1) + 2 * w
+    {
         return Err(DecodeError(format!(
             "YUYV buffer of {} bytes does not hold {width}x{height} with stride {stride}",
             src.len()

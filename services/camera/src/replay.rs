@@ -13,6 +13,11 @@ use anyhow::{Context, Result, bail};
 pub fn read_timestamps(path: &Path) -> Result<Vec<f64>> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("{}: cannot read", path.display()))?;
+    parse_timestamps(path, &text)
+}
+
+/// [`read_timestamps`] of a file's text (`path` names it in errors).
+pub fn parse_timestamps(path: &Path, text: &str) -> Result<Vec<f64>> {
     let mut out: Vec<f64> = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let line = line.trim();

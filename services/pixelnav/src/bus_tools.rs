@@ -171,16 +171,16 @@ fn publish_test(
 }
 
 /// Calls `on_frame` for every frame `sub` receives until it returns [`Flow::Stop`], no frame has
-/// come for `idle`, or a signal stops the process ([`Exit::Shutdown`]).
+/// come for `idle` (checked every `tick`), or a signal stops the process ([`Exit::Shutdown`]).
 pub fn receive_until_idle(
     sub: &Subscriber<FrameHeader, [u8]>,
-    idle: Duration,
+    (idle, tick): (Duration, Duration),
     mut on_frame: impl FnMut(Received<FrameHeader, [u8]>) -> Result<Flow>,
 ) -> Result<Exit> {
     let mut last_seen = Instant::now();
     let sources: [&dyn Source; 1] = [sub];
     EventLoop::new()
-        .tick(Duration::from_millis(100))
+        .tick(tick)
         .run(&sources, |wake| -> Result<Flow> {
             if wake.tick && last_seen.elapsed() > idle {
                 return Ok(Flow::Stop);
@@ -210,7 +210,7 @@ fn receive_test(pipeline: &str, count: u64, idle_timeout_s: f64) -> Result<()> {
     };
     let idle = Duration::from_secs_f64(idle_timeout_s);
     let mut out = std::io::stdout().lock();
-    let exit = receive_until_idle(&sub, idle, |sample| {
+    let exit = receive_until_idle(&sub, (idle, Duration::from_millis(100)), |sample| {
         let h = *sample.user_header();
         let id = h.trace.frame_id;
         let payload = sample.payload();

@@ -5,6 +5,7 @@ mod bench;
 mod bus_tools;
 mod eval_cmd;
 mod frame_pattern;
+mod fuzz;
 mod graph_cmd;
 mod inspect_cmd;
 mod pipeline_cmd;
@@ -48,6 +49,10 @@ enum Command {
     Setup,
     /// The paper's evaluation protocol in simulation: tables of ADC, AIC, TDCR, AF, GRR.
     Eval(eval_cmd::EvalArgs),
+    /// Random and damaged input for every reader of outside input (graph, TUM, calibration,
+    /// robot, world, method and pipeline files, camera frames, the base's records): a panic or a
+    /// crash is a finding, its input kept.
+    Fuzz(fuzz::FuzzArgs),
     /// Run one stage on image files and look at what it does.
     #[command(subcommand)]
     Inspect(inspect_cmd::InspectCommand),
@@ -102,6 +107,7 @@ fn main() {
         Command::Up(a) => pipeline_cmd::up(a),
         Command::Inspect(c) => inspect_cmd::run(c),
         Command::Eval(a) => eval_cmd::run(a),
+        Command::Fuzz(a) => fuzz::run(a),
         Command::Setup => setup(),
         Command::Demo { out, quiet } => eval_cmd::demo(&out, quiet),
         Command::Latency(a) => pixelnav_monitor::service::run(a),

@@ -555,7 +555,9 @@ fn iceoryx2_peer(args: &PeerArgs) -> Result<()> {
     let mut received = 0u64;
     let mut corrupt = 0u64;
     let last_id = args.frames.saturating_sub(1);
-    let exit = receive_until_idle(&input, IDLE_TIMEOUT, |sample| {
+    // Waking rarely to check the idle time keeps the peer's own wake-ups out of the figures.
+    let tick = Duration::from_millis(250);
+    let exit = receive_until_idle(&input, (IDLE_TIMEOUT, tick), |sample| {
         let header = *sample.user_header();
         let payload = sample.payload();
         let frame_id = header.trace.frame_id;
