@@ -52,6 +52,9 @@ pub struct FuzzArgs {
 /// find the one that crashed it).
 const PROGRESS_EVERY: u64 = 1000;
 
+/// The environment variable of the crash seam (see [`worker`]).
+const ABORT_AT: &str = "PIXELNAV_FUZZ_ABORT_AT";
+
 /// A worker's lines on stdout: progress, then its summary.
 #[derive(Serialize, Deserialize)]
 enum WorkerLine {
@@ -280,7 +283,13 @@ fn worker(a: &FuzzArgs, t: &Target) -> Result<()> {
             }
         }
     }
+    // A fault seam for the test of the crash path: the worker dies at this input as a reader
+    // that aborts would.
+    let abort_at: Option<u64> = std::env::var(ABORT_AT).ok().and_then(|v| v.parse().ok());
     for i in a.from..a.from + a.inputs {
+        if abort_at == Some(i) {
+            std::process::abort();
+        }
         let input = make_input(t, &seeds, a.seed, i);
         if let Some(m) = try_one(&input) {
             let kept = keep(a, t, "panic", i, &input)?;
