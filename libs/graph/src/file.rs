@@ -571,10 +571,10 @@ impl Graph {
         }
         let gdim = header.meta.global_dim;
         let gbytes = if header.features {
-            let n = r
-                .room_for(nodes.len(), gdim.saturating_mul(4))
-                .map_err(short)?;
-            r.take(n * gdim * 4).map_err(short)?
+            // `take` checks the length against the bytes left; saturating keeps a damaged
+            // dimension from wrapping the product around to a small one.
+            r.take(nodes.len().saturating_mul(gdim).saturating_mul(4))
+                .map_err(short)?
         } else {
             &[][..]
         };
