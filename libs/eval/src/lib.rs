@@ -11,8 +11,10 @@
 //! - [`plan`]: suites, spaces, scenarios, trials; [`sim_settings`]: a trial's conditions over
 //!   config/sim.toml; [`run_files`]: a run's method file and pipeline (config/pipeline-eval.toml,
 //!   read by the supervisor's loader); [`run`]: one supervised run;
+//! - [`chaos`]: faults injected while a run drives (`--chaos`);
 //! - [`metrics`], [`lag`], [`report`] (results.json, results.md), [`plot`] (run.png).
 
+pub mod chaos;
 pub mod error;
 pub mod lag;
 pub mod method;
@@ -128,11 +130,13 @@ fn run_observed(
     observer: &mut dyn Observer,
 ) -> Result<Run, EvalError> {
     observer.run_started(&spec);
-    let result = run::run_one(&spec, space, ctx, &mut |f, d| observer.running(&spec, f, d))?;
+    let (result, chaos) =
+        run::run_one(&spec, space, ctx, &mut |f, d| observer.running(&spec, f, d))?;
     Ok(Run {
         lag_p90_m: lag.p90_m(&result),
         spec,
         result,
+        chaos,
     })
 }
 
@@ -172,7 +176,7 @@ pub fn demo(
         dir: out.join("run"),
     };
     observer.run_started(&spec);
-    let result = run::run_one(&spec, &space, ctx, &mut |f, d| {
+    let (result, _) = run::run_one(&spec, &space, ctx, &mut |f, d| {
         observer.running(&spec, f, d)
     })?;
     let metrics = Metrics::of(&[&result]);

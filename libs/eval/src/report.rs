@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use pixelnav_sim::episode::{EpisodeResult, Outcome};
 use serde::{Deserialize, Serialize};
 
+use crate::chaos::ChaosReport;
 use crate::lag::quantile;
 use crate::metrics::causes_line;
 use crate::{EvalError, Method, Metrics, Plan, RunSpec, Scenario};
@@ -18,6 +19,8 @@ pub struct Run {
     pub spec: RunSpec,
     pub result: EpisodeResult,
     pub lag_p90_m: Option<f64>,
+    /// Under `--chaos`: the faults and how the pipeline got over them.
+    pub chaos: Option<ChaosReport>,
 }
 
 /// One method's row of a space.
@@ -44,6 +47,8 @@ pub struct RunRecord {
     pub freeze_causes: Vec<String>,
     pub localizer_lag_p90_m: Option<f64>,
     pub picture: PathBuf,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chaos: Option<ChaosReport>,
 }
 
 /// results.json: `{ "<space>": [MethodRow, ...], ..., "runs": [RunRecord, ...] }`.
@@ -105,6 +110,7 @@ impl RunRecord {
             freeze_causes: r.freeze_causes(),
             localizer_lag_p90_m: run.lag_p90_m,
             picture: s.dir.join("run.png"),
+            chaos: run.chaos.clone(),
         }
     }
 }
@@ -180,7 +186,50 @@ pub fn markdown(plan: &Plan, results: &Results, runs: &[Run]) -> String {
         }
         md += "\n";
     }
+    md += &chaos_markdown(runs);
     md
+}
+
+/// Under `--chaos`: a row per run with its faults, recoveries and stale motion.
+fn chaos_markdown(runs: &[Run]) -> String {
+    let rows: Vec<(&Run, &ChaosReport)> = runs
+        .iter()
+        .filter_map(|r| Some((r, r.chaos.as_ref()?)))
+        .collect();
+    let Some((_, first)) = rows.first() else {
+        return String::new();
+    };
+    let mut md = format!(
+        "### Chaos: a service killed or hung every {:.0}-{:.0} s (liveness timeout {:.1} s)\n\n\
+         | Run | Outcome | Kills | Hangs | Hangs seen late | Unrecovered | Max recovery | \
+         Moving on a stale command | Oldest command moved on | Watchdog stops |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
+        first.every_s,
+        2.0 * first.every_s,
+        first.liveness_timeout_s
+    );
+    for (run, c) in rows {
+        let s = &run.spec;
+        md += &format!(
+            "| {} {} trial {} {} | {:?} | {} | {} | {} | {} | {} | {:.1} s | {:.2} s | {} |\n",
+            s.space,
+            s.scenario,
+            s.trial,
+            s.method,
+            run.result.outcome,
+            c.kills,
+            c.hangs,
+            c.hangs_detected_late,
+            c.unrecovered,
+            c.max_recovery_s
+                .map(|t| format!("{t:.2} s"))
+                .unwrap_or("-".into()),
+            c.executed.stale_moving_s,
+            c.executed.max_moving_age_s,
+            c.executed.watchdog_steps
+        );
+    }
+    md + "\n"
 }
 
 #[cfg(test)]
@@ -203,6 +252,7 @@ mod tests {
                 ..EpisodeResult::empty("space1", Some("perturbation-1".into()))
             },
             lag_p90_m: lag,
+            chaos: None,
         }
     }
 

@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 use pixelnav_sim::episode::EpisodeResult;
 use pixelnav_sim::world::World;
 
+use crate::chaos::{ChaosReport, ChaosSettings, Monkey};
 use crate::run_files::{
     ConfigDir, PipelineInputs, absolute, method_table, pipeline_config, write_toml,
 };
@@ -29,24 +30,30 @@ pub struct RunContext {
     pub method: std::path::PathBuf,
     pub seed: u64,
     pub config: ConfigDir,
+    /// Faults injected while each run drives ([`crate::chaos`]).
+    pub chaos: Option<ChaosSettings>,
 }
 
 /// Runs one episode; `progress` hears the fraction of the route done (from the simulator's
 /// ground truth) while it runs. Writes sim.toml, method.toml, pipeline.toml, supervisor.log,
-/// episode.json, latency.json and run.png into the run's folder.
+/// episode.json, executed.csv, latency.json and run.png (and chaos.json) into the run's folder.
 pub fn run_one(
     spec: &RunSpec,
     space: &PreparedSpace,
     ctx: &RunContext,
     progress: &mut dyn FnMut(f64, &str),
-) -> Result<EpisodeResult, EvalError> {
+) -> Result<(EpisodeResult, Option<ChaosReport>), EvalError> {
     std::fs::create_dir_all(&spec.dir).map_err(EvalError::io(&spec.dir))?;
     let dir = absolute(&spec.dir);
     let sim_settings = dir.join("sim.toml");
+    let mut conditions = TrialConditions::for_trial(spec.trial, ctx.seed, spec.method);
+    if ctx.chaos.is_some() {
+        // A lockstep world would wait out every fault; on a robot a fault costs motion.
+        conditions.lockstep = Some(false);
+    }
     write_toml(
         &sim_settings,
-        &TrialConditions::for_trial(spec.trial, ctx.seed, spec.method)
-            .settings_table(&ctx.config.sim_settings())?,
+        &conditions.settings_table(&ctx.config.sim_settings())?,
     )?;
     let method = dir.join("method.toml");
     write_toml(
@@ -63,18 +70,20 @@ pub fn run_one(
         teach_odometry: space.teach.join("odometry.tum"),
         sim_settings,
         episode_out: episode.clone(),
+        executed_out: dir.join("executed.csv"),
         latency_out: dir.join("latency.json"),
     };
     let pipe = dir.join("pipeline.toml");
-    write_toml(
-        &pipe,
-        &pipeline_config(
-            &ctx.config.eval_pipeline(),
-            &pipeline_name(),
-            spec.method,
-            &inputs,
-        )?,
+    let mut cfg = pipeline_config(
+        &ctx.config.eval_pipeline(),
+        &pipeline_name(),
+        spec.method,
+        &inputs,
     )?;
+    if let Some(chaos) = &ctx.chaos {
+        crate::chaos::apply(chaos, &mut cfg);
+    }
+    write_toml(&pipe, &cfg)?;
     let _ = std::fs::remove_file(&episode);
     let log_path = dir.join("supervisor.log");
     let log = std::fs::File::create(&log_path).map_err(EvalError::io(&log_path))?;
@@ -88,7 +97,12 @@ pub fn run_one(
         .spawn()
         .map_err(EvalError::Supervisor)?;
     let world = World::load(&space.world)?;
-    let status = follow(&mut child, &world, progress)?;
+    let mut monkey = ctx
+        .chaos
+        .map(|c| Monkey::new(c, &pipeline_name(), ctx.seed ^ spec.trial as u64));
+    let followed = follow(&mut child, &world, monkey.as_mut(), progress);
+    let faults = monkey.map(Monkey::finish);
+    let status = followed?;
     if !episode.is_file() {
         return Err(EvalError::NoEpisode {
             dir,
@@ -101,7 +115,22 @@ pub fn run_one(
         source,
     })?;
     crate::plot::plot_run(&world, &r, &dir.join("run.png"), &spec.title())?;
-    Ok(r)
+    let chaos = match (ctx.chaos, faults) {
+        (Some(settings), Some(faults)) => {
+            let period = pixelnav_config::RobotConfig::load(&ctx.robot)?.control_period_s;
+            let executed = pixelnav_sim::executed::summarize(&inputs.executed_out, period)?;
+            let report = ChaosReport::new(&settings, faults, executed);
+            let path = dir.join("chaos.json");
+            let json = serde_json::to_vec_pretty(&report).map_err(|source| EvalError::Json {
+                path: path.clone(),
+                source,
+            })?;
+            pixelnav_files::write_atomically(&path, &json)?;
+            Some(report)
+        }
+        _ => None,
+    };
+    Ok((r, chaos))
 }
 
 /// Waits for the supervisor, reporting progress along the route; stops it on Ctrl-C or past the
@@ -109,6 +138,7 @@ pub fn run_one(
 fn follow(
     child: &mut std::process::Child,
     world: &World,
+    mut monkey: Option<&mut Monkey>,
     progress: &mut dyn FnMut(f64, &str),
 ) -> Result<std::process::ExitStatus, EvalError> {
     let waited = |e| EvalError::Supervisor(e);
@@ -135,6 +165,9 @@ fn follow(
                     t.sim_time_s, t.collisions
                 ),
             );
+        }
+        if let Some(m) = monkey.as_deref_mut() {
+            m.tick();
         }
         if pixelnav_bus::shutdown_requested() || Instant::now() > deadline {
             // SAFETY: a signal to our own child.

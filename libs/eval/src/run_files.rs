@@ -59,6 +59,7 @@ pub struct PipelineInputs {
     pub teach_odometry: PathBuf,
     pub sim_settings: PathBuf,
     pub episode_out: PathBuf,
+    pub executed_out: PathBuf,
     pub latency_out: PathBuf,
 }
 
@@ -75,6 +76,7 @@ impl PipelineInputs {
             ("teach_odometry", path(&self.teach_odometry)),
             ("sim_settings", path(&self.sim_settings)),
             ("episode_out", path(&self.episode_out)),
+            ("executed_out", path(&self.executed_out)),
             ("latency_out", path(&self.latency_out)),
         ]
         .into_iter()
@@ -128,6 +130,7 @@ mod tests {
             teach_odometry: "/runs/teach/odometry.tum".into(),
             sim_settings: "/runs/r/sim.toml".into(),
             episode_out: "/runs/r/episode.json".into(),
+            executed_out: "/runs/r/executed.csv".into(),
             latency_out: "/runs/r/latency.json".into(),
         }
     }
@@ -173,7 +176,9 @@ mod tests {
                 "--settings",
                 "/runs/r/sim.toml",
                 "--episode-out",
-                "/runs/r/episode.json"
+                "/runs/r/episode.json",
+                "--executed-out",
+                "/runs/r/executed.csv"
             ]
         );
         let localizer = &pixelnav.services[4];

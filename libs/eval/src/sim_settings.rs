@@ -10,8 +10,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::{EvalError, Method};
 
-/// What the evaluation sets in `[sim]`; everything else (lockstep, pacing, the startup wait,
-/// `[episode]`) is config/sim.toml's.
+/// What the evaluation sets in `[sim]`; everything else (pacing, the startup wait, `[episode]`,
+/// lockstep unless set here) is config/sim.toml's.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TrialConditions {
     /// 5 s, not config/sim.toml's 2 s: the evaluation has always run its steps with 5 s (the
@@ -27,6 +27,9 @@ pub struct TrialConditions {
     pub odometry_yaw_drift_rad_per_m: f64,
     /// A lighting change, as 12-24 h after teaching.
     pub appearance: Appearance,
+    /// Set: overrides the file's lockstep (chaos runs the world in real time).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lockstep: Option<bool>,
 }
 
 /// Lighting per trial (brightness, temperature shift K, noise sigma), cycled.
@@ -55,6 +58,7 @@ impl TrialConditions {
                 temperature_shift_k,
                 noise_sigma,
             },
+            lockstep: None,
         }
     }
 

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::Result;
+use pixelnav_eval::chaos::ChaosSettings;
 use pixelnav_eval::metrics::freezes_why;
 use pixelnav_eval::{
     BoxError, ConfigDir, EvalSettings, Observer, Plan, Run, RunContext, RunSpec, Selection,
@@ -39,6 +40,13 @@ pub struct EvalArgs {
     robot: PathBuf,
     #[arg(long, default_value = "config/method.toml")]
     method: PathBuf,
+    /// Kill (SIGKILL) or hang (SIGSTOP) a random perception or control service every S..2S
+    /// seconds of each run; results add the faults, recoveries and any motion on stale commands.
+    #[arg(long, value_name = "S")]
+    chaos: Option<f64>,
+    /// Under --chaos: the liveness timeout of the services chaos may stop, seconds.
+    #[arg(long, default_value_t = 3.0, requires = "chaos")]
+    chaos_liveness_s: f64,
     #[arg(long)]
     quiet: bool,
 }
@@ -110,7 +118,7 @@ impl Observer for Terminal {
         let (s, r) = (&run.spec, &run.result);
         let per = elapsed.as_secs_f64() / done as f64;
         eprintln!(
-            "[{done}/{total}] {} {} trial {} {}: {:?} in {:.0} s, DC {} IC {} target {} freezes {}{}{} (~{:.0} min left)",
+            "[{done}/{total}] {} {} trial {} {}: {:?} in {:.0} s, DC {} IC {} target {} freezes {}{}{}{} (~{:.0} min left)",
             s.space,
             s.scenario,
             s.trial,
@@ -125,9 +133,36 @@ impl Observer for Terminal {
             run.lag_p90_m
                 .map(|l| format!(", localizer lag p90 {l:.2} m"))
                 .unwrap_or_default(),
+            run.chaos
+                .as_ref()
+                .map(|c| format!(
+                    "; chaos: {} kills, {} hangs ({} seen late), max recovery {:.1} s, {:.1} s moving on stale commands",
+                    c.kills,
+                    c.hangs,
+                    c.hangs_detected_late,
+                    c.max_recovery_s.unwrap_or(0.0),
+                    c.executed.stale_moving_s
+                ))
+                .unwrap_or_default(),
             per * (total - done) as f64 / 60.0
         );
     }
+}
+
+fn chaos_settings(every_s: Option<f64>, liveness_s: f64) -> Result<Option<ChaosSettings>> {
+    let Some(every_s) = every_s else {
+        return Ok(None);
+    };
+    if !(every_s.is_finite() && every_s > 0.0) {
+        anyhow::bail!("--chaos {every_s}: the interval must be a positive number of seconds");
+    }
+    if !(liveness_s.is_finite() && liveness_s > 0.0) {
+        anyhow::bail!("--chaos-liveness-s {liveness_s}: must be a positive number of seconds");
+    }
+    Ok(Some(ChaosSettings {
+        every_s,
+        liveness_timeout_s: liveness_s,
+    }))
 }
 
 pub fn run(a: EvalArgs) -> Result<()> {
@@ -147,6 +182,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
             method: a.method,
             seed: a.seed,
             config: ConfigDir::default(),
+            chaos: chaos_settings(a.chaos, a.chaos_liveness_s)?,
         },
     };
     let mut terminal = Terminal {
@@ -174,6 +210,7 @@ pub fn demo(out: &Path, quiet: bool) -> Result<()> {
         method: "config/method.toml".into(),
         seed: 1,
         config: ConfigDir::default(),
+        chaos: None,
     };
     let mut terminal = Terminal {
         teach_bars: !quiet,

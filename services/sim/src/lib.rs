@@ -12,10 +12,12 @@
 //! - [`teach`]: driving the expert route and writing images plus a TUM trajectory.
 //! - [`simulation`]: one run (render, truth, noisy odometry, a step, the episode's score),
 //!   [`lockstep`]: which command a step executes, [`publish`]: the simulator's ports,
-//!   [`settings`]: `[sim]` and `[episode]`; [`service`] wires them together.
+//!   [`settings`]: `[sim]` and `[episode]`, [`executed`]: the base's record of the commands it
+//!   executed; [`service`] wires them together.
 
 pub mod appearance;
 pub mod episode;
+pub mod executed;
 pub mod geometry;
 pub mod lockstep;
 pub mod physics;

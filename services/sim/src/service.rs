@@ -9,8 +9,10 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use pixelnav_bus::Node;
 use pixelnav_config::RobotConfig;
+use pixelnav_types::monotonic_ns;
 
 use crate::episode::Outcome;
+use crate::executed::ExecutedLog;
 use crate::lockstep::{CommandWait, Waiting};
 use crate::publish::{SimPorts, WaitingStep};
 pub use crate::settings::{SimSettings, load_settings, start_pose};
@@ -39,6 +41,9 @@ pub struct SimArgs {
     /// Overrides [sim].seed.
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Record every command the base executes, with its age and validity (CSV).
+    #[arg(long)]
+    pub executed_out: Option<PathBuf>,
 }
 
 pub fn run(args: SimArgs) -> Result<()> {
@@ -62,6 +67,11 @@ pub fn run(args: SimArgs) -> Result<()> {
         ports.watch_beliefs(node.bus())?;
     }
     let mut wait = CommandWait::new(&settings, robot.control_period_s, robot.command_timeout());
+    let mut executed = args
+        .executed_out
+        .as_deref()
+        .map(|p| ExecutedLog::create(p, robot.command_timeout().as_nanos() as u64))
+        .transpose()?;
     let mut frame_id = 0u64;
     let outcome = 'run: loop {
         let headers = sim.render(frame_id);
@@ -78,6 +88,9 @@ pub fn run(args: SimArgs) -> Result<()> {
             break 'run Outcome::Aborted;
         };
         step.beat()?;
+        if let Some(log) = executed.as_mut() {
+            log.record(monotonic_ns(), frame_id, command.as_ref())?;
+        }
         ports.drain_beliefs(&mut sim)?;
         if let Some(outcome) = sim.step(command) {
             break 'run outcome;

@@ -2,11 +2,13 @@
 //! (exits, READY heartbeats, liveness), restarts them by their policy, swaps a stage's service
 //! make-before-break, and when a critical service fails for good, safe-stops the pipeline:
 //! commands zero velocity, stops everything in reverse start order, exits non-zero naming the
-//! service and its last stderr lines.
+//! service and its last stderr lines. What a killed predecessor left is removed first
+//! ([`leftovers`]).
 
 pub mod child;
 pub mod config;
 pub mod control;
+pub mod leftovers;
 pub mod notify;
 pub mod state;
 
@@ -114,10 +116,6 @@ pub fn run_config(config: &Path, cfg: PipelineConfig) -> Result<i32> {
             })
         })
         .transpose()?;
-    let bus = Bus::open(&pipeline, "supervisor")?;
-    let heartbeats = bus.subscriber(&topics::HEARTBEAT)?;
-    let commands = bus.publisher(&topics::COMMAND)?;
-
     let sock = control::socket_path(&cfg.pipeline);
     if let Some(dir) = sock.parent() {
         std::fs::create_dir_all(dir)?;
@@ -130,6 +128,12 @@ pub fn run_config(config: &Path, cfg: PipelineConfig) -> Result<i32> {
         );
     }
     let _ = std::fs::remove_file(&sock);
+    report_cleaned(&cfg.pipeline, &leftovers::clean(&cfg.pipeline));
+    let mut record = leftovers::ProcessRecord::new(&cfg.pipeline);
+    let bus = Bus::open(&pipeline, "supervisor")?;
+    let heartbeats = bus.subscriber(&topics::HEARTBEAT)?;
+    let commands = bus.publisher(&topics::COMMAND)?;
+
     let listener = UnixListener::bind(&sock).with_context(|| format!("bind {}", sock.display()))?;
     listener.set_nonblocking(true)?;
 
@@ -290,6 +294,13 @@ pub fn run_config(config: &Path, cfg: PipelineConfig) -> Result<i32> {
                     Err(e) => answer(conn, &serde_json::json!({"ok": false, "error": format!("bad request: {e}")})),
                 }
             }
+            record.update(
+                services
+                    .iter()
+                    .filter_map(|m| Some((m.state.def.name.clone(), m.child.as_ref()?.pid)))
+                    .chain(pending.iter().map(|p| (format!("{}*", services[p.index].state.def.name), p.child.pid)))
+                    .chain(retiring.iter().map(|(n, c, _)| (n.clone(), c.pid))),
+            );
             systemd.alive();
             if services.iter().all(|m| matches!(m.state.phase, state::Phase::Running { .. })) {
                 systemd.ready(&format!("{} services running", services.len()));
@@ -311,6 +322,7 @@ pub fn run_config(config: &Path, cfg: PipelineConfig) -> Result<i32> {
         now(),
     );
     let _ = pixelnav_bus::cleanup_dead_nodes();
+    record.remove();
     let _ = std::fs::remove_file(&sock);
     match ending.unwrap_or(Ending::Clean) {
         Ending::Clean => {
@@ -322,6 +334,30 @@ pub fn run_config(config: &Path, cfg: PipelineConfig) -> Result<i32> {
             Ok(1)
         }
     }
+}
+
+fn report_cleaned(pipeline: &str, c: &leftovers::Cleaned) {
+    if c.is_empty() {
+        return;
+    }
+    let killed: Vec<String> = c
+        .killed
+        .iter()
+        .map(|p| format!("{} pid {}", p.name, p.pid))
+        .collect();
+    eprintln!(
+        "supervisor: cleaned what a previous supervisor of '{pipeline}'{} left: {} process(es) killed{}, shared memory of {} dead node(s) removed",
+        c.previous_supervisor
+            .map(|p| format!(" (pid {p})"))
+            .unwrap_or_default(),
+        killed.len(),
+        if killed.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", killed.join(", "))
+        },
+        c.dead_nodes
+    );
 }
 
 fn signal_hook_register_sigchld(write: UnixStream) -> Result<()> {
