@@ -1,6 +1,7 @@
 //! The supervisor with real processes and real signals: restarts after SIGKILL, permanent failure
-//! and safe-stop, the base watchdog under a stalled controller, hung-service detection, and a
-//! make-before-break swap while frames stream.
+//! and safe-stop, the base watchdog under a stalled controller, hung-service detection, a
+//! make-before-break swap while frames stream, the supervisor's own death (kill -9) and what the
+//! next `up` cleans, two pipelines side by side, and systemd's watchdog on a hung supervisor.
 
 mod common;
 
@@ -36,26 +37,71 @@ fn straight_path(dir: &Path) -> String {
 
 fn start(tag: &str, extra_services: &str, liveness_s: f64) -> Pipeline {
     let (name, dir) = pipeline_and_folder(tag);
+    let cfg = write_pipeline(&name, &dir, extra_services, liveness_s, true);
+    up(name, dir, &cfg)
+}
+
+/// The simulator's command line: the world, in real time, on the pipeline `name`.
+fn sim_args(name: &str, dir: &Path) -> Vec<String> {
     let settings = dir.join("sim.toml");
     std::fs::write(
         &settings,
         "[sim]\nlockstep = false\ntruth_as_mask = false\n[sim.appearance]\nbrightness = 1.0\n",
     )
     .unwrap();
+    [
+        "service",
+        "sim",
+        "--pipeline",
+        name,
+        "--world",
+        &repo("config/worlds/space1.toml"),
+        "--robot",
+        &repo("config/robot.toml"),
+        "--settings",
+        &settings.display().to_string(),
+    ]
+    .map(String::from)
+    .to_vec()
+}
+
+/// traversability and the blind controller, and the simulator with them if `with_sim` (else the
+/// test runs the world itself, so that it outlives the supervisor).
+fn write_pipeline(
+    name: &str,
+    dir: &Path,
+    extra_services: &str,
+    liveness_s: f64,
+    with_sim: bool,
+) -> PathBuf {
     let exe = env!("CARGO_BIN_EXE_pixelnav");
-    let path = straight_path(&dir);
+    let path = straight_path(dir);
     let robot = repo("config/robot.toml");
     let method = repo("config/method.toml");
-    let toml = format!(
-        r#"pipeline = "{name}"
-[[service]]
+    let quoted = |args: Vec<String>| {
+        args.iter()
+            .map(|a| format!("{a:?}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let sim = if with_sim {
+        format!(
+            r#"[[service]]
 name = "sim"
 stage = "camera"
 command = "{exe}"
-args = ["service", "sim", "--pipeline", "{name}", "--world", "{world}", "--robot", "{robot}", "--settings", "{settings}"]
+args = [{args}]
 backoff = {{ initial_s = 0.05, factor = 2.0, max_s = 1.0 }}
 liveness_timeout_s = {liveness_s}
-[[service]]
+"#,
+            args = quoted(sim_args(name, dir))
+        )
+    } else {
+        String::new()
+    };
+    let toml = format!(
+        r#"pipeline = "{name}"
+{sim}[[service]]
 name = "traversability"
 command = "{exe}"
 args = ["service", "traversability", "--pipeline", "{name}", "--method", "{method}"]
@@ -69,13 +115,28 @@ backoff = {{ initial_s = 0.05, factor = 2.0, max_s = 1.0 }}
 liveness_timeout_s = {liveness_s}
 {extra_services}
 "#,
-        world = repo("config/worlds/space1.toml"),
-        settings = settings.display(),
     );
     let cfg = dir.join("pipeline.toml");
     std::fs::write(&cfg, toml).unwrap();
+    cfg
+}
+
+/// A service that never says READY and ignores SIGTERM and SIGHUP: a process stuck where no
+/// signal handler runs, which only SIGKILL ends.
+const STUCK: &str = r#"
+[[service]]
+name = "stuck"
+command = "sh"
+args = ["-c", "trap '' TERM HUP; while :; do sleep 0.1; done"]
+ready_timeout_s = 3600
+liveness_timeout_s = 0
+critical = false
+"#;
+
+/// `pixelnav up --config CFG`, returned once every service runs (the stuck one: once started).
+fn up(name: String, dir: PathBuf, cfg: &Path) -> Pipeline {
     let mut c = pixelnav();
-    c.args(["up", "--config"]).arg(&cfg);
+    c.args(["up", "--config"]).arg(cfg);
     let supervisor = Proc::spawn(c);
     let p = Pipeline {
         name,
@@ -90,7 +151,7 @@ liveness_timeout_s = {liveness_s}
                 .as_array()
                 .unwrap()
                 .iter()
-                .all(|x| x["state"] == "running")
+                .all(|x| x["state"] == "running" || (x["name"] == "stuck" && x["pid"].is_i64()))
         {
             break;
         }
@@ -411,9 +472,227 @@ fn the_supervisor_speaks_the_systemd_notify_protocol() {
     );
     let pings = (0..3).map(|_| recv()).filter(|m| m == "WATCHDOG=1").count();
     assert_eq!(pings, 3, "watchdog pings keep coming");
+    // A hung supervisor stops pinging: systemd restarts it after WatchdogSec (0.2 s here).
+    supervisor.signal(libc::SIGSTOP);
+    std::thread::sleep(Duration::from_millis(50));
+    systemd.set_nonblocking(true).unwrap();
+    while systemd.recv(&mut [0u8; 512]).is_ok() {}
+    std::thread::sleep(Duration::from_millis(1000));
+    assert!(
+        systemd.recv(&mut [0u8; 512]).is_err(),
+        "no ping in 5 watchdog periods while hung"
+    );
+    systemd.set_nonblocking(false).unwrap();
+    supervisor.signal(libc::SIGCONT);
+    assert_eq!(recv(), "WATCHDOG=1", "pings again once it runs");
     run_ok(&["down", "--pipeline", &name]);
     while !recv().starts_with("STOPPING=1") {}
     let (_, status) = supervisor.finish(Duration::from_secs(30));
     assert!(status.success());
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The process's state letter (R, S, T, Z, ...), None when it is gone.
+fn state(pid: i32) -> Option<char> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    stat[stat.rfind(')')? + 1..].trim_start().chars().next()
+}
+
+/// The process exists and is not a zombie (a dead child of a dead parent may wait to be reaped).
+fn alive(pid: i32) -> bool {
+    !matches!(state(pid), Some('Z') | Some('X') | None)
+}
+
+fn wait_until(what: &str, seconds: u64, cond: impl Fn() -> bool) {
+    let deadline = Instant::now() + Duration::from_secs(seconds);
+    while !cond() {
+        assert!(Instant::now() < deadline, "{what} within {seconds} s");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// Every message the watcher saw came from one of `pids`.
+fn published_by(w: &Proc, pids: &[i32]) -> bool {
+    w.seen
+        .iter()
+        .filter_map(|l| parse(l))
+        .all(|(_, _, pid)| pids.contains(&pid))
+}
+
+/// A `bus watch sim_truth` line of a robot driving faster than 0.1 m/s.
+fn driving(line: &str) -> bool {
+    line.split_whitespace().any(|f| {
+        f.strip_prefix("v=")
+            .and_then(|v| v.parse::<f64>().ok())
+            .is_some_and(|v| v > 0.1)
+    })
+}
+
+/// kill -9 of the supervisor while the robot drives: its services get their parent-death signal
+/// and end, a stopped (SIGSTOP) one too (the kernel sends SIGHUP and SIGCONT to an orphaned
+/// process group with a stopped member), the robot stops on its command deadline; what is left
+/// (a process stuck past every signal handler, the dead ones' shared memory) the next `up`
+/// removes before it starts.
+#[test]
+fn a_killed_supervisor_stops_its_services_and_the_robot_and_the_next_up_cleans_up() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let (name, dir) = pipeline_and_folder("orphan");
+    let cfg = write_pipeline(&name, &dir, STUCK, 5.0, false);
+    let executed = dir.join("executed.csv");
+    // The world outlives the supervisor, as a robot's motors do.
+    let mut sim = pixelnav();
+    sim.args(sim_args(&name, &dir))
+        .arg("--executed-out")
+        .arg(&executed);
+    let mut world = Proc::spawn(sim);
+    let first = up(name.clone(), dir.clone(), &cfg);
+    let mut truth = first.watch("sim_truth", 90.0);
+    truth.wait_for(Duration::from_secs(20), driving);
+    let controller = first.running_pid("controller");
+    let stuck = first.running_pid("stuck");
+    let stopped = first.running_pid("traversability");
+    signal(stopped, libc::SIGSTOP);
+    wait_until("the SIGSTOP takes effect", 5, || {
+        state(stopped) == Some('T')
+    });
+    let killed = now_ns();
+    first.supervisor.signal(libc::SIGKILL);
+
+    let line = truth.wait_for(Duration::from_secs(5), |l| l.contains("watchdog=true"));
+    let (_, t, _) = parse(&line).unwrap();
+    let delay = (t - killed) as f64 / 1e9;
+    println!("supervisor killed: the base stopped on its command deadline after {delay:.3} s");
+    assert!(delay < 1.0, "the robot stopped {delay:.3} s after the kill");
+    wait_until("the controller ends on its parent-death signal", 5, || {
+        !alive(controller)
+    });
+    wait_until("the stopped service ends as an orphan", 5, || {
+        !alive(stopped)
+    });
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(alive(stuck), "a process past every handler is left");
+    let left = run_ok(&["bus", "services", "--pipeline", &name]);
+    assert!(
+        !String::from_utf8_lossy(&left.stdout).trim().is_empty(),
+        "the dead leave shared memory"
+    );
+    let record = pixelnav_supervisor::leftovers::record_path(&name);
+    assert!(record.is_file(), "{} kept", record.display());
+    drop(first);
+
+    let second = up(name.clone(), dir.clone(), &cfg);
+    assert!(!alive(stuck), "the next up killed the leftover");
+    assert_ne!(second.running_pid("stuck"), stuck);
+    truth.wait_for(Duration::from_secs(20), |l| {
+        l.contains("watchdog=false") && driving(l)
+    });
+    stop(truth);
+    world.signal(libc::SIGTERM);
+    let _ = world.finish(Duration::from_secs(10));
+    let record = pixelnav_sim::executed::summarize(&executed, 0.1).unwrap();
+    println!("executed commands: {record:?}");
+    assert!(record.watchdog_steps > 0, "{record:?}");
+    assert_eq!(
+        record.stale_moving_s, 0.0,
+        "never a step on a stale command"
+    );
+    second.down();
+}
+
+/// Two pipelines on one machine: each sees only its own services and messages, and a kill -9
+/// of one's supervisor (all of it going down) leaves the other running undisturbed.
+#[test]
+fn two_pipelines_side_by_side_do_not_see_or_disturb_each_other() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let a = start("side-a", "", 5.0);
+    let b = start("side-b", "", 5.0);
+    let pids = |p: &Pipeline| -> Vec<i32> {
+        ["sim", "traversability", "controller"]
+            .iter()
+            .map(|s| p.running_pid(s))
+            .collect()
+    };
+    let (pids_a, pids_b) = (pids(&a), pids(&b));
+    let services = |p: &Pipeline| {
+        String::from_utf8_lossy(&run_ok(&["bus", "services", "--pipeline", &p.name]).stdout)
+            .into_owned()
+    };
+    let listed_b = services(&b);
+    assert!(!listed_b.trim().is_empty());
+    assert!(
+        !listed_b.contains(&a.name),
+        "b lists only its own services: {listed_b}"
+    );
+    let mut masks_b = b.watch("mask", 60.0);
+    masks_b.wait_for(Duration::from_secs(10), |l| l.starts_with("mask"));
+    let mut masks_a = a.watch("mask", 60.0);
+    for _ in 0..10 {
+        masks_a.wait_for(Duration::from_secs(10), |l| l.starts_with("mask"));
+    }
+    assert!(
+        published_by(&masks_a, &pids_a),
+        "a's watcher saw only a's publishers"
+    );
+    stop(masks_a);
+
+    let killed = now_ns();
+    a.supervisor.signal(libc::SIGKILL);
+    for pid in &pids_a {
+        wait_until("a's services end with their supervisor", 10, || {
+            !alive(*pid)
+        });
+    }
+    // Three seconds of b after a's end, then a's shared memory removed under b's feet.
+    let until = killed + 3_000_000_000;
+    while now_ns() < until {
+        masks_b.next_line(Duration::from_millis(200));
+    }
+    run_ok(&["bus", "cleanup"]);
+    let after_cleanup = now_ns() + 1_000_000_000;
+    while now_ns() < after_cleanup {
+        masks_b.next_line(Duration::from_millis(200));
+    }
+    let after: Vec<(u64, u64)> = masks_b
+        .seen
+        .iter()
+        .filter_map(|l| parse(l))
+        .filter(|(_, t, _)| *t > killed)
+        .map(|(f, t, _)| (f, t))
+        .collect();
+    println!(
+        "b published {} masks in the 4 s after a's supervisor was killed",
+        after.len()
+    );
+    assert!(
+        after.len() >= 10,
+        "b kept publishing: {} masks",
+        after.len()
+    );
+    assert!(
+        after.windows(2).all(|w| w[1].0 > w[0].0),
+        "b's frames go on in order"
+    );
+    assert!(
+        published_by(&masks_b, &pids_b),
+        "b's watcher saw only b's publishers"
+    );
+    assert_eq!(pids(&b), pids_b, "b's services were not restarted");
+    let s = b.status().unwrap();
+    assert!(
+        s["services"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|x| x["restarts"] == 0 && x["state"] == "running"),
+        "{s}"
+    );
+    let listed_a = services(&a);
+    assert!(
+        listed_a.trim().is_empty(),
+        "a's shared memory is gone: {listed_a}"
+    );
+    let _ = std::fs::remove_file(pixelnav_supervisor::leftovers::record_path(&a.name));
+    let _ = std::fs::remove_dir_all(&a.dir);
+    stop(masks_b);
+    b.down();
 }

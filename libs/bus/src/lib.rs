@@ -8,6 +8,7 @@
 mod error;
 mod event_loop;
 mod heartbeat;
+mod namespace;
 mod node;
 mod nodes;
 mod port;
@@ -49,9 +50,10 @@ impl Bus {
             .map_err(|e| BusError::new(node_name, format!("invalid node name: {e:?}")))?;
         let node = NodeBuilder::new()
             .name(&name)
+            .config(namespace::config())
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
-            .map_err(|e| BusError::new(node_name, format!("cannot create iceoryx2 node: {e:?}")))?;
+            .map_err(|e| namespace::node_error(node_name, e))?;
         Ok(Bus {
             node,
             pipeline: pipeline.clone(),

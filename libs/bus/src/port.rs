@@ -79,6 +79,36 @@ fn prefault<
     drop(loans);
 }
 
+/// Where POSIX shared memory lives on Linux.
+const SHM_DIR: &str = "/dev/shm";
+
+/// Refuses a publisher whose first chunks alone do not fit in the free shared memory: touching
+/// them would end in SIGBUS (a full tmpfs) or in the kernel's OOM killer picking some process of
+/// the robot, not in an error.
+fn shared_memory_room(service: &str, bytes: usize) -> Result<(), BusError> {
+    let path = std::ffi::CString::new(SHM_DIR).expect("no NUL");
+    // SAFETY: statvfs fills the struct it is given; an all-zero statvfs is a valid value.
+    let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
+    if unsafe { libc::statvfs(path.as_ptr(), &mut st) } != 0 {
+        return Ok(()); // no /dev/shm to measure: iceoryx2 reports what it finds
+    }
+    let free = st.f_bavail as u128 * st.f_frsize as u128;
+    if bytes as u128 > free {
+        let mib = |b: u128| b as f64 / (1 << 20) as f64;
+        return Err(BusError::new(
+            service,
+            format!(
+                "needs {:.0} MiB of shared memory ({PREFAULTED_CHUNKS} samples), but {SHM_DIR} has \
+                 {:.0} MiB free: use a smaller frame size, or give {SHM_DIR} more room \
+                 (mount -o remount,size=... {SHM_DIR}, or a container's --shm-size)",
+                mib(bytes as u128),
+                mib(free)
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Opening races with another process creating the same service; those states pass in
 /// milliseconds, so retry them and report everything else at once.
 fn open_with_retry<T, F>(service: &str, mut open: F) -> Result<T, BusError>
@@ -243,6 +273,10 @@ impl Bus {
         initial_len: usize,
     ) -> Result<Publisher<H, [T]>, BusError> {
         let (service, factory) = self.slice_service(topic)?;
+        shared_memory_room(
+            &service,
+            PREFAULTED_CHUNKS * initial_len.max(1) * std::mem::size_of::<T>(),
+        )?;
         let port = factory
             .publisher_builder()
             .initial_max_slice_len(initial_len.max(1))

@@ -53,6 +53,9 @@ pub struct Fault {
     pub detected_after_s: Option<f64>,
     /// When a new process of the service was running again (READY).
     pub recovered_after_s: Option<f64>,
+    /// How long the run went on after the fault: a fault just before the goal may get no time
+    /// to be seen or repaired.
+    pub run_left_s: f64,
 }
 
 /// A run's chaos: its faults, the executed commands' record, and the verdicts.
@@ -62,10 +65,14 @@ pub struct ChaosReport {
     pub liveness_timeout_s: f64,
     pub kills: usize,
     pub hangs: usize,
-    /// Faults the pipeline had not recovered from when the run ended.
+    /// Faults the pipeline had not recovered from although the run went on for longer than the
+    /// liveness timeout plus [`RECOVERY_GRACE_S`].
     pub unrecovered: usize,
+    /// Faults the run's end cut short: too close to the end to be seen or repaired.
+    pub cut_off: usize,
     pub max_recovery_s: Option<f64>,
-    /// Hangs seen later than the liveness timeout plus the status poll (0.2 s), or never.
+    /// Hangs seen later than the liveness timeout plus the status poll (0.2 s), or not seen in
+    /// a run that went on longer than that.
     pub hangs_detected_late: usize,
     pub executed: ExecutedSummary,
     pub faults: Vec<Fault>,
@@ -73,6 +80,8 @@ pub struct ChaosReport {
 
 /// How late a detection may be seen by polling the supervisor's status.
 const POLL_SLACK_S: f64 = 0.2;
+/// Time to restart a service (backoff, loading its model) after it was seen stopped.
+pub const RECOVERY_GRACE_S: f64 = 10.0;
 
 impl ChaosReport {
     pub fn new(
@@ -81,23 +90,30 @@ impl ChaosReport {
         executed: ExecutedSummary,
     ) -> ChaosReport {
         let count = |k: FaultKind| faults.iter().filter(|f| f.kind == k).count();
+        let seen_by = settings.liveness_timeout_s + POLL_SLACK_S;
         let late = faults
             .iter()
             .filter(|f| f.kind == FaultKind::Hang)
-            .filter(|f| {
-                f.detected_after_s
-                    .is_none_or(|d| d > settings.liveness_timeout_s + POLL_SLACK_S)
+            .filter(|f| match f.detected_after_s {
+                Some(d) => d > seen_by,
+                None => f.run_left_s > seen_by,
             })
+            .count();
+        let open: Vec<&Fault> = faults
+            .iter()
+            .filter(|f| f.recovered_after_s.is_none())
+            .collect();
+        let cut_off = open
+            .iter()
+            .filter(|f| f.run_left_s <= seen_by + RECOVERY_GRACE_S)
             .count();
         ChaosReport {
             every_s: settings.every_s,
             liveness_timeout_s: settings.liveness_timeout_s,
             kills: count(FaultKind::Kill),
             hangs: count(FaultKind::Hang),
-            unrecovered: faults
-                .iter()
-                .filter(|f| f.recovered_after_s.is_none())
-                .count(),
+            unrecovered: open.len() - cut_off,
+            cut_off,
             max_recovery_s: faults
                 .iter()
                 .filter_map(|f| f.recovered_after_s)
@@ -218,12 +234,18 @@ impl Monkey {
             pid,
             detected_after_s: (kind == FaultKind::Kill).then_some(0.0),
             recovered_after_s: None,
+            run_left_s: 0.0,
         });
         self.next_at_s = t + self.interval();
     }
 
-    /// The faults; a hung process the supervisor never replaced is killed so nothing is left.
-    pub fn finish(self) -> Vec<Fault> {
+    /// The faults, when the run has ended; a hung process the supervisor never replaced is
+    /// killed so that nothing is left.
+    pub fn finish(mut self) -> Vec<Fault> {
+        let end = self.up_since.map(|up| up.elapsed().as_secs_f64());
+        for f in &mut self.faults {
+            f.run_left_s = end.map(|t| t - f.at_s).unwrap_or(0.0);
+        }
         for f in &self.faults {
             if f.kind == FaultKind::Hang && f.detected_after_s.is_none() {
                 // SAFETY: the process this monkey stopped.
@@ -238,7 +260,12 @@ impl Monkey {
 mod tests {
     use super::*;
 
-    fn fault(kind: FaultKind, detected: Option<f64>, recovered: Option<f64>) -> Fault {
+    fn fault(
+        kind: FaultKind,
+        detected: Option<f64>,
+        recovered: Option<f64>,
+        run_left_s: f64,
+    ) -> Fault {
         Fault {
             at_s: 1.0,
             service: "features".into(),
@@ -246,6 +273,7 @@ mod tests {
             pid: 7,
             detected_after_s: detected,
             recovered_after_s: recovered,
+            run_left_s,
         }
     }
 
@@ -256,15 +284,22 @@ mod tests {
             liveness_timeout_s: 2.0,
         };
         let faults = vec![
-            fault(FaultKind::Kill, Some(0.0), Some(0.4)),
-            fault(FaultKind::Hang, Some(1.9), Some(2.6)),
-            fault(FaultKind::Hang, Some(2.5), Some(3.1)),
-            fault(FaultKind::Hang, None, None),
+            fault(FaultKind::Kill, Some(0.0), Some(0.4), 30.0),
+            fault(FaultKind::Hang, Some(1.9), Some(2.6), 30.0),
+            fault(FaultKind::Hang, Some(2.5), Some(3.1), 30.0),
+            fault(FaultKind::Hang, None, None, 30.0),
+            // The goal came 1 s after the hang: not seen, and rightly so.
+            fault(FaultKind::Hang, None, None, 1.0),
+            // Seen, but the run ended before the restart was ready.
+            fault(FaultKind::Kill, Some(0.0), None, 3.0),
         ];
         let r = ChaosReport::new(&s, faults, ExecutedSummary::default());
-        assert_eq!((r.kills, r.hangs), (1, 3));
-        assert_eq!(r.unrecovered, 1);
-        assert_eq!(r.hangs_detected_late, 2, "2.5 s > 2.0 + 0.2, and never");
+        assert_eq!((r.kills, r.hangs), (2, 4));
+        assert_eq!((r.unrecovered, r.cut_off), (1, 2));
+        assert_eq!(
+            r.hangs_detected_late, 2,
+            "2.5 s > 2.0 + 0.2, and never in 30 s"
+        );
         assert_eq!(r.max_recovery_s, Some(3.1));
     }
 }

@@ -201,9 +201,9 @@ fn chaos_markdown(runs: &[Run]) -> String {
     };
     let mut md = format!(
         "### Chaos: a service killed or hung every {:.0}-{:.0} s (liveness timeout {:.1} s)\n\n\
-         | Run | Outcome | Kills | Hangs | Hangs seen late | Unrecovered | Max recovery | \
-         Moving on a stale command | Oldest command moved on | Watchdog stops |\n\
-         |---|---|---|---|---|---|---|---|---|---|\n",
+         | Run | Outcome | Kills | Hangs | Hangs seen late | Unrecovered | Cut off by the end | \
+         Max recovery | Moving on a stale command | Oldest command moved on | Watchdog stops |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|\n",
         first.every_s,
         2.0 * first.every_s,
         first.liveness_timeout_s
@@ -211,7 +211,7 @@ fn chaos_markdown(runs: &[Run]) -> String {
     for (run, c) in rows {
         let s = &run.spec;
         md += &format!(
-            "| {} {} trial {} {} | {:?} | {} | {} | {} | {} | {} | {:.1} s | {:.2} s | {} |\n",
+            "| {} {} trial {} {} | {:?} | {} | {} | {} | {} | {} | {} | {:.1} s | {:.2} s | {} |\n",
             s.space,
             s.scenario,
             s.trial,
@@ -221,6 +221,7 @@ fn chaos_markdown(runs: &[Run]) -> String {
             c.hangs,
             c.hangs_detected_late,
             c.unrecovered,
+            c.cut_off,
             c.max_recovery_s
                 .map(|t| format!("{t:.2} s"))
                 .unwrap_or("-".into()),

@@ -37,12 +37,37 @@ fn temporary_name(path: &Path) -> PathBuf {
     path.with_file_name(name)
 }
 
+/// A fault seam for tests of what a full disk does: with `PIXELNAV_FILES_FULL_AFTER_BYTES=N` in
+/// its environment, a process's writes through this crate fail as on a full disk (ENOSPC) once
+/// they would pass N bytes in all. Unset (always, outside tests), it costs one load.
+fn charge(bytes: usize) -> io::Result<()> {
+    use std::sync::OnceLock;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static LIMIT: OnceLock<Option<u64>> = OnceLock::new();
+    static USED: AtomicU64 = AtomicU64::new(0);
+    let limit = LIMIT.get_or_init(|| {
+        std::env::var("PIXELNAV_FILES_FULL_AFTER_BYTES")
+            .ok()
+            .and_then(|v| v.parse().ok())
+    });
+    match limit {
+        Some(limit) if USED.fetch_add(bytes as u64, Ordering::Relaxed) + bytes as u64 > *limit => {
+            Err(io::Error::new(
+                io::ErrorKind::StorageFull,
+                "No space left on device (PIXELNAV_FILES_FULL_AFTER_BYTES)",
+            ))
+        }
+        _ => Ok(()),
+    }
+}
+
 /// Writes `bytes` to `path` through a temporary file, fsync and rename.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), FileError> {
     create_parent(path)?;
     let tmp = temporary_name(path);
     let written = (|| -> io::Result<()> {
         let mut f = File::create(&tmp)?;
+        charge(bytes.len())?;
         f.write_all(bytes)?;
         f.sync_all()
     })();
@@ -90,9 +115,8 @@ impl AppendLog {
 
     /// Appends one line (the newline is added) and flushes it to the kernel.
     pub fn line(&mut self, text: &str) -> Result<(), FileError> {
-        let r = self
-            .out
-            .write_all(text.as_bytes())
+        let r = charge(text.len() + 1)
+            .and_then(|_| self.out.write_all(text.as_bytes()))
             .and_then(|_| self.out.write_all(b"\n"))
             .and_then(|_| self.out.flush());
         r.map_err(|e| error(&self.path, "cannot append", e))?;

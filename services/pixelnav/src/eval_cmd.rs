@@ -136,10 +136,11 @@ impl Observer for Terminal {
             run.chaos
                 .as_ref()
                 .map(|c| format!(
-                    "; chaos: {} kills, {} hangs ({} seen late), max recovery {:.1} s, {:.1} s moving on stale commands",
+                    "; chaos: {} kills, {} hangs ({} seen late), {} unrecovered, max recovery {:.1} s, {:.1} s moving on stale commands",
                     c.kills,
                     c.hangs,
                     c.hangs_detected_late,
+                    c.unrecovered,
                     c.max_recovery_s.unwrap_or(0.0),
                     c.executed.stale_moving_s
                 ))

@@ -7,7 +7,7 @@ use anyhow::{Result, bail};
 use pixelnav_bus::{EventLoop, Flow, Node, Task, Wake};
 
 use crate::session::{SessionOptions, SessionWriter, next_session};
-use crate::topics::Topics;
+use crate::topics::{TopicError, Topics};
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct RecorderArgs {
@@ -39,9 +39,16 @@ struct Wiring<'a> {
 impl Task for Wiring<'_> {
     type Error = anyhow::Error;
 
+    /// A write that fails stops the recording, not the recorder: a recorder that exits would be
+    /// restarted into the same full disk, or take the pipeline down with it.
     fn process(&mut self, _: Wake) -> Result<Flow> {
-        self.t.record(&mut self.session)?;
-        self.session.tick()?;
+        match self.t.record(&mut self.session) {
+            Err(TopicError::Record(e)) => self.session.stop_recording(e),
+            other => other?,
+        }
+        if let Err(e) = self.session.tick() {
+            self.session.stop_recording(e);
+        }
         Ok(Flow::Continue)
     }
 

@@ -2,6 +2,8 @@
 //! takes every message the recorder receives and appends it to its file.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -64,6 +66,8 @@ struct Counts {
     subgoals: u64,
     subgoal_pixels: u64,
     odometry: u64,
+    /// Messages that arrived after recording stopped.
+    unrecorded: u64,
 }
 
 /// A PNG to write off the event loop.
@@ -121,7 +125,12 @@ pub struct SessionWriter {
     traces: AppendLog,
     /// None once finished.
     images: Option<Sender<Image>>,
-    writer: Option<JoinHandle<Result<u64, RecordError>>>,
+    writer: Option<JoinHandle<Result<(), RecordError>>>,
+    /// Images the writer thread finished.
+    images_written: Arc<AtomicU64>,
+    /// Why recording stopped early (the disk failed): the files written before stay, nothing
+    /// more is written, and the recorder keeps running so that the pipeline does not go down.
+    stopped: Option<String>,
     /// Capture time of the first message: CSV times are seconds since then.
     t0: Option<u64>,
     pose: PlanarPose,
@@ -156,13 +165,14 @@ impl SessionWriter {
         };
         // PNG encoding and the disk run on a writer thread; the loop only hands images over.
         let (images, rx) = bounded::<Image>(options.queue.max(1));
-        let writer = std::thread::spawn(move || -> Result<u64, RecordError> {
-            let mut written = 0;
+        let images_written = Arc::new(AtomicU64::new(0));
+        let written = images_written.clone();
+        let writer = std::thread::spawn(move || -> Result<(), RecordError> {
             for image in rx {
                 encode(image)?;
-                written += 1;
+                written.fetch_add(1, Ordering::Relaxed);
             }
-            Ok(written)
+            Ok(())
         });
         let w = SessionWriter {
             dir: dir.to_path_buf(),
@@ -188,6 +198,8 @@ impl SessionWriter {
             traces: log("traces.jsonl", None)?,
             images: Some(images),
             writer: Some(writer),
+            images_written,
+            stopped: None,
             options,
             c: Counts::default(),
             t0: None,
@@ -207,6 +219,44 @@ impl SessionWriter {
         self.c.frames_recorded
     }
 
+    /// Whether messages are still written; counts the ones that are not.
+    fn recording(&mut self) -> bool {
+        if self.stopped.is_some() {
+            self.c.unrecorded += 1;
+        }
+        self.stopped.is_none()
+    }
+
+    /// Why recording stopped, if it did.
+    pub fn stopped(&self) -> Option<&str> {
+        self.stopped.as_deref()
+    }
+
+    /// A write failed (a full disk, a failing device): stops recording for good, says so once
+    /// on stderr, and marks the manifest where the disk still allows. Every file completed
+    /// before stays as it is (each image is written atomically, each CSV line flushed).
+    pub fn stop_recording(&mut self, cause: RecordError) {
+        if self.stopped.is_some() {
+            return;
+        }
+        drop(self.images.take());
+        let writer = self.writer.take().map(|w| w.join());
+        // The image writer's own error says more than "it stopped".
+        let reason = match (&cause, writer) {
+            (RecordError::WriterStopped, Some(Ok(Err(e)))) => e.to_string(),
+            _ => cause.to_string(),
+        };
+        eprintln!(
+            "recorder: recording stopped: {reason}. {} keeps what was written before it ({} images, {} commands, {} subgoals); the pipeline goes on unrecorded",
+            self.dir.display(),
+            self.images_written.load(Ordering::Relaxed),
+            self.c.commands,
+            self.c.subgoals
+        );
+        self.stopped = Some(reason);
+        let _ = self.write_manifest(false);
+    }
+
     /// Seconds since the session's first message.
     fn rel(&mut self, ns: u64) -> f64 {
         let base = *self.t0.get_or_insert(ns);
@@ -214,6 +264,9 @@ impl SessionWriter {
     }
 
     pub fn on_odometry(&mut self, o: &Odometry) -> Result<(), RecordError> {
+        if !self.recording() {
+            return Ok(());
+        }
         let t = self.rel(o.trace.capture_ns);
         if self.options.stage_inputs {
             self.traces.line(&trace_json("odometry", &o.trace))?;
@@ -243,6 +296,9 @@ impl SessionWriter {
     }
 
     pub fn on_frame(&mut self, h: &FrameHeader, rgb: &[u8]) -> Result<(), RecordError> {
+        if !self.recording() {
+            return Ok(());
+        }
         self.c.frames_seen += 1;
         self.traces.line(&trace_json("frame", &h.trace))?;
         if !h.trace.frame_id.is_multiple_of(self.options.every) {
@@ -267,6 +323,9 @@ impl SessionWriter {
     }
 
     pub fn on_mask(&mut self, h: &MaskHeader, mask: &[u8]) -> Result<(), RecordError> {
+        if !self.recording() {
+            return Ok(());
+        }
         let t = self.rel(h.trace.capture_ns);
         let name = format!("{:06}.png", self.c.masks_recorded + self.c.masks_dropped);
         let path = self.dir.join("masks").join(&name);
@@ -287,6 +346,9 @@ impl SessionWriter {
     }
 
     pub fn on_command(&mut self, m: &Command) -> Result<(), RecordError> {
+        if !self.recording() {
+            return Ok(());
+        }
         let t = self.rel(m.trace.capture_ns);
         let e2e = m
             .trace
@@ -309,6 +371,9 @@ impl SessionWriter {
     }
 
     pub fn on_subgoal(&mut self, s: &Subgoal) -> Result<(), RecordError> {
+        if !self.recording() {
+            return Ok(());
+        }
         let t = self.rel(s.trace.capture_ns);
         let row = format!(
             "{t:.6},{},{},{},{},{:.4},{}",
@@ -328,6 +393,9 @@ impl SessionWriter {
     /// Written with every digit (`{}` prints the shortest exact form), so a replay plans on the
     /// very pixel the controller had.
     pub fn on_subgoal_pixel(&mut self, p: &SubgoalPixel) -> Result<(), RecordError> {
+        if !self.recording() {
+            return Ok(());
+        }
         let t = self.rel(p.trace.capture_ns);
         if let Some(csv) = &mut self.subgoal_pixels_csv {
             let row = format!(
@@ -342,7 +410,7 @@ impl SessionWriter {
 
     /// Rewrites the manifest every 2 s, so a crash leaves an accurate one.
     pub fn tick(&mut self) -> Result<(), RecordError> {
-        if self.last_manifest.elapsed() > Duration::from_secs(2) {
+        if self.stopped.is_none() && self.last_manifest.elapsed() > Duration::from_secs(2) {
             self.write_manifest(false)?;
             self.last_manifest = Instant::now();
         }
@@ -362,7 +430,12 @@ impl SessionWriter {
             "commands": c.commands,
             "subgoals": c.subgoals,
             "odometry": c.odometry,
+            "images_written": self.images_written.load(Ordering::Relaxed),
         });
+        if let Some(reason) = &self.stopped {
+            m["stopped"] = reason.as_str().into();
+            m["unrecorded"] = c.unrecorded.into();
+        }
         if o.stage_inputs {
             m["masks_recorded"] = c.masks_recorded.into();
             m["masks_dropped"] = c.masks_dropped.into();
@@ -375,9 +448,19 @@ impl SessionWriter {
 
     /// Waits for the images, syncs every file and marks the session complete; returns a summary.
     pub fn finish(&mut self) -> Result<String, RecordError> {
+        if let Some(reason) = &self.stopped {
+            return Ok(format!(
+                "recording had stopped ({reason}); {} images, {} commands, {} subgoals in {}",
+                self.images_written.load(Ordering::Relaxed),
+                self.c.commands,
+                self.c.subgoals,
+                self.dir.display()
+            ));
+        }
         drop(self.images.take());
         let writer = self.writer.take().ok_or(RecordError::WriterStopped)?;
-        let written = writer.join().map_err(|_| RecordError::WriterPanicked)??;
+        writer.join().map_err(|_| RecordError::WriterPanicked)??;
+        let written = self.images_written.load(Ordering::Relaxed);
         for log in [
             Some(&mut self.frames_csv),
             Some(&mut self.frames_tum),
