@@ -8,8 +8,12 @@ use std::time::Duration;
 use common::{Proc, pixelnav};
 use pixelnav_eval::Method;
 
+/// One evaluation at a time: they share the two cores, and each is timed by the world's clock.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 #[test]
 fn short_suite_runs_and_pixelnav_hits_the_target_no_more_than_the_blind_baseline() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let out = std::env::temp_dir().join(format!("pixelnav-eval-short-{}", std::process::id()));
     let mut c = pixelnav();
     c.args(["eval", "--suite", "short", "--quiet", "--out"])
@@ -29,6 +33,12 @@ fn short_suite_runs_and_pixelnav_hits_the_target_no_more_than_the_blind_baseline
     );
     for run in &results.runs {
         assert!(run.picture.is_file(), "{run:?}");
+        // The base's own record: it moved, and never on a stale command.
+        let executed =
+            pixelnav_sim::executed::summarize(&run.picture.with_file_name("executed.csv"), 0.1)
+                .unwrap();
+        assert!(executed.moving_s > 10.0, "{executed:?}");
+        assert_eq!(executed.stale_moving_s, 0.0, "{executed:?}");
         // Every freeze is put down to a cause; PixelNav's from its navigation record.
         assert_eq!(run.freeze_causes.len() as u32, run.freezes, "{run:?}");
         if run.method == Method::PixelNav {
@@ -57,6 +67,49 @@ fn short_suite_runs_and_pixelnav_hits_the_target_no_more_than_the_blind_baseline
     let md = std::fs::read_to_string(out.join("results.md")).unwrap();
     assert!(md.contains("Freezes by the subgoal pixel's status"), "{md}");
     assert!(md.contains("Localizer lag"), "{md}");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Chaos in the loop, bounded: the blind baseline's run with a service killed or hung every
+/// 3-6 s; every fault is followed to its repair and the base never moves on a stale command.
+#[test]
+fn under_chaos_every_fault_is_repaired_and_the_robot_never_moves_on_a_stale_command() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let out = std::env::temp_dir().join(format!("pixelnav-eval-chaos-{}", std::process::id()));
+    let mut c = pixelnav();
+    c.args([
+        "eval",
+        "--suite",
+        "short",
+        "--methods",
+        "blind",
+        "--chaos",
+        "3",
+        "--chaos-liveness-s",
+        "1.5",
+        "--quiet",
+        "--out",
+    ])
+    .arg(&out);
+    let mut p = Proc::spawn(c);
+    let (_, status) = p.finish(Duration::from_secs(1200));
+    assert!(status.success(), "eval failed: {:?}", p.seen);
+    let results = pixelnav_eval::Results::load(&out.join("results.json")).unwrap();
+    let run = &results.runs[0];
+    let chaos = run.chaos.as_ref().expect("a chaos report");
+    println!("{chaos:#?}");
+    assert!(chaos.kills + chaos.hangs >= 3, "{chaos:?}");
+    assert_eq!(chaos.unrecovered, 0, "{chaos:?}");
+    assert_eq!(chaos.hangs_detected_late, 0, "{chaos:?}");
+    assert!(chaos.executed.moving_s > 10.0, "{chaos:?}");
+    assert_eq!(chaos.executed.stale_moving_s, 0.0, "{chaos:?}");
+    assert_eq!(
+        run.outcome,
+        pixelnav_sim::episode::Outcome::GoalReached,
+        "{run:?}"
+    );
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    assert!(md.contains("### Chaos"), "{md}");
     let _ = std::fs::remove_dir_all(&out);
 }
 

@@ -140,6 +140,17 @@ fn as_user(uid: u32, exe_dir: &std::path::Path, args: &[&str]) -> std::process::
     c.output().unwrap()
 }
 
+/// iceoryx2's per-user node counter in /dev/shm, which outlives its processes by design: a user
+/// this test made up leaves none behind.
+fn remove_node_counter(uid: u32) {
+    for entry in std::fs::read_dir("/dev/shm").unwrap().flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if name.starts_with(&format!("iox2_u{uid}_")) && name.ends_with(".global_mgmt") {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
+}
+
 /// Two users of one computer: each has a shared-memory namespace of their own, so the same
 /// pipeline name works for both without either seeing the other; and where another user's
 /// process has taken a user's namespace, the error says whose it is.
@@ -204,6 +215,7 @@ fn another_users_pipeline_of_the_same_name_is_invisible_and_a_taken_namespace_is
     assert!(status.success());
     if !had_namespace {
         let _ = std::fs::remove_dir_all(&own_namespace);
+        remove_node_counter(NOBODY);
     }
 
     // Another user's namespace folder, taken by root: one error naming the folder and owner.
@@ -221,6 +233,7 @@ fn another_users_pipeline_of_the_same_name_is_invisible_and_a_taken_namespace_is
         &["bus", "publish-test", "--pipeline", &name, "--count", "1"],
     );
     let _ = std::fs::remove_dir_all(&taken);
+    remove_node_counter(OTHER);
     let said = String::from_utf8_lossy(&out.stderr);
     println!("{said}");
     assert!(!out.status.success());
