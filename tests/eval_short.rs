@@ -70,8 +70,10 @@ fn short_suite_runs_and_pixelnav_hits_the_target_no_more_than_the_blind_baseline
     let _ = std::fs::remove_dir_all(&out);
 }
 
-/// Chaos in the loop, bounded: the blind baseline's run with a service killed or hung every
-/// 3-6 s; every fault is followed to its repair and the base never moves on a stale command.
+/// Chaos in the loop, bounded: the blind baseline's run with its controller killed or hung every
+/// 8-16 s (slower than the supervisor's restart intensity, 5 in 30 s, past which it safe-stops
+/// the pipeline by design); every fault is followed to its repair and the base never moves on a
+/// stale command.
 #[test]
 fn under_chaos_every_fault_is_repaired_and_the_robot_never_moves_on_a_stale_command() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
@@ -84,7 +86,7 @@ fn under_chaos_every_fault_is_repaired_and_the_robot_never_moves_on_a_stale_comm
         "--methods",
         "blind",
         "--chaos",
-        "3",
+        "8",
         "--chaos-liveness-s",
         "1.5",
         "--quiet",
@@ -98,7 +100,7 @@ fn under_chaos_every_fault_is_repaired_and_the_robot_never_moves_on_a_stale_comm
     let run = &results.runs[0];
     let chaos = run.chaos.as_ref().expect("a chaos report");
     println!("{chaos:#?}");
-    assert!(chaos.kills + chaos.hangs >= 3, "{chaos:?}");
+    assert!(chaos.kills + chaos.hangs >= 2, "{chaos:?}");
     assert_eq!(chaos.unrecovered, 0, "{chaos:?}");
     assert_eq!(chaos.hangs_detected_late, 0, "{chaos:?}");
     assert!(chaos.executed.moving_s > 10.0, "{chaos:?}");
