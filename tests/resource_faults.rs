@@ -81,6 +81,15 @@ fn the_recorder_on_a_full_disk_keeps_what_it_wrote_says_so_once_and_keeps_runnin
         (1..60).contains(&images),
         "the disk filled part way: {images}"
     );
+    // The lists name exactly the images on disk: one pose per image, as `graph build` needs.
+    let lines = |f: &str| {
+        std::fs::read_to_string(session.join(f))
+            .unwrap()
+            .lines()
+            .count()
+    };
+    assert_eq!(lines("frames.csv"), images + 1, "header + a row per image");
+    assert_eq!(lines("frames.tum"), images, "a pose per image");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

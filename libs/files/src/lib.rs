@@ -87,6 +87,8 @@ pub struct AppendLog {
     path: PathBuf,
     out: BufWriter<File>,
     lines: u64,
+    /// 1 when the log has a header line.
+    header_lines: u64,
 }
 
 impl AppendLog {
@@ -105,6 +107,7 @@ impl AppendLog {
             path: path.to_path_buf(),
             out: BufWriter::new(file),
             lines: 0,
+            header_lines: header.is_some() as u64,
         };
         if let (true, Some(h)) = (is_new, header) {
             log.line(h)?;
@@ -139,6 +142,39 @@ impl AppendLog {
 
     pub fn path(&self) -> &Path {
         &self.path
+    }
+
+    /// Cuts the log back to its header and its first `n` lines, in place (a truncation needs no
+    /// free space, so it works on a full disk); a line cut off by a failed write goes too. Lines
+    /// still buffered are dropped, never written after the cut.
+    pub fn keep_first(&mut self, n: u64) -> Result<(), FileError> {
+        let reopened = OpenOptions::new()
+            .append(true)
+            .open(&self.path)
+            .map_err(|e| error(&self.path, "cannot reopen", e))?;
+        let (file, _unwritten) =
+            std::mem::replace(&mut self.out, BufWriter::new(reopened)).into_parts();
+        drop(file);
+        let text = std::fs::read(&self.path).map_err(|e| error(&self.path, "cannot read", e))?;
+        let keep = self.header_lines + n;
+        let end = text
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| **b == b'\n')
+            .nth(keep.saturating_sub(1) as usize)
+            .map(|(i, _)| i + 1);
+        let end = match (keep, end) {
+            (0, _) => 0,
+            (_, Some(end)) => end,
+            // Fewer complete lines than that: only a cut-off last line can go.
+            (_, None) => text.iter().rposition(|b| *b == b'\n').map_or(0, |i| i + 1),
+        };
+        self.out
+            .get_ref()
+            .set_len(end as u64)
+            .map_err(|e| error(&self.path, "cannot truncate", e))?;
+        self.lines = self.lines.min(n);
+        Ok(())
     }
 }
 
@@ -227,6 +263,32 @@ mod tests {
             log.sync().unwrap();
         }
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "a,b\n1,2\n3,4\n");
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn a_log_cut_back_keeps_its_header_and_first_lines_and_drops_a_cut_off_line() {
+        let d = scratch("keep-first");
+        let p = d.join("log.csv");
+        let mut log = AppendLog::open(&p, Some("a,b")).unwrap();
+        for i in 0..4 {
+            log.line(&format!("{i},{i}")).unwrap();
+        }
+        log.keep_first(2).unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "a,b\n0,0\n1,1\n");
+        assert_eq!(log.lines(), 2);
+        log.line("2,2").unwrap();
+        // What a failed write leaves: half a line.
+        std::fs::OpenOptions::new()
+            .append(true)
+            .open(&p)
+            .unwrap()
+            .write_all(b"3,")
+            .unwrap();
+        log.keep_first(10).unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "a,b\n0,0\n1,1\n2,2\n");
+        log.keep_first(0).unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "a,b\n");
         std::fs::remove_dir_all(&d).unwrap();
     }
 }

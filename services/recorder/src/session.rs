@@ -76,6 +76,18 @@ enum Image {
     Gray(PathBuf, Vec<u8>, u32, u32),
 }
 
+/// Images the writer thread finished: [frames, masks].
+type Written = Arc<[AtomicU64; 2]>;
+
+impl Image {
+    fn kind(&self) -> usize {
+        match self {
+            Image::Rgb(..) => 0,
+            Image::Gray(..) => 1,
+        }
+    }
+}
+
 fn encode(image: Image) -> Result<(), RecordError> {
     let (path, png) = match image {
         Image::Rgb(path, rgb, w, h) => {
@@ -126,8 +138,7 @@ pub struct SessionWriter {
     /// None once finished.
     images: Option<Sender<Image>>,
     writer: Option<JoinHandle<Result<(), RecordError>>>,
-    /// Images the writer thread finished.
-    images_written: Arc<AtomicU64>,
+    images_written: Written,
     /// Why recording stopped early (the disk failed): the files written before stay, nothing
     /// more is written, and the recorder keeps running so that the pipeline does not go down.
     stopped: Option<String>,
@@ -165,12 +176,13 @@ impl SessionWriter {
         };
         // PNG encoding and the disk run on a writer thread; the loop only hands images over.
         let (images, rx) = bounded::<Image>(options.queue.max(1));
-        let images_written = Arc::new(AtomicU64::new(0));
+        let images_written: Written = Arc::new([AtomicU64::new(0), AtomicU64::new(0)]);
         let written = images_written.clone();
         let writer = std::thread::spawn(move || -> Result<(), RecordError> {
             for image in rx {
+                let kind = image.kind();
                 encode(image)?;
-                written.fetch_add(1, Ordering::Relaxed);
+                written[kind].fetch_add(1, Ordering::Relaxed);
             }
             Ok(())
         });
@@ -232,9 +244,19 @@ impl SessionWriter {
         self.stopped.as_deref()
     }
 
+    fn written(&self) -> (u64, u64) {
+        let [frames, masks] = &*self.images_written;
+        (
+            frames.load(Ordering::Relaxed),
+            masks.load(Ordering::Relaxed),
+        )
+    }
+
     /// A write failed (a full disk, a failing device): stops recording for good, says so once
     /// on stderr, and marks the manifest where the disk still allows. Every file completed
-    /// before stays as it is (each image is written atomically, each CSV line flushed).
+    /// before stays as it is (each image is written atomically, each CSV line flushed), and the
+    /// image lists are cut back to the images on disk, so that frames.tum still has one pose
+    /// per image (what `graph build` needs).
     pub fn stop_recording(&mut self, cause: RecordError) {
         if self.stopped.is_some() {
             return;
@@ -246,10 +268,23 @@ impl SessionWriter {
             (RecordError::WriterStopped, Some(Ok(Err(e)))) => e.to_string(),
             _ => cause.to_string(),
         };
+        // The writer wrote in the order the lists name them, and stopped at its first failure.
+        let (frames, masks) = self.written();
+        let cut = [
+            self.frames_csv.keep_first(frames),
+            self.frames_tum.keep_first(frames),
+            self.masks_csv
+                .as_mut()
+                .map_or(Ok(()), |m| m.keep_first(masks)),
+        ];
+        let cut = cut
+            .into_iter()
+            .filter_map(Result::err)
+            .map(|e| format!("; {e}"))
+            .collect::<String>();
         eprintln!(
-            "recorder: recording stopped: {reason}. {} keeps what was written before it ({} images, {} commands, {} subgoals); the pipeline goes on unrecorded",
+            "recorder: recording stopped: {reason}. {} keeps what was written before it ({frames} frames, {masks} masks, {} commands, {} subgoals){cut}; the pipeline goes on unrecorded",
             self.dir.display(),
-            self.images_written.load(Ordering::Relaxed),
             self.c.commands,
             self.c.subgoals
         );
@@ -430,7 +465,7 @@ impl SessionWriter {
             "commands": c.commands,
             "subgoals": c.subgoals,
             "odometry": c.odometry,
-            "images_written": self.images_written.load(Ordering::Relaxed),
+            "frames_written": self.written().0,
         });
         if let Some(reason) = &self.stopped {
             m["stopped"] = reason.as_str().into();
@@ -450,8 +485,8 @@ impl SessionWriter {
     pub fn finish(&mut self) -> Result<String, RecordError> {
         if let Some(reason) = &self.stopped {
             return Ok(format!(
-                "recording had stopped ({reason}); {} images, {} commands, {} subgoals in {}",
-                self.images_written.load(Ordering::Relaxed),
+                "recording had stopped ({reason}); {} frames, {} commands, {} subgoals in {}",
+                self.written().0,
                 self.c.commands,
                 self.c.subgoals,
                 self.dir.display()
@@ -460,7 +495,7 @@ impl SessionWriter {
         drop(self.images.take());
         let writer = self.writer.take().ok_or(RecordError::WriterStopped)?;
         writer.join().map_err(|_| RecordError::WriterPanicked)??;
-        let written = self.images_written.load(Ordering::Relaxed);
+        let written = self.written().0 + self.written().1;
         for log in [
             Some(&mut self.frames_csv),
             Some(&mut self.frames_tum),
