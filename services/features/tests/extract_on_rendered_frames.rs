@@ -103,6 +103,44 @@ fn the_shipped_disk_model_works_through_the_same_interface() {
     );
 }
 
+/// XFeat (config/method-xfeat.toml): 64-dimensional descriptors through the same interface,
+/// matching a view 30 cm away as ALIKED does.
+#[test]
+fn the_shipped_xfeat_model_matches_a_nearby_view() {
+    let robot = RobotConfig::load(repo("config/robot.toml")).unwrap();
+    let world = World::load(repo("config/worlds/space1.toml")).unwrap();
+    let r = Renderer::new(robot.camera).unwrap();
+    let a = r.render(&world, Pose::new(1.0, 0.0, 0.0));
+    let b = r.render(&world, Pose::new(1.3, 0.1, 0.05));
+    let mut ex = Extractor::new(FeaturesConfig {
+        model: repo("models/xfeat-240x320.onnx"),
+        threshold: 0.05,
+        ..FeaturesConfig::default()
+    })
+    .unwrap();
+    let fa = ex.extract(&a.rgb, 320, 240).unwrap();
+    let fb = ex.extract(&b.rgb, 320, 240).unwrap();
+    assert_eq!(fa.dim, 64);
+    assert!(fa.keypoints.len() >= 64, "{} keypoints", fa.keypoints.len());
+    let m = mutual_nearest(
+        &fa.descriptors,
+        &fb.descriptors,
+        64,
+        &MatchConfig::default(),
+    );
+    eprintln!(
+        "XFeat: keypoints {} {}, matches {}",
+        fa.keypoints.len(),
+        fb.keypoints.len(),
+        m.len()
+    );
+    assert!(
+        m.len() >= 40,
+        "only {} matches between views 30 cm apart",
+        m.len()
+    );
+}
+
 #[test]
 fn a_separate_global_descriptor_model_is_pooled_with_gem() {
     // The DINOv2 path (AnyLoc) with a model that has the same interface: here the ALIKED file,

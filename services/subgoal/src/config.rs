@@ -152,6 +152,7 @@ mod tests {
         assert_eq!(SubgoalConfig::default().validate(), Ok(()));
         assert!(load_config(shipped("method.toml")).is_ok());
         assert!(load_config(shipped("method-tight-gaps.toml")).is_ok());
+        assert!(load_config(shipped("method-xfeat.toml")).is_ok());
         let bad = |f: fn(&mut SubgoalConfig)| {
             let mut c = SubgoalConfig::default();
             f(&mut c);
