@@ -345,13 +345,7 @@ fn a_stalled_controller_is_stopped_by_the_base_watchdog_then_restarted_as_hung()
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let p = start("stall", "", 1.5);
     let mut truth = p.watch("sim_truth", 30.0);
-    truth.wait_for(Duration::from_secs(15), |l| {
-        l.split_whitespace().any(|f| {
-            f.strip_prefix("v=")
-                .and_then(|v| v.parse::<f64>().ok())
-                .is_some_and(|v| v > 0.1)
-        })
-    });
+    truth.wait_for(Duration::from_secs(15), driving);
     let controller = p.running_pid("controller");
     let stopped = now_ns();
     signal(controller, libc::SIGSTOP);
@@ -494,8 +488,7 @@ fn the_supervisor_speaks_the_systemd_notify_protocol() {
 
 /// The process's state letter (R, S, T, Z, ...), None when it is gone.
 fn state(pid: i32) -> Option<char> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    stat[stat.rfind(')')? + 1..].trim_start().chars().next()
+    pixelnav_supervisor::leftovers::ProcStat::read(pid).map(|s| s.state)
 }
 
 /// The process exists and is not a zombie (a dead child of a dead parent may wait to be reaped).

@@ -253,10 +253,14 @@ impl Command {
     /// own deadline and within the base's watchdog timeout of being issued. The one rule every
     /// base (simulated or real) applies.
     pub fn executable_at(&self, now_ns: u64, watchdog_timeout_ns: u64) -> bool {
-        now_ns
-            <= self
-                .deadline_ns
-                .min(self.issued_ns.saturating_add(watchdog_timeout_ns))
+        now_ns <= self.valid_until(watchdog_timeout_ns)
+    }
+
+    /// The last instant (CLOCK_MONOTONIC ns) a base may execute this command: its own deadline
+    /// or the watchdog timeout after issue, whichever comes first.
+    pub fn valid_until(&self, watchdog_timeout_ns: u64) -> u64 {
+        self.deadline_ns
+            .min(self.issued_ns.saturating_add(watchdog_timeout_ns))
     }
 }
 

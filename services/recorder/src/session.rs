@@ -495,7 +495,8 @@ impl SessionWriter {
         drop(self.images.take());
         let writer = self.writer.take().ok_or(RecordError::WriterStopped)?;
         writer.join().map_err(|_| RecordError::WriterPanicked)??;
-        let written = self.written().0 + self.written().1;
+        let (frames, masks) = self.written();
+        let written = frames + masks;
         for log in [
             Some(&mut self.frames_csv),
             Some(&mut self.frames_tum),

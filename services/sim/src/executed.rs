@@ -34,15 +34,14 @@ impl ExecutedLog {
         command: Option<&Command>,
     ) -> Result<(), FileError> {
         let line = match command {
-            Some(c) => {
-                let valid_until = c
-                    .deadline_ns
-                    .min(c.issued_ns.saturating_add(self.watchdog_timeout_ns));
-                format!(
-                    "{now_ns},{frame_id},{},{valid_until},{},{},{}",
-                    c.issued_ns, c.v, c.w, c.idle as u8
-                )
-            }
+            Some(c) => format!(
+                "{now_ns},{frame_id},{},{},{},{},{}",
+                c.issued_ns,
+                c.valid_until(self.watchdog_timeout_ns),
+                c.v,
+                c.w,
+                c.idle as u8
+            ),
             None => format!("{now_ns},{frame_id},0,0,0,0,1"),
         };
         self.log.line(&line)

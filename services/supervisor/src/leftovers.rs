@@ -30,16 +30,33 @@ pub fn record_path(pipeline: &str) -> PathBuf {
     crate::control::socket_path(pipeline).with_extension("pids")
 }
 
-/// /proc/PID/stat's start time of a live (not zombie) process.
-fn start_ticks(pid: i32) -> Option<u64> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // The command name (field 2) may hold spaces and parentheses: fields count from its end.
-    let rest = &stat[stat.rfind(')')? + 2..];
-    let fields: Vec<&str> = rest.split_whitespace().collect();
-    if fields.first() == Some(&"Z") || fields.first() == Some(&"X") {
-        return None;
+/// What /proc/PID/stat says of a process.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProcStat {
+    /// R, S, D, T, Z, X, ...
+    pub state: char,
+    /// Clock ticks since boot when it started.
+    pub start_ticks: u64,
+}
+
+impl ProcStat {
+    /// None when there is no such process.
+    pub fn read(pid: i32) -> Option<ProcStat> {
+        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+        // The command name (field 2) may hold spaces and parentheses: fields count from its end.
+        let fields: Vec<&str> = stat[stat.rfind(')')? + 1..].split_whitespace().collect();
+        Some(ProcStat {
+            state: fields.first()?.chars().next()?,
+            start_ticks: fields.get(19)?.parse().ok()?,
+        })
     }
-    fields.get(19)?.parse().ok()
+}
+
+/// The start time of a live (not zombie) process.
+fn start_ticks(pid: i32) -> Option<u64> {
+    ProcStat::read(pid)
+        .filter(|s| !matches!(s.state, 'Z' | 'X'))
+        .map(|s| s.start_ticks)
 }
 
 /// Keeps the record of this supervisor's processes up to date (written atomically on change).
