@@ -25,6 +25,11 @@ impl HeartbeatPublisher {
         })
     }
 
+    /// The service the heartbeats are of.
+    pub fn service(&self) -> &str {
+        &self.service
+    }
+
     /// Sends a heartbeat with `state` now.
     pub fn beat(&mut self, state: u32, published: u64) -> Result<(), BusError> {
         let now = monotonic_ns();

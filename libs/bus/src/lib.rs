@@ -34,10 +34,15 @@ pub(crate) fn quiet_iceoryx2_logs() {
     ONCE.call_once(|| set_log_level_from_env_or(LogLevel::Error));
 }
 
+/// A publisher's count of messages sent, shared with its bus.
+pub(crate) type SentCount = std::rc::Rc<std::cell::Cell<u64>>;
+
 /// One process's connection to a pipeline's topics.
 pub struct Bus {
     node: iceoryx2::node::Node<ipc::Service>,
     pipeline: PipelineName,
+    /// Every publisher's topic and count of messages sent, for the service's last word.
+    sent: std::cell::RefCell<Vec<(&'static str, SentCount)>>,
 }
 
 impl Bus {
@@ -57,6 +62,7 @@ impl Bus {
         Ok(Bus {
             node,
             pipeline: pipeline.clone(),
+            sent: Default::default(),
         })
     }
 
@@ -66,6 +72,25 @@ impl Bus {
 
     pub(crate) fn node(&self) -> &iceoryx2::node::Node<ipc::Service> {
         &self.node
+    }
+
+    /// Messages sent per topic by this process's publishers (the heartbeat's too), in the order
+    /// the publishers were opened.
+    pub fn sent_counts(&self) -> Vec<(&'static str, u64)> {
+        let mut out: Vec<(&'static str, u64)> = Vec::new();
+        for (topic, n) in self.sent.borrow().iter() {
+            match out.iter_mut().find(|(t, _)| t == topic) {
+                Some((_, sum)) => *sum += n.get(),
+                None => out.push((topic, n.get())),
+            }
+        }
+        out
+    }
+
+    pub(crate) fn count_sent(&self, topic: &'static str) -> SentCount {
+        let n = std::rc::Rc::new(std::cell::Cell::new(0));
+        self.sent.borrow_mut().push((topic, n.clone()));
+        n
     }
 
     pub(crate) fn service_name(&self, topic: &str) -> String {

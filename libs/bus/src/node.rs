@@ -69,8 +69,16 @@ impl Node {
         self.heartbeat.beat_if_due(published)
     }
 
-    /// The last heartbeat, STOPPING, with the count of samples published.
+    /// The last heartbeat, STOPPING, with the count of samples published; says on stderr how
+    /// many messages the service sent per topic (what a recording of the run is checked against).
     pub fn stopping(mut self, published: u64) -> Result<(), BusError> {
+        let sent: Vec<String> = (self.bus.sent_counts().into_iter())
+            .filter(|(topic, _)| *topic != pixelnav_types::topics::HEARTBEAT.name)
+            .map(|(topic, n)| format!("{topic} {n}"))
+            .collect();
+        if !sent.is_empty() {
+            eprintln!("{}: sent {}", self.heartbeat.service(), sent.join(", "));
+        }
         self.heartbeat.beat(service_state::STOPPING, published)
     }
 

@@ -1,7 +1,6 @@
 //! Typed publishers and subscribers: an iceoryx2 pub/sub port plus the event port that wakes the
 //! other side.
 
-use std::cell::Cell;
 use std::fmt::Debug;
 use std::time::Duration;
 
@@ -33,7 +32,7 @@ pub struct Publisher<H: Debug + ZeroCopySend, P: IceoryxSend + Debug + ?Sized + 
     port: IoxPublisher<ipc::Service, P, H>,
     notifier: Notifier<ipc::Service>,
     service: String,
-    sent: Cell<u64>,
+    sent: crate::SentCount,
 }
 
 pub struct Subscriber<H: Debug + ZeroCopySend, P: IceoryxSend + Debug + ?Sized + 'static> {
@@ -259,7 +258,7 @@ impl Bus {
             .publisher_builder()
             .create()
             .map_err(|e| BusError::new(&service, format!("cannot create publisher: {e:?}")))?;
-        Publisher::with_port(self, service, port)
+        Publisher::with_port(self, topic.name, service, port)
     }
 
     /// A publisher of a header plus a runtime-sized slice. `initial_len` sizes the shared
@@ -285,7 +284,7 @@ impl Bus {
             .create()
             .map_err(|e| BusError::new(&service, format!("cannot create publisher: {e:?}")))?;
         prefault(&port, initial_len);
-        Publisher::with_port(self, service, port)
+        Publisher::with_port(self, topic.name, service, port)
     }
 
     /// A subscriber of fixed-size messages. The listener is created before the subscriber so
@@ -347,6 +346,7 @@ fn listener(bus: &Bus, service: &str) -> Result<Listener<ipc::Service>, BusError
 impl<H: Debug + ZeroCopySend, P: IceoryxSend + Debug + ?Sized + 'static> Publisher<H, P> {
     fn with_port(
         bus: &Bus,
+        topic: &'static str,
         service: String,
         port: IoxPublisher<ipc::Service, P, H>,
     ) -> Result<Publisher<H, P>, BusError> {
@@ -358,7 +358,7 @@ impl<H: Debug + ZeroCopySend, P: IceoryxSend + Debug + ?Sized + 'static> Publish
             port,
             notifier,
             service,
-            sent: Cell::new(0),
+            sent: bus.count_sent(topic),
         })
     }
 

@@ -146,6 +146,8 @@ pub struct Demo {
     pub metrics: Metrics,
     pub latency: Option<pixelnav_monitor::Report>,
     pub picture: PathBuf,
+    /// The recorded session, when the demo was recorded.
+    pub session: Option<PathBuf>,
 }
 
 /// The demo's space: Space 1, with a crate on the route (perturbation 1).
@@ -176,6 +178,10 @@ pub fn demo(
         dir: out.join("run"),
     };
     observer.run_started(&spec);
+    let session = ctx
+        .record
+        .as_deref()
+        .map(pixelnav_recorder::session::next_session);
     let (result, _) = run::run_one(&spec, &space, ctx, &mut |f, d| {
         observer.running(&spec, f, d)
     })?;
@@ -195,5 +201,6 @@ pub fn demo(
         metrics,
         latency,
         picture: spec.dir.join("run.png"),
+        session,
     })
 }

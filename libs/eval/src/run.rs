@@ -13,6 +13,7 @@ use crate::run_files::{
 };
 use crate::sim_settings::TrialConditions;
 use crate::{EvalError, PreparedSpace, RunSpec};
+use pixelnav_supervisor::config::PipelineConfig;
 
 /// Generous: the simulator ends the episode by its own time limit first.
 const RUN_DEADLINE: Duration = Duration::from_secs(1800);
@@ -32,6 +33,8 @@ pub struct RunContext {
     pub config: ConfigDir,
     /// Faults injected while each run drives ([`crate::chaos`]).
     pub chaos: Option<ChaosSettings>,
+    /// Record each run with the recorder service: a session in the first free `DIR/NNNN`.
+    pub record: Option<std::path::PathBuf>,
 }
 
 /// Runs one episode; `progress` hears the fraction of the route done (from the simulator's
@@ -83,6 +86,9 @@ pub fn run_one(
     if let Some(chaos) = &ctx.chaos {
         crate::chaos::apply(chaos, &mut cfg);
     }
+    if let Some(root) = &ctx.record {
+        add_recorder(&mut cfg, &ctx.config.eval_pipeline(), root)?;
+    }
     write_toml(&pipe, &cfg)?;
     let _ = std::fs::remove_file(&episode);
     let log_path = dir.join("supervisor.log");
@@ -131,6 +137,36 @@ pub fn run_one(
         _ => None,
     };
     Ok((r, chaos))
+}
+
+/// Puts the recorder first in the pipeline, so that it hears every message from the first
+/// frame on and, stopped last, until the last command.
+fn add_recorder(
+    cfg: &mut PipelineConfig,
+    template: &std::path::Path,
+    root: &std::path::Path,
+) -> Result<(), EvalError> {
+    std::fs::create_dir_all(root).map_err(EvalError::io(root))?;
+    let root = absolute(root);
+    let monitor = cfg.services.iter().find(|s| s.name == "monitor");
+    // The monitor's entry is the template of a non-critical observer of every topic.
+    let Some(mut recorder) = monitor.cloned() else {
+        return Err(EvalError::Data {
+            path: template.to_path_buf(),
+            reason: "no monitor service to model the recorder on".into(),
+        });
+    };
+    recorder.name = "recorder".into();
+    recorder.args = vec![
+        "service".into(),
+        "recorder".into(),
+        "--pipeline".into(),
+        cfg.pipeline.clone(),
+        "--under".into(),
+        root.display().to_string(),
+    ];
+    cfg.services.insert(0, recorder);
+    Ok(())
 }
 
 /// Waits for the supervisor, reporting progress along the route; stops it on Ctrl-C or past the

@@ -178,6 +178,57 @@ impl AppendLog {
     }
 }
 
+/// A new file for writers that need `Write + Seek` (an MCAP writer), unbuffered, its writes
+/// counted by the same full-disk fault seam as every other write of this crate.
+pub struct SeamFile {
+    path: PathBuf,
+    file: File,
+}
+
+impl SeamFile {
+    /// Creates `path` (and its folder); an existing file is an error, never overwritten.
+    pub fn create_new(path: &Path) -> Result<SeamFile, FileError> {
+        create_parent(path)?;
+        let file = OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(path)
+            .map_err(|e| error(path, "cannot create", e))?;
+        Ok(SeamFile {
+            path: path.to_path_buf(),
+            file,
+        })
+    }
+
+    /// Flushes to the device.
+    pub fn sync(&self) -> Result<(), FileError> {
+        self.file
+            .sync_all()
+            .map_err(|e| error(&self.path, "cannot sync", e))
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl Write for SeamFile {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        charge(buf.len())?;
+        self.file.write(buf)
+    }
+
+    fn flush(&mut self) -> io::Result<()> {
+        self.file.flush()
+    }
+}
+
+impl io::Seek for SeamFile {
+    fn seek(&mut self, pos: io::SeekFrom) -> io::Result<u64> {
+        self.file.seek(pos)
+    }
+}
+
 /// The images of a folder (.png, .jpg, .jpeg, any case), sorted by name: the frame order of a
 /// recorded or taught run.
 pub fn list_images(dir: &Path) -> Result<Vec<PathBuf>, FileError> {

@@ -32,9 +32,14 @@ pub struct CameraArgs {
     /// Device frame rate; for a replay without timestamps, the replay rate.
     #[arg(long, default_value_t = 30.0)]
     pub fps: f64,
-    /// Replay an image folder or a recorded session instead of a device.
+    /// Replay an image folder, a recorded session or an MCAP file (`session.mcap`, a ROS 2
+    /// bag) instead of a device.
     #[arg(long)]
     pub replay: Option<PathBuf>,
+    /// The image topic of an MCAP replay (default: the recorder's frames, or the file's only
+    /// image topic).
+    #[arg(long, requires = "replay")]
+    pub topic: Option<String>,
     /// Replay times, one per image (TUM, CSV or plain; first numeric field).
     #[arg(long, requires = "replay")]
     pub timestamps: Option<PathBuf>,
@@ -54,7 +59,8 @@ fn open_source(a: &CameraArgs) -> Result<FrameSource> {
     Ok(match &a.replay {
         Some(dir) => {
             let ts = a.timestamps.as_deref();
-            FrameSource::replay(dir, ts, a.fps, a.speed, a.looped)?
+            let topic = a.topic.as_deref();
+            FrameSource::replay(dir, ts, a.fps, a.speed, a.looped, topic)?
         }
         None => {
             let path = a.device.clone().context("give --device or --replay")?;

@@ -109,8 +109,23 @@ impl FrameSource {
         fps: f64,
         speed: f64,
         looped: bool,
+        topic: Option<&str>,
     ) -> anyhow::Result<FrameSource> {
-        let replay = Replay::open(dir, timestamps, fps, speed, looped)?;
+        let is_mcap = dir
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
+        let replay = match (is_mcap, timestamps, topic) {
+            (true, None, _) => Replay::open_mcap(dir, topic, speed, looped)?,
+            (true, Some(_), _) => anyhow::bail!(
+                "--timestamps: {} carries its own times; replay it without",
+                dir.display()
+            ),
+            (false, _, Some(_)) => anyhow::bail!(
+                "--topic: {} is not an MCAP file; --topic picks an MCAP file's image topic",
+                dir.display()
+            ),
+            (false, _, None) => Replay::open(dir, timestamps, fps, speed, looped)?,
+        };
         eprintln!(
             "camera: replaying {} frames from {} at {speed}x speed",
             replay.len(),

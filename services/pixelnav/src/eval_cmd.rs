@@ -184,6 +184,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
             seed: a.seed,
             config: ConfigDir::default(),
             chaos: chaos_settings(a.chaos, a.chaos_liveness_s)?,
+            record: None,
         },
     };
     let mut terminal = Terminal {
@@ -205,13 +206,14 @@ pub fn run(a: EvalArgs) -> Result<()> {
 }
 
 /// `pixelnav demo`: one run of the full pipeline, as processes, on Space 1 with a target obstacle.
-pub fn demo(out: &Path, quiet: bool) -> Result<()> {
+pub fn demo(out: &Path, quiet: bool, record: Option<std::path::PathBuf>) -> Result<()> {
     let ctx = RunContext {
         robot: "config/robot.toml".into(),
         method: "config/method.toml".into(),
         seed: 1,
         config: ConfigDir::default(),
         chaos: None,
+        record: record.clone(),
     };
     let mut terminal = Terminal {
         teach_bars: !quiet,
@@ -243,5 +245,14 @@ pub fn demo(out: &Path, quiet: bool) -> Result<()> {
         print!("{}", pixelnav_monitor::table(rep));
     }
     println!("trajectory: {}", d.picture.display());
+    if let Some(session) = &d.session {
+        println!(
+            "recorded: {} ({})",
+            session.display(),
+            session
+                .join(pixelnav_recorder::mcap_session::FILE)
+                .display()
+        );
+    }
     Ok(())
 }

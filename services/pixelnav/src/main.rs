@@ -42,6 +42,10 @@ enum Command {
         out: std::path::PathBuf,
         #[arg(long)]
         quiet: bool,
+        /// Also record the run: a session (folder and `session.mcap`) in the first free
+        /// `DIR/NNNN`.
+        #[arg(long, value_name = "DIR")]
+        record: Option<std::path::PathBuf>,
     },
     /// Fetch and verify what runs need and a robot may lack: the pinned ONNX Runtime library
     /// (from PyPI, checksummed) and the shipped models. Run it where there is a network, then
@@ -109,7 +113,7 @@ fn main() {
         Command::Eval(a) => eval_cmd::run(a),
         Command::Fuzz(a) => fuzz::run(a),
         Command::Setup => setup(),
-        Command::Demo { out, quiet } => eval_cmd::demo(&out, quiet),
+        Command::Demo { out, quiet, record } => eval_cmd::demo(&out, quiet, record),
         Command::Latency(a) => pixelnav_monitor::service::run(a),
         Command::Status(a) => pipeline_cmd::status(a),
         Command::Down(a) => pipeline_cmd::down(a),

@@ -11,12 +11,15 @@
 //!   values as published: 1 = traversable) with `masks.csv`, and `subgoal_pixels.csv`;
 //! - `traces.jsonl`: the trace of every message (topic, frame, per-stage stamps; odometry only
 //!   with `--stage-inputs`);
+//! - `session.mcap`: every recorded message (masks and subgoal pixels always) on one timeline, for
+//!   Foxglove and ROS 2's bag tools ([`mcap_session`] lists the channels); off with `--no-mcap`;
 //! - `session.json`: what was recorded and what was dropped, rewritten atomically as it goes.
 //!
 //! [`session::SessionWriter`] writes a session, [`read::read_session`] reads its messages back in
 //! the order they were published, so a stage can be replayed on them (see the controller's
 //! regression test).
 
+pub mod mcap_session;
 pub mod read;
 pub mod service;
 pub mod session;

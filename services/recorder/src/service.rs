@@ -29,6 +29,16 @@ pub struct RecorderArgs {
     /// controller's stage can be replayed from the session.
     #[arg(long)]
     pub stage_inputs: bool,
+    /// No `session.mcap` (the folder only).
+    #[arg(long)]
+    pub no_mcap: bool,
+    /// How the MCAP file's chunks are compressed: zstd, lz4 or none.
+    #[arg(long, default_value = "lz4")]
+    pub mcap_compression: pixelnav_mcap::Compression,
+    /// An MCAP chunk is written once it holds this many KiB (or a second has passed): what a
+    /// kill can lose at most.
+    #[arg(long, default_value_t = 1024)]
+    pub mcap_chunk_kib: u64,
 }
 
 struct Wiring<'a> {
@@ -73,10 +83,15 @@ pub fn run(args: RecorderArgs) -> Result<()> {
         every: args.every,
         queue: args.queue,
         stage_inputs: args.stage_inputs,
+        mcap: (!args.no_mcap).then_some(pixelnav_mcap::WriterOptions {
+            compression: args.mcap_compression,
+            chunk_bytes: args.mcap_chunk_kib.max(1) * 1024,
+        }),
     };
+    let inputs = options.records_stage_inputs();
     let session = SessionWriter::create(&dir, options)?;
     let node = Node::open(&args.pipeline, "recorder")?;
-    let t = Topics::open(node.bus(), args.stage_inputs)?;
+    let t = Topics::open(node.bus(), inputs)?;
     let sources = t.sources();
     eprintln!(
         "recorder: recording pipeline {} into {}",

@@ -12,6 +12,7 @@ use pixelnav_files::{AppendLog, FileError, write_atomically};
 use pixelnav_graph::tum::{PlanarPose, camera_convention_line};
 use pixelnav_types::{Command, FrameHeader, MaskHeader, Odometry, Subgoal, SubgoalPixel, Trace};
 
+use crate::mcap_session::SessionMcap;
 use crate::traces::trace_json;
 
 /// The manifest's format tag; a reader refuses others.
@@ -39,6 +40,8 @@ pub enum RecordError {
     WriterStopped,
     #[error("the image writer panicked")]
     WriterPanicked,
+    #[error(transparent)]
+    Mcap(#[from] pixelnav_mcap::McapFileError),
 }
 
 /// What to record beside frames, commands, subgoals and odometry.
@@ -53,7 +56,19 @@ pub struct SessionOptions {
     /// Also every mask and subgoal pixel: the controller's inputs, so that its stage can be
     /// replayed from the session.
     pub stage_inputs: bool,
+    /// Also `session.mcap` (every recorded message on one timeline), written this way.
+    pub mcap: Option<pixelnav_mcap::WriterOptions>,
 }
+
+impl SessionOptions {
+    /// Whether masks and subgoal pixels are recorded (into the folder or the MCAP file).
+    pub fn records_stage_inputs(&self) -> bool {
+        self.stage_inputs || self.mcap.is_some()
+    }
+}
+
+/// How often the MCAP file's open chunk is written out: what a kill can lose at most.
+const MCAP_FLUSH: Duration = Duration::from_secs(1);
 
 #[derive(Debug, Default, Clone, Copy)]
 struct Counts {
@@ -135,6 +150,11 @@ pub struct SessionWriter {
     subgoal_pixels_csv: Option<AppendLog>,
     odometry_csv: AppendLog,
     traces: AppendLog,
+    /// `session.mcap`, unless recording without it; None after a failure stopped it.
+    mcap: Option<SessionMcap>,
+    /// Messages per MCAP channel, once the file is finished.
+    mcap_messages: Option<std::collections::BTreeMap<String, u64>>,
+    last_mcap_flush: Instant,
     /// None once finished.
     images: Option<Sender<Image>>,
     writer: Option<JoinHandle<Result<(), RecordError>>>,
@@ -186,8 +206,15 @@ impl SessionWriter {
             }
             Ok(())
         });
+        let mcap = options
+            .mcap
+            .map(|o| SessionMcap::create(dir, o))
+            .transpose()?;
         let w = SessionWriter {
             dir: dir.to_path_buf(),
+            mcap,
+            mcap_messages: None,
+            last_mcap_flush: Instant::now(),
             frames_csv: log("frames.csv", Some("frame_id,capture_s,file"))?,
             frames_tum: log("frames.tum", None)?,
             masks_csv: optional(
@@ -262,6 +289,11 @@ impl SessionWriter {
             return;
         }
         drop(self.images.take());
+        if let Some(mut m) = self.mcap.take() {
+            // Its summary where the disk still takes it; otherwise the file ends after its last
+            // complete chunk.
+            let _ = m.finish();
+        }
         let writer = self.writer.take().map(|w| w.join());
         // The image writer's own error says more than "it stopped".
         let reason = match (&cause, writer) {
@@ -303,6 +335,9 @@ impl SessionWriter {
             return Ok(());
         }
         let t = self.rel(o.trace.capture_ns);
+        if let Some(m) = &mut self.mcap {
+            m.odometry(o)?;
+        }
         if self.options.stage_inputs {
             self.traces.line(&trace_json("odometry", &o.trace))?;
         }
@@ -339,6 +374,9 @@ impl SessionWriter {
         if !h.trace.frame_id.is_multiple_of(self.options.every) {
             return Ok(());
         }
+        if let Some(m) = &mut self.mcap {
+            m.frame(h, rgb)?;
+        }
         let t = self.rel(h.trace.capture_ns);
         let name = format!("{:06}.png", self.c.frames_recorded + self.c.frames_dropped);
         let path = self.dir.join("frames").join(&name);
@@ -359,6 +397,12 @@ impl SessionWriter {
 
     pub fn on_mask(&mut self, h: &MaskHeader, mask: &[u8]) -> Result<(), RecordError> {
         if !self.recording() {
+            return Ok(());
+        }
+        if let Some(m) = &mut self.mcap {
+            m.mask(h, mask)?;
+        }
+        if !self.options.stage_inputs {
             return Ok(());
         }
         let t = self.rel(h.trace.capture_ns);
@@ -401,6 +445,9 @@ impl SessionWriter {
             &m.trace,
             &row,
         )?;
+        if let Some(mcap) = &mut self.mcap {
+            mcap.command(m)?;
+        }
         self.c.commands += 1;
         Ok(())
     }
@@ -421,6 +468,9 @@ impl SessionWriter {
             &s.trace,
             &row,
         )?;
+        if let Some(m) = &mut self.mcap {
+            m.subgoal(s)?;
+        }
         self.c.subgoals += 1;
         Ok(())
     }
@@ -430,6 +480,9 @@ impl SessionWriter {
     pub fn on_subgoal_pixel(&mut self, p: &SubgoalPixel) -> Result<(), RecordError> {
         if !self.recording() {
             return Ok(());
+        }
+        if let Some(m) = &mut self.mcap {
+            m.subgoal_pixel(p)?;
         }
         let t = self.rel(p.trace.capture_ns);
         if let Some(csv) = &mut self.subgoal_pixels_csv {
@@ -443,8 +496,15 @@ impl SessionWriter {
         Ok(())
     }
 
-    /// Rewrites the manifest every 2 s, so a crash leaves an accurate one.
+    /// Rewrites the manifest every 2 s, so a crash leaves an accurate one, and writes the MCAP
+    /// file's open chunk every second.
     pub fn tick(&mut self) -> Result<(), RecordError> {
+        if let Some(m) = &mut self.mcap
+            && self.last_mcap_flush.elapsed() > MCAP_FLUSH
+        {
+            m.flush()?;
+            self.last_mcap_flush = Instant::now();
+        }
         if self.stopped.is_none() && self.last_manifest.elapsed() > Duration::from_secs(2) {
             self.write_manifest(false)?;
             self.last_manifest = Instant::now();
@@ -471,6 +531,12 @@ impl SessionWriter {
             m["stopped"] = reason.as_str().into();
             m["unrecorded"] = c.unrecorded.into();
         }
+        if o.mcap.is_some() {
+            m["mcap"] = crate::mcap_session::FILE.into();
+        }
+        if let Some(counts) = &self.mcap_messages {
+            m["mcap_messages"] = serde_json::json!(counts);
+        }
         if o.stage_inputs {
             m["masks_recorded"] = c.masks_recorded.into();
             m["masks_dropped"] = c.masks_dropped.into();
@@ -495,6 +561,9 @@ impl SessionWriter {
         drop(self.images.take());
         let writer = self.writer.take().ok_or(RecordError::WriterStopped)?;
         writer.join().map_err(|_| RecordError::WriterPanicked)??;
+        if let Some(m) = &mut self.mcap {
+            self.mcap_messages = Some(m.finish()?);
+        }
         let (frames, masks) = self.written();
         let written = frames + masks;
         for log in [

@@ -5,6 +5,11 @@ use serde_json::{Value, json};
 
 /// The `traces.jsonl` line of a message of `topic`.
 pub fn trace_json(topic: &str, t: &Trace) -> String {
+    trace_value(topic, t).to_string()
+}
+
+/// [`trace_json`] as a JSON value, for a message that adds fields to it.
+pub fn trace_value(topic: &str, t: &Trace) -> Value {
     let stages: Vec<Value> = t
         .stamps()
         .iter()
@@ -23,7 +28,6 @@ pub fn trace_json(topic: &str, t: &Trace) -> String {
         "capture_ns": t.capture_ns,
         "stages": stages,
     })
-    .to_string()
 }
 
 /// A `traces.jsonl` line that is not a trace.
