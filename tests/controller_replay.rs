@@ -72,7 +72,7 @@ fn the_controller_stage_replays_a_recorded_session_command_for_command() {
                     inputs.push((at, Input::Mask(header, mask, at)));
                 }
             }
-            Message::Command(_) => {}
+            Message::Command(_) | Message::Subgoal(_) => {}
         }
     }
     inputs.sort_by_key(|(at, _)| *at);

@@ -4,10 +4,9 @@
 
 mod common;
 
-use std::process::Stdio;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use common::{pixelnav, run_ok, scratch, unique_pipeline};
+use common::{pixelnav, run_ok, scratch, start_recorder, unique_pipeline};
 
 #[test]
 fn the_recorder_on_a_full_disk_keeps_what_it_wrote_says_so_once_and_keeps_running() {
@@ -15,19 +14,12 @@ fn the_recorder_on_a_full_disk_keeps_what_it_wrote_says_so_once_and_keeps_runnin
     let dir = scratch(&format!("pixelnav-full-{name}"));
     let session = dir.join("session");
     let log = dir.join("recorder.log");
-    let mut recorder = pixelnav()
-        .args(["service", "recorder", "--pipeline", &name, "--out"])
-        .arg(&session)
-        .env("PIXELNAV_FILES_FULL_AFTER_BYTES", "1000000")
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(&log).unwrap())
-        .spawn()
-        .unwrap();
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while !session.join("session.json").is_file() {
-        assert!(Instant::now() < deadline, "the recorder did not start");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    let mut recorder = start_recorder(
+        &name,
+        &session,
+        &[("PIXELNAV_FILES_FULL_AFTER_BYTES", "1000000")],
+        std::fs::File::create(&log).unwrap().into(),
+    );
     std::thread::sleep(Duration::from_millis(1500));
     run_ok(&[
         "bus",

@@ -35,7 +35,7 @@ def main():
     with open(path, "rb") as f:
         reader = NonSeekingReader(f, validate_crcs=True)
         try:
-            for schema, channel, message in reader.iter_messages():
+            for schema, channel, message in reader.iter_messages(log_time_order=False):
                 counts[channel.topic] += 1
                 channels[channel.topic] = {
                     "schema": schema.name if schema else None,

@@ -72,6 +72,30 @@ pub fn scratch(name: &str) -> std::path::PathBuf {
     dir
 }
 
+/// Starts `pixelnav service recorder --pipeline NAME --out SESSION` (stderr to `stderr`, with
+/// `env` added) and waits until it has written its first manifest.
+pub fn start_recorder(
+    name: &str,
+    session: &std::path::Path,
+    env: &[(&str, &str)],
+    stderr: std::process::Stdio,
+) -> std::process::Child {
+    let child = pixelnav()
+        .args(["service", "recorder", "--pipeline", name, "--out"])
+        .arg(session)
+        .envs(env.iter().copied())
+        .stdout(std::process::Stdio::null())
+        .stderr(stderr)
+        .spawn()
+        .expect("start the recorder");
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !session.join("session.json").is_file() {
+        assert!(Instant::now() < deadline, "the recorder did not start");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    child
+}
+
 /// A unique pipeline name per test and process, so tests running in parallel never cross.
 pub fn unique_pipeline(tag: &str) -> String {
     use std::sync::atomic::{AtomicU32, Ordering};

@@ -70,14 +70,19 @@ impl Node {
     }
 
     /// The last heartbeat, STOPPING, with the count of samples published; says on stderr how
-    /// many messages the service sent per topic (what a recording of the run is checked against).
+    /// many messages the service sent per topic (what a recording of the run is checked against)
+    /// and the CPU time it used.
     pub fn stopping(mut self, published: u64) -> Result<(), BusError> {
         let sent: Vec<String> = (self.bus.sent_counts().into_iter())
             .filter(|(topic, _)| *topic != pixelnav_types::topics::HEARTBEAT.name)
             .map(|(topic, n)| format!("{topic} {n}"))
             .collect();
+        let service = self.heartbeat.service();
         if !sent.is_empty() {
-            eprintln!("{}: sent {}", self.heartbeat.service(), sent.join(", "));
+            eprintln!("{service}: sent {}", sent.join(", "));
+        }
+        if let Some(cpu_s) = process_cpu_s() {
+            eprintln!("{service}: cpu {cpu_s:.3} s");
         }
         self.heartbeat.beat(service_state::STOPPING, published)
     }
@@ -122,6 +127,17 @@ impl Node {
         }
         Ok(published)
     }
+}
+
+/// CPU time (user + system, every thread) this process has used: what `bench record` adds up.
+fn process_cpu_s() -> Option<f64> {
+    // SAFETY: getrusage fills the struct it is given.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) } != 0 {
+        return None;
+    }
+    let s = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 / 1e6;
+    Some(s(u.ru_utime) + s(u.ru_stime))
 }
 
 #[cfg(test)]

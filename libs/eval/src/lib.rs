@@ -36,7 +36,7 @@ pub use method::Method;
 pub use metrics::Metrics;
 pub use plan::{Plan, RunSpec, Scenario, Selection, Suite};
 pub use report::{Results, Run, RunRecord};
-pub use run::RunContext;
+pub use run::{RecordTo, RunContext};
 pub use run_files::ConfigDir;
 pub use space::PreparedSpace;
 
@@ -180,8 +180,8 @@ pub fn demo(
     observer.run_started(&spec);
     let session = ctx
         .record
-        .as_deref()
-        .map(pixelnav_recorder::session::next_session);
+        .as_ref()
+        .map(|r| pixelnav_recorder::session::next_session(&r.dir));
     let (result, _) = run::run_one(&spec, &space, ctx, &mut |f, d| {
         observer.running(&spec, f, d)
     })?;

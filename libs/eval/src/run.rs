@@ -33,8 +33,17 @@ pub struct RunContext {
     pub config: ConfigDir,
     /// Faults injected while each run drives ([`crate::chaos`]).
     pub chaos: Option<ChaosSettings>,
-    /// Record each run with the recorder service: a session in the first free `DIR/NNNN`.
-    pub record: Option<std::path::PathBuf>,
+    /// Record each run with the recorder service.
+    pub record: Option<RecordTo>,
+}
+
+/// Where and how runs are recorded.
+#[derive(Debug, Clone)]
+pub struct RecordTo {
+    /// A session per run in the first free `dir/NNNN`.
+    pub dir: std::path::PathBuf,
+    /// The recorder's flags beyond `--pipeline` and `--under` (`--mcap-compression zstd`).
+    pub args: Vec<String>,
 }
 
 /// Runs one episode; `progress` hears the fraction of the route done (from the simulator's
@@ -86,8 +95,8 @@ pub fn run_one(
     if let Some(chaos) = &ctx.chaos {
         crate::chaos::apply(chaos, &mut cfg);
     }
-    if let Some(root) = &ctx.record {
-        add_recorder(&mut cfg, &ctx.config.eval_pipeline(), root)?;
+    if let Some(record) = &ctx.record {
+        add_recorder(&mut cfg, &ctx.config.eval_pipeline(), record)?;
     }
     write_toml(&pipe, &cfg)?;
     let _ = std::fs::remove_file(&episode);
@@ -144,8 +153,9 @@ pub fn run_one(
 fn add_recorder(
     cfg: &mut PipelineConfig,
     template: &std::path::Path,
-    root: &std::path::Path,
+    record: &RecordTo,
 ) -> Result<(), EvalError> {
+    let root = &record.dir;
     std::fs::create_dir_all(root).map_err(EvalError::io(root))?;
     let root = absolute(root);
     let monitor = cfg.services.iter().find(|s| s.name == "monitor");
@@ -165,6 +175,7 @@ fn add_recorder(
         "--under".into(),
         root.display().to_string(),
     ];
+    recorder.args.extend(record.args.iter().cloned());
     cfg.services.insert(0, recorder);
     Ok(())
 }

@@ -97,7 +97,7 @@ impl McapWriter {
             sequence: BTreeMap::new(),
             buf: Vec::new(),
         };
-        w.inner = Some(inner.map_err(|e| w.error(e))?);
+        w.inner = Some(inner.map_err(|e| w.mcap_error(e))?);
         Ok(w)
     }
 
@@ -110,6 +110,17 @@ impl McapWriter {
             path: self.path.clone(),
             reason: e.to_string(),
         }
+    }
+
+    /// An mcap error with its causes: "I/O error ..." alone does not say the disk is full.
+    fn mcap_error(&self, e: mcap::McapError) -> McapFileError {
+        let mut reason = e.to_string();
+        let mut source = std::error::Error::source(&e);
+        while let Some(s) = source {
+            reason.push_str(&format!(": {s}"));
+            source = s.source();
+        }
+        self.error(reason)
     }
 
     fn writer(&mut self) -> Result<&mut mcap::Writer<SeamFile>, McapFileError> {
@@ -130,7 +141,7 @@ impl McapWriter {
             if let Some(w) = self.inner.take() {
                 drop(w.into_inner());
             }
-            self.error(e)
+            self.mcap_error(e)
         })
     }
 

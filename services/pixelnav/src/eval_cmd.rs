@@ -51,6 +51,36 @@ pub struct EvalArgs {
     quiet: bool,
 }
 
+/// The demo's run under `out` (recorded where `record` says), with its progress drawn as
+/// `label`; the terminal, whose bar the caller finishes.
+pub(crate) fn demo_run(
+    out: &Path,
+    quiet: bool,
+    record: Option<pixelnav_eval::RecordTo>,
+    label: &'static str,
+) -> Result<(pixelnav_eval::Demo, Terminal)> {
+    let ctx = RunContext {
+        robot: "config/robot.toml".into(),
+        method: "config/method.toml".into(),
+        seed: 1,
+        config: ConfigDir::default(),
+        chaos: None,
+        record,
+    };
+    let mut terminal = Terminal {
+        teach_bars: !quiet,
+        run_bars: true,
+        run_label: Some(label),
+        banner: Some(
+            "demo: the PixelNav pipeline (sim, traversability, features, localizer, subgoal, controller, monitor) on Space 1 with a crate on the route",
+        ),
+        run_lines: false,
+        bar: None,
+    };
+    let d = pixelnav_eval::demo(out, &ctx, &graph_builder(quiet), &mut terminal)?;
+    Ok((d, terminal))
+}
+
 /// The command's `graph build`, handed to the library for each space it teaches.
 fn graph_builder(quiet: bool) -> impl Fn(&Path, &Path, &Path, &Path) -> Result<(), BoxError> {
     move |teach, graph, method, robot| {
@@ -60,7 +90,7 @@ fn graph_builder(quiet: bool) -> impl Fn(&Path, &Path, &Path, &Path) -> Result<(
 }
 
 /// Progress bars on stderr (teaching, each run) and, for the evaluation, a line per run.
-struct Terminal {
+pub(crate) struct Terminal {
     teach_bars: bool,
     run_bars: bool,
     /// The run bar's label; default: "space scenario trial method".
@@ -72,7 +102,7 @@ struct Terminal {
 }
 
 impl Terminal {
-    fn finish_bar(&mut self) {
+    pub(crate) fn finish_bar(&mut self) {
         if let Some(mut bar) = self.bar.take() {
             bar.finish("");
         }
@@ -207,25 +237,8 @@ pub fn run(a: EvalArgs) -> Result<()> {
 
 /// `pixelnav demo`: one run of the full pipeline, as processes, on Space 1 with a target obstacle.
 pub fn demo(out: &Path, quiet: bool, record: Option<std::path::PathBuf>) -> Result<()> {
-    let ctx = RunContext {
-        robot: "config/robot.toml".into(),
-        method: "config/method.toml".into(),
-        seed: 1,
-        config: ConfigDir::default(),
-        chaos: None,
-        record: record.clone(),
-    };
-    let mut terminal = Terminal {
-        teach_bars: !quiet,
-        run_bars: true,
-        run_label: Some("demo"),
-        banner: Some(
-            "demo: the PixelNav pipeline (sim, traversability, features, localizer, subgoal, controller, monitor) on Space 1 with a crate on the route",
-        ),
-        run_lines: false,
-        bar: None,
-    };
-    let d = pixelnav_eval::demo(out, &ctx, &graph_builder(quiet), &mut terminal)?;
+    let record = record.map(|dir| pixelnav_eval::RecordTo { dir, args: vec![] });
+    let (d, mut terminal) = demo_run(out, quiet, record, "demo")?;
     terminal.finish_bar();
     let (r, m) = (&d.result, &d.metrics);
     println!(

@@ -11,6 +11,7 @@ mod inspect_cmd;
 mod pipeline_cmd;
 mod pipeline_inputs;
 mod progress;
+mod record_cmd;
 mod service_cmd;
 mod sim_cmd;
 
@@ -68,6 +69,9 @@ enum Command {
     Down(pipeline_cmd::DownArgs),
     /// Replace the service of a stage while the pipeline runs (make-before-break).
     Swap(pipeline_cmd::SwapArgs),
+    /// Recorded sessions: convert a folder session to MCAP.
+    #[command(subcommand)]
+    Record(record_cmd::RecordCommand),
     /// Per-stage and end-to-end latency of a running pipeline (live table, JSON, CSV, PNG).
     Latency(pixelnav_monitor::service::MonitorArgs),
     /// Run one pipeline service in this process (the supervisor starts services this way).
@@ -115,6 +119,7 @@ fn main() {
         Command::Setup => setup(),
         Command::Demo { out, quiet, record } => eval_cmd::demo(&out, quiet, record),
         Command::Latency(a) => pixelnav_monitor::service::run(a),
+        Command::Record(c) => record_cmd::run(c),
         Command::Status(a) => pipeline_cmd::status(a),
         Command::Down(a) => pipeline_cmd::down(a),
         Command::Swap(a) => pipeline_cmd::swap(a),

@@ -74,8 +74,14 @@ fn num(x: f32) -> Value {
 }
 
 impl SessionMcap {
+    /// `dir/session.mcap`.
     pub fn create(dir: &Path, options: WriterOptions) -> Result<SessionMcap, McapFileError> {
-        let mut w = McapWriter::create(&dir.join(FILE), options)?;
+        SessionMcap::create_at(&dir.join(FILE), options)
+    }
+
+    /// The session's MCAP file at `path` (a conversion's temporary name).
+    pub fn create_at(path: &Path, options: WriterOptions) -> Result<SessionMcap, McapFileError> {
+        let mut w = McapWriter::create(path, options)?;
         let int = json!({"type": "integer"});
         let number = json!({"type": ["number", "null"]});
         let boolean = json!({"type": "boolean"});

@@ -2,14 +2,14 @@
 //! they became available on the bus, for replaying a stage without processes
 //! (`pixelnav_bus::Node::testing`).
 //!
-//! Each CSV row of `masks.csv`, `subgoal_pixels.csv`, `odometry.csv` and `commands.csv` has its
-//! trace in `traces.jsonl` (the n-th line of that topic), which gives the absolute capture time
-//! and every stage's stamps. Odometry, masks and subgoal pixels are only there in sessions
+//! Each CSV row of `masks.csv`, `subgoal_pixels.csv`, `odometry.csv`, `commands.csv` and
+//! `subgoals.csv` has its trace in `traces.jsonl` (the n-th line of that topic), which gives the
+//! absolute capture time and every stage's stamps. Odometry, masks and subgoal pixels are only there in sessions
 //! recorded with `--stage-inputs`.
 
 use std::path::{Path, PathBuf};
 
-use pixelnav_types::{Command, MaskHeader, Odometry, SubgoalPixel, Trace};
+use pixelnav_types::{Command, MaskHeader, Odometry, Subgoal, SubgoalPixel, Trace};
 
 use crate::session::FORMAT;
 use crate::traces::parse_trace_line;
@@ -33,6 +33,8 @@ pub enum Message {
     Odometry(Odometry),
     /// `v` and `w` as recorded, to 4 decimals.
     Command(Command),
+    /// The localizer's output (`path_nodes` and `goal_reached` are not in the folder).
+    Subgoal(Subgoal),
 }
 
 /// A message and when it became available: its last stage's publication time.
@@ -66,6 +68,7 @@ pub fn read_session(dir: &Path) -> Result<Vec<Recorded>, SessionError> {
         ("subgoal_pixel", "subgoal_pixels.csv"),
         ("odometry", "odometry.csv"),
         ("command", "commands.csv"),
+        ("subgoal", "subgoals.csv"),
     ] {
         let path = dir.join(file);
         if !path.exists() {
@@ -172,6 +175,16 @@ fn parse_row(dir: &Path, topic: &str, f: &[&str], trace: Trace) -> Result<Messag
             v: field(f, 4, "v")?,
             w: field(f, 5, "w")?,
             placed: field(f, 6, "placed")?,
+        }),
+        // capture_s,frame_id,localized_node,subgoal_node,goal_node,confidence,state
+        "subgoal" => Message::Subgoal(Subgoal {
+            trace,
+            localized_node: field(f, 2, "localized_node")?,
+            subgoal_node: field(f, 3, "subgoal_node")?,
+            goal_node: field(f, 4, "goal_node")?,
+            confidence: field(f, 5, "confidence")?,
+            state: field(f, 6, "state")?,
+            ..Subgoal::default()
         }),
         // capture_s,frame_id,v,w,idle,goal_reached,end_to_end_ms
         _ => Message::Command(Command {

@@ -5,6 +5,7 @@ mod graph;
 mod ipc;
 mod mppi;
 mod perception;
+mod record;
 
 use std::path::PathBuf;
 
@@ -18,6 +19,9 @@ pub enum BenchCommand {
     Mppi(mppi::MppiArgs),
     /// Per-frame cost of each perception stage on CPU, against Python onnxruntime on the same models.
     Perception(perception::PerceptionArgs),
+    /// CPU cost of recording: the demo with the recorder (per MCAP compression) against the
+    /// demo without it, in one invocation.
+    Record(record::RecordArgs),
     /// Building a 100k-node graph and localizing against it.
     Graph(graph::GraphBenchArgs),
     /// A peer process of `bench ipc` (started by it).
@@ -32,6 +36,7 @@ pub fn run(c: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Mppi(a) => mppi::run(a),
         BenchCommand::Graph(a) => graph::run(a),
         BenchCommand::Perception(a) => perception::run(a),
+        BenchCommand::Record(a) => record::run(a),
     }
 }
 

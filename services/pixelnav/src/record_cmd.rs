@@ -1,0 +1,68 @@
+//! `pixelnav record ...`: recorded sessions (the recorder service writes them).
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::Subcommand;
+
+use crate::progress::Progress;
+
+#[derive(Subcommand)]
+pub enum RecordCommand {
+    /// Write a folder session's `session.mcap` (sessions recorded before the recorder wrote MCAP,
+    /// or with --no-mcap), with the channels the recorder writes today.
+    Convert(ConvertArgs),
+}
+
+#[derive(clap::Args)]
+pub struct ConvertArgs {
+    /// The session folder (with session.json).
+    dir: PathBuf,
+    /// The format to write: mcap.
+    #[arg(long, default_value = "mcap")]
+    to: String,
+    /// How the MCAP file's chunks are compressed: zstd, lz4 or none.
+    #[arg(long, default_value = "lz4")]
+    compression: pixelnav_mcap::Compression,
+    #[arg(long)]
+    quiet: bool,
+}
+
+pub fn run(c: RecordCommand) -> Result<()> {
+    match c {
+        RecordCommand::Convert(a) => convert(a),
+    }
+}
+
+fn convert(a: ConvertArgs) -> Result<()> {
+    match a.to.as_str() {
+        "mcap" => {}
+        "rrd" => anyhow::bail!(
+            "--to rrd: the rerun export is not implemented yet; --to mcap writes a file Foxglove opens"
+        ),
+        other => anyhow::bail!("--to {other:?}: the formats are mcap"),
+    }
+    let options = pixelnav_mcap::WriterOptions {
+        compression: a.compression,
+        ..Default::default()
+    };
+    let mut bar = Progress::new("convert", !a.quiet);
+    let c = pixelnav_recorder::convert::convert_to_mcap(&a.dir, options, &mut |done, all| {
+        bar.update(
+            done as f64 / all.max(1) as f64,
+            &format!("{done}/{all} frames"),
+        )
+    })?;
+    bar.finish("");
+    println!(
+        "{}: {} frames, {} masks, {} subgoal pixels, {} subgoals, {} commands, {} odometry",
+        a.dir.join(pixelnav_recorder::mcap_session::FILE).display(),
+        c.frames,
+        c.masks,
+        c.subgoal_pixels,
+        c.subgoals,
+        c.commands,
+        c.odometry
+    );
+    Ok(())
+}
