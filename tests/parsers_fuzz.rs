@@ -6,7 +6,7 @@ mod common;
 
 use common::{json, pixelnav, scratch};
 
-const READERS: usize = 13;
+const READERS: usize = 14;
 
 #[test]
 fn no_reader_panics_or_crashes_on_damaged_input() {

@@ -29,11 +29,51 @@ pub enum ImageReadError {
     Image(String),
 }
 
+/// The largest record a replay reads (a 4K RGB frame is 25 MB): a damaged length field is an
+/// error, not an allocation of petabytes.
+const MAX_RECORD_BYTES: usize = 256 << 20;
+
+/// The messages of an MCAP file held in `bytes`, in file order, each record no larger than
+/// [`MAX_RECORD_BYTES`].
+struct Messages<'a> {
+    reader: mcap::sans_io::MessageReader,
+    rest: &'a [u8],
+}
+
+fn messages(bytes: &[u8]) -> Messages<'_> {
+    let options =
+        mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(MAX_RECORD_BYTES);
+    Messages {
+        reader: mcap::sans_io::MessageReader::new_with_options(options),
+        rest: bytes,
+    }
+}
+
+impl Iterator for Messages<'_> {
+    type Item = mcap::McapResult<mcap::Message<'static>>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        use mcap::sans_io::MessageReadEvent;
+        loop {
+            match self.reader.next_event()? {
+                Ok(MessageReadEvent::ReadRequest(n)) => {
+                    let n = n.min(self.rest.len());
+                    self.reader.insert(n).copy_from_slice(&self.rest[..n]);
+                    self.reader.notify_read(n);
+                    self.rest = &self.rest[n..];
+                }
+                Ok(MessageReadEvent::Message(m)) => return Some(Ok(m)),
+                Err(e) => return Some(Err(e)),
+            }
+        }
+    }
+}
+
 /// The image channels of an MCAP file held in `bytes`, in topic order. Reads the whole file
 /// (a file cut off by a kill reads up to its last complete chunk).
 pub fn image_channels(path: &Path, bytes: &[u8]) -> Result<Vec<ImageChannel>, ImageReadError> {
     let mut found: std::collections::BTreeMap<String, ImageChannel> = Default::default();
-    for m in mcap::MessageStream::new(bytes).map_err(|e| file_error(path, e))? {
+    for m in messages(bytes) {
         let m = match m {
             Ok(m) => m,
             Err(_) if !found.is_empty() => break, // the end of a cut-off file
@@ -68,9 +108,7 @@ pub fn image_messages<'a>(
     bytes: &'a [u8],
     topic: &'a str,
 ) -> impl Iterator<Item = (u64, std::borrow::Cow<'a, [u8]>, String)> + 'a {
-    mcap::MessageStream::new(bytes)
-        .into_iter()
-        .flatten()
+    messages(bytes)
         // A cut-off file ends at its last complete chunk.
         .map_while(Result::ok)
         .filter(move |m| m.channel.topic == topic)

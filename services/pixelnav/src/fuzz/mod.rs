@@ -23,7 +23,7 @@ use targets::{TARGETS, Target};
 #[derive(clap::Args)]
 pub struct FuzzArgs {
     /// Comma-separated readers (default: all): graph, tum, timestamps, camera-info, robot,
-    /// world, method, pipeline, mjpeg, yuyv, set-point, can-feedback, trace-line.
+    /// world, method, pipeline, mjpeg, yuyv, set-point, can-feedback, trace-line, mcap-images.
     #[arg(long)]
     parsers: Option<String>,
     /// Damaged inputs per reader.

@@ -30,7 +30,7 @@ macro_rules! repo_file {
     };
 }
 
-pub const TARGETS: [Target; 13] = [
+pub const TARGETS: [Target; 14] = [
     Target {
         name: "graph",
         reads: "graph files (.pnvg)",
@@ -231,7 +231,77 @@ pub const TARGETS: [Target; 13] = [
         reseal: None,
         parse: |b| drop(pixelnav_recorder::traces::parse_trace_line(&text(b))),
     },
+    Target {
+        name: "mcap-images",
+        reads: "MCAP files a camera replays (the recorder's, ROS 2 bags)",
+        seeds: mcap_seeds,
+        reseal: None,
+        parse: read_mcap_images,
+    },
 ];
+
+/// What `pixelnav service camera --replay FILE.mcap` reads of a file: its image channels, then
+/// every image of each, decoded.
+fn read_mcap_images(b: &[u8]) {
+    use pixelnav_mcap::images::{decode_rgb8, image_channels, image_messages};
+    let Ok(channels) = image_channels(Path::new(FILE), b) else {
+        return;
+    };
+    for c in channels {
+        for (_, data, schema) in image_messages(b, &c.topic) {
+            let _ = decode_rgb8(&schema, &data);
+        }
+    }
+}
+
+/// Small recordings as the recorder writes them (lz4, chunk CRCs) and without compression or
+/// chunk CRCs (a CRC of 0 is not checked), so that damage reaches the image decoder too.
+fn mcap_seeds() -> Vec<Vec<u8>> {
+    use pixelnav_mcap::ros2::{Image, encode_image, image_type};
+    let mut seeds = Vec::new();
+    for (compression, crcs) in [(Some(mcap::Compression::Lz4), true), (None, false)] {
+        let mut out = std::io::Cursor::new(Vec::new());
+        {
+            let mut w = mcap::WriteOptions::new()
+                .compression(compression)
+                .calculate_chunk_crcs(crcs)
+                .chunk_size(Some(300))
+                .create(&mut out)
+                .expect("an in-memory MCAP writer");
+            let t = image_type();
+            let schema = w
+                .add_schema(t.name, "ros2msg", t.definition.as_bytes())
+                .unwrap();
+            let ch = w
+                .add_channel(schema, "/pixelnav/frame", "cdr", &Default::default())
+                .unwrap();
+            let mut buf = Vec::new();
+            for (i, encoding) in ["rgb8", "bgr8", "mono8"].into_iter().enumerate() {
+                let data: Vec<u8> = (0..8 * 6 * 3).map(|p| (p * 7 + i) as u8).collect();
+                let image = Image {
+                    stamp_ns: i as u64 * 100_000_000,
+                    frame_id: "camera",
+                    width: 8,
+                    height: 6,
+                    encoding,
+                    step: if encoding == "mono8" { 8 } else { 24 },
+                    data: &data,
+                };
+                encode_image(&image, &mut buf);
+                let header = mcap::records::MessageHeader {
+                    channel_id: ch,
+                    sequence: i as u32,
+                    log_time: image.stamp_ns,
+                    publish_time: image.stamp_ns,
+                };
+                w.write_to_known_channel(&header, &buf).unwrap();
+            }
+            w.finish().unwrap();
+        }
+        seeds.push(out.into_inner());
+    }
+    seeds
+}
 
 /// Readers take text: invalid UTF-8 reaches them replaced, as a lossy reader would pass it.
 fn text(b: &[u8]) -> String {
