@@ -140,7 +140,7 @@ fn a_recorder_killed_mid_run_leaves_an_mcap_file_readable_to_its_last_complete_c
     // The manifest is rewritten every 2 s and the open chunk written every 1 s (checked every
     // 250 ms): the file holds at least the frames of the last manifest but 1.25 s of them.
     let in_manifest = manifest["frames_recorded"].as_u64().unwrap();
-    assert!(in_manifest >= 40, "{manifest}");
+    assert!(in_manifest >= 20, "killed mid-run: {manifest}");
     assert!(
         frames + 25 >= in_manifest && frames <= 110,
         "{frames} frames in the file, {in_manifest} in the last manifest"

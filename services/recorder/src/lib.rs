@@ -11,8 +11,9 @@
 //!   values as published: 1 = traversable) with `masks.csv`, and `subgoal_pixels.csv`;
 //! - `traces.jsonl`: the trace of every message (topic, frame, per-stage stamps; odometry only
 //!   with `--stage-inputs`);
-//! - `session.mcap`: every recorded message (masks and subgoal pixels always) on one timeline, for
-//!   Foxglove and ROS 2's bag tools ([`mcap_session`] lists the channels); off with `--no-mcap`;
+//! - `session.mcap`: every recorded message (masks and subgoal pixels always, frames every
+//!   `--every`-th as in `frames/`) on one timeline, for Foxglove and ROS 2's bag tools
+//!   ([`mcap_session`] lists the channels); off with `--no-mcap`;
 //! - `session.json`: what was recorded and what was dropped, rewritten atomically as it goes.
 //!
 //! [`session::SessionWriter`] writes a session, [`read::read_session`] reads its messages back in
