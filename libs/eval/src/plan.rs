@@ -145,12 +145,21 @@ impl RunSpec {
             scenario,
             trial,
             method,
-            dir: out
-                .join(space)
-                .join(scenario.name())
-                .join(format!("trial{trial}"))
-                .join(method.name()),
+            dir: out.join(RunSpec::suite_path(space, scenario, trial, method)),
         }
+    }
+
+    /// `<space>/<scenario>/trial<N>/<method>`: where a run of a suite lives under its folder.
+    fn suite_path(space: &str, scenario: Scenario, trial: usize, method: Method) -> PathBuf {
+        Path::new(space)
+            .join(scenario.name())
+            .join(format!("trial{trial}"))
+            .join(method.name())
+    }
+
+    /// [`RunSpec::suite_path`] of this run (its recordings' folder under `eval --record DIR`).
+    pub fn relative_dir(&self) -> PathBuf {
+        RunSpec::suite_path(&self.space, self.scenario, self.trial, self.method)
     }
 
     /// "space1 perturbation-1 trial 1 pixelnav" (picture titles).

@@ -44,6 +44,9 @@ pub struct RecordTo {
     pub dir: std::path::PathBuf,
     /// The recorder's flags beyond `--pipeline` and `--under` (`--mcap-compression zstd`).
     pub args: Vec<String>,
+    /// Each run's sessions under `dir/<space>/<scenario>/trial<N>/<method>/` (an evaluation's
+    /// many runs, laid out as their result folders).
+    pub per_run: bool,
 }
 
 /// Runs one episode; `progress` hears the fraction of the route done (from the simulator's
@@ -96,7 +99,11 @@ pub fn run_one(
         crate::chaos::apply(chaos, &mut cfg);
     }
     if let Some(record) = &ctx.record {
-        add_recorder(&mut cfg, &ctx.config.eval_pipeline(), record)?;
+        let mut record = record.clone();
+        if record.per_run {
+            record.dir = record.dir.join(spec.relative_dir());
+        }
+        add_recorder(&mut cfg, &ctx.config.eval_pipeline(), &record)?;
     }
     write_toml(&pipe, &cfg)?;
     let _ = std::fs::remove_file(&episode);

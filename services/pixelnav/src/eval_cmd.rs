@@ -47,6 +47,11 @@ pub struct EvalArgs {
     /// Under --chaos: the liveness timeout of the services chaos may stop, seconds.
     #[arg(long, default_value_t = 3.0, requires = "chaos")]
     chaos_liveness_s: f64,
+    /// Record every run: its session (folder and `session.mcap`) in
+    /// `DIR/<space>/<scenario>/trial<N>/<method>/0000` (a recorder restarted within the run
+    /// continues in 0001).
+    #[arg(long, value_name = "DIR")]
+    record: Option<PathBuf>,
     #[arg(long)]
     quiet: bool,
 }
@@ -214,7 +219,11 @@ pub fn run(a: EvalArgs) -> Result<()> {
             seed: a.seed,
             config: ConfigDir::default(),
             chaos: chaos_settings(a.chaos, a.chaos_liveness_s)?,
-            record: None,
+            record: a.record.map(|dir| pixelnav_eval::RecordTo {
+                dir,
+                args: vec![],
+                per_run: true,
+            }),
         },
     };
     let mut terminal = Terminal {
@@ -237,7 +246,11 @@ pub fn run(a: EvalArgs) -> Result<()> {
 
 /// `pixelnav demo`: one run of the full pipeline, as processes, on Space 1 with a target obstacle.
 pub fn demo(out: &Path, quiet: bool, record: Option<std::path::PathBuf>) -> Result<()> {
-    let record = record.map(|dir| pixelnav_eval::RecordTo { dir, args: vec![] });
+    let record = record.map(|dir| pixelnav_eval::RecordTo {
+        dir,
+        args: vec![],
+        per_run: false,
+    });
     let (d, mut terminal) = demo_run(out, quiet, record, "demo")?;
     terminal.finish_bar();
     let (r, m) = (&d.result, &d.metrics);

@@ -71,6 +71,7 @@ fn run_demo(out: &Path, compression: Option<&str>) -> Result<RunCost> {
     let record = compression.map(|c| pixelnav_eval::RecordTo {
         dir: out.join(format!("rec-{c}")),
         args: vec!["--mcap-compression".into(), c.into()],
+        per_run: false,
     });
     if let Some(r) = &record {
         let _ = std::fs::remove_dir_all(&r.dir);
