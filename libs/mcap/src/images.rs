@@ -14,7 +14,9 @@ pub const COMPRESSED_IMAGE: &str = "sensor_msgs/msg/CompressedImage";
 pub struct ImageChannel {
     pub topic: String,
     pub schema: String,
-    pub messages: u64,
+    /// Each message's log time, in file order (read in the same pass, so that a replay does not
+    /// decompress the file once more to pace itself).
+    pub log_times_ns: Vec<u64>,
 }
 
 /// Why a file or one of its images cannot be read.
@@ -88,9 +90,10 @@ pub fn image_channels(path: &Path, bytes: &[u8]) -> Result<Vec<ImageChannel>, Im
                 .or_insert_with(|| ImageChannel {
                     topic: m.channel.topic.clone(),
                     schema: schema.name.clone(),
-                    messages: 0,
+                    log_times_ns: Vec::new(),
                 })
-                .messages += 1;
+                .log_times_ns
+                .push(m.log_time);
         }
     }
     Ok(found.into_values().collect())

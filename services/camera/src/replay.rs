@@ -190,8 +190,8 @@ impl Replay {
             }
         };
         let topic: &'static str = Box::leak(chosen.topic.clone().into_boxed_str());
-        let mut times = Vec::with_capacity(chosen.messages as usize);
-        for (i, (log_ns, _, _)) in image_messages(bytes, topic).enumerate() {
+        let mut times = Vec::with_capacity(chosen.log_times_ns.len());
+        for (i, &log_ns) in chosen.log_times_ns.iter().enumerate() {
             let t = log_ns as f64 / 1e9;
             if let Some(prev) = times.last()
                 && t < *prev

@@ -10,8 +10,7 @@ use pixelnav_mcap::WriterOptions;
 use pixelnav_types::{FrameHeader, Odometry, Trace};
 
 use crate::mcap_session::{FILE, SessionMcap};
-use crate::read::{Message, SessionError, read_session};
-use crate::traces::parse_trace_line;
+use crate::read::{Message, SessionError, err, read_session_with, read_traces};
 
 /// Messages written per kind.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
@@ -22,13 +21,6 @@ pub struct Converted {
     pub odometry: u64,
     pub subgoals: u64,
     pub subgoal_pixels: u64,
-}
-
-fn err(file: &Path, reason: impl ToString) -> SessionError {
-    SessionError {
-        file: file.to_path_buf(),
-        reason: reason.to_string(),
-    }
 }
 
 /// Converts the folder session `dir` into `dir/session.mcap` (which must not exist);
@@ -43,17 +35,13 @@ pub fn convert_to_mcap(
         return Err(err(&out, "already there; remove it to convert again"));
     }
     // Stage inputs, commands, subgoals: everything but frames, checked before anything is written.
-    let messages = read_session(dir)?;
-    let traces_file = dir.join("traces.jsonl");
-    let text = std::fs::read_to_string(&traces_file).map_err(|e| err(&traces_file, e))?;
-    let mut frame_traces: HashMap<u64, Trace> = HashMap::new();
-    for (i, line) in text.lines().enumerate() {
-        let (topic, trace) = parse_trace_line(line)
-            .map_err(|e| err(&traces_file, format!("line {}: {e}", i + 1)))?;
-        if topic == "frame" {
-            frame_traces.insert(trace.frame_id, trace);
-        }
-    }
+    let traces = read_traces(dir)?;
+    let messages = read_session_with(dir, &traces)?;
+    let frame_traces: HashMap<u64, Trace> = traces
+        .iter()
+        .filter(|(topic, _)| topic == "frame")
+        .map(|(_, t)| (t.frame_id, *t))
+        .collect();
     let frames_csv = dir.join("frames.csv");
     let rows = std::fs::read_to_string(&frames_csv).map_err(|e| err(&frames_csv, e))?;
     let frames: Vec<(u64, f64, String)> = rows
@@ -112,8 +100,7 @@ fn write(
     frame_traces: &HashMap<u64, Trace>,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Converted, SessionError> {
-    let mcap_err = |e: pixelnav_mcap::McapFileError| err(&e.path, e.reason);
-    let mut m = SessionMcap::create_at(tmp, options).map_err(mcap_err)?;
+    let mut m = SessionMcap::create_at(tmp, options)?;
     let mut c = Converted::default();
     // The session's clock origin: CSV times are seconds since the first message.
     let mut t0_ns: Option<u64> = None;
@@ -126,31 +113,30 @@ fn write(
         t0_ns.get_or_insert(trace.capture_ns.saturating_sub((capture_s * 1e9) as u64));
         let rgb = image::open(&path).map_err(|e| err(&path, e))?.into_rgb8();
         let (w, h) = rgb.dimensions();
-        m.frame(&FrameHeader::rgb8(trace, 0, w, h), rgb.as_raw())
-            .map_err(mcap_err)?;
+        m.frame(&FrameHeader::rgb8(trace, 0, w, h), rgb.as_raw())?;
         c.frames += 1;
         progress(i + 1, frames.len());
     }
     for r in messages {
         match &r.message {
             Message::Mask { header, mask } => {
-                m.mask(header, mask).map_err(mcap_err)?;
+                m.mask(header, mask)?;
                 c.masks += 1;
             }
             Message::SubgoalPixel(p) => {
-                m.subgoal_pixel(p).map_err(mcap_err)?;
+                m.subgoal_pixel(p)?;
                 c.subgoal_pixels += 1;
             }
             Message::Odometry(o) => {
-                m.odometry(o).map_err(mcap_err)?;
+                m.odometry(o)?;
                 c.odometry += 1;
             }
             Message::Command(cmd) => {
-                m.command(cmd).map_err(mcap_err)?;
+                m.command(cmd)?;
                 c.commands += 1;
             }
             Message::Subgoal(s) => {
-                m.subgoal(s).map_err(mcap_err)?;
+                m.subgoal(s)?;
                 c.subgoals += 1;
             }
         }
@@ -178,11 +164,11 @@ fn write(
                 w: w as f32,
                 placed: placed as u32,
             };
-            m.odometry(&o).map_err(mcap_err)?;
+            m.odometry(&o)?;
             c.odometry += 1;
         }
     }
-    m.finish().map_err(mcap_err)?;
+    m.finish()?;
     Ok(c)
 }
 

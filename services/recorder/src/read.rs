@@ -46,6 +46,26 @@ pub struct Recorded {
 
 /// The recorded messages of the session in `dir`, in publication order.
 pub fn read_session(dir: &Path) -> Result<Vec<Recorded>, SessionError> {
+    read_session_with(dir, &read_traces(dir)?)
+}
+
+/// Every line of the session's `traces.jsonl`: (topic, trace), in file order.
+pub(crate) fn read_traces(dir: &Path) -> Result<Vec<(String, Trace)>, SessionError> {
+    let traces_file = dir.join("traces.jsonl");
+    let mut traces = Vec::new();
+    for (i, line) in read(&traces_file)?.lines().enumerate() {
+        let t = parse_trace_line(line)
+            .map_err(|e| err(&traces_file, format!("line {}: {e}", i + 1)))?;
+        traces.push(t);
+    }
+    Ok(traces)
+}
+
+/// [`read_session`] with the traces already read.
+pub(crate) fn read_session_with(
+    dir: &Path,
+    traces: &[(String, Trace)],
+) -> Result<Vec<Recorded>, SessionError> {
     let manifest = dir.join("session.json");
     let text = read(&manifest)?;
     let m: serde_json::Value = serde_json::from_str(&text).map_err(|e| err(&manifest, e))?;
@@ -54,13 +74,6 @@ pub fn read_session(dir: &Path) -> Result<Vec<Recorded>, SessionError> {
             &manifest,
             format!("format {} is not {FORMAT}", m["format"]),
         ));
-    }
-    let traces_file = dir.join("traces.jsonl");
-    let mut traces: Vec<(String, Trace)> = Vec::new();
-    for (i, line) in read(&traces_file)?.lines().enumerate() {
-        let t = parse_trace_line(line)
-            .map_err(|e| err(&traces_file, format!("line {}: {e}", i + 1)))?;
-        traces.push(t);
     }
     let mut out = Vec::new();
     for (topic, file) in [
@@ -103,10 +116,16 @@ fn read(path: &Path) -> Result<String, SessionError> {
     std::fs::read_to_string(path).map_err(|e| err(path, format!("cannot read: {e}")))
 }
 
-fn err(file: &Path, reason: impl ToString) -> SessionError {
+pub(crate) fn err(file: &Path, reason: impl ToString) -> SessionError {
     SessionError {
         file: file.to_path_buf(),
         reason: reason.to_string(),
+    }
+}
+
+impl From<pixelnav_mcap::McapFileError> for SessionError {
+    fn from(e: pixelnav_mcap::McapFileError) -> SessionError {
+        err(&e.path, e.reason)
     }
 }
 
