@@ -47,13 +47,54 @@ pub struct EvalArgs {
     /// Under --chaos: the liveness timeout of the services chaos may stop, seconds.
     #[arg(long, default_value_t = 3.0, requires = "chaos")]
     chaos_liveness_s: f64,
-    /// Record every run: its session (folder and `session.mcap`) in
-    /// `DIR/<space>/<scenario>/trial<N>/<method>/0000` (a recorder restarted within the run
-    /// continues in 0001).
-    #[arg(long, value_name = "DIR")]
-    record: Option<PathBuf>,
+    #[command(flatten)]
+    record: RecordFlags,
     #[arg(long)]
     quiet: bool,
+}
+
+/// Recording the runs of `demo` and `eval`.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct RecordFlags {
+    /// Record each run: its session (folder and `session.mcap`) in the first free `DIR/NNNN`
+    /// (eval: `DIR/<space>/<scenario>/trial<N>/<method>/0000`; a recorder restarted within the
+    /// run continues in 0001).
+    #[arg(long, value_name = "DIR")]
+    pub record: Option<PathBuf>,
+    /// Also a rerun recording of each run, `session.rrd` in its session folder (under --record
+    /// DIR, else OUT/recordings); needs a pixelnav built with `--features rerun`.
+    #[arg(long)]
+    pub rerun: bool,
+    /// Stream each run live to the rerun viewer at this gRPC address
+    /// (`rerun+http://127.0.0.1:9876/proxy`); needs `--features rerun`.
+    #[arg(long, value_name = "URL")]
+    pub rerun_connect: Option<String>,
+}
+
+impl RecordFlags {
+    /// Where and how the runs are recorded; `out` is the results folder (the recordings go
+    /// under it when only rerun was asked for).
+    pub fn record_to(&self, out: &Path, per_run: bool) -> Result<Option<pixelnav_eval::RecordTo>> {
+        let rerun = self.rerun || self.rerun_connect.is_some();
+        if rerun && !cfg!(feature = "rerun") {
+            anyhow::bail!(
+                "--rerun/--rerun-connect: this pixelnav was built without rerun; build it with `cargo build --release --features rerun`"
+            );
+        }
+        let dir = match (&self.record, rerun) {
+            (Some(dir), _) => dir.clone(),
+            (None, true) => out.join("recordings"),
+            (None, false) => return Ok(None),
+        };
+        let mut args = Vec::new();
+        if self.rerun {
+            args.push("--rerun".to_string());
+        }
+        if let Some(url) = &self.rerun_connect {
+            args.extend(["--rerun-connect".to_string(), url.clone()]);
+        }
+        Ok(Some(pixelnav_eval::RecordTo { dir, args, per_run }))
+    }
 }
 
 /// The demo's run under `out` (recorded where `record` says), with its progress drawn as
@@ -211,6 +252,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
             methods: a.methods,
         },
     )?;
+    let record = a.record.record_to(&a.out, true)?;
     let settings = EvalSettings {
         out: a.out,
         run: RunContext {
@@ -219,11 +261,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
             seed: a.seed,
             config: ConfigDir::default(),
             chaos: chaos_settings(a.chaos, a.chaos_liveness_s)?,
-            record: a.record.map(|dir| pixelnav_eval::RecordTo {
-                dir,
-                args: vec![],
-                per_run: true,
-            }),
+            record,
         },
     };
     let mut terminal = Terminal {
@@ -245,12 +283,8 @@ pub fn run(a: EvalArgs) -> Result<()> {
 }
 
 /// `pixelnav demo`: one run of the full pipeline, as processes, on Space 1 with a target obstacle.
-pub fn demo(out: &Path, quiet: bool, record: Option<std::path::PathBuf>) -> Result<()> {
-    let record = record.map(|dir| pixelnav_eval::RecordTo {
-        dir,
-        args: vec![],
-        per_run: false,
-    });
+pub fn demo(out: &Path, quiet: bool, flags: &RecordFlags) -> Result<()> {
+    let record = flags.record_to(out, false)?;
     let (d, mut terminal) = demo_run(out, quiet, record, "demo")?;
     terminal.finish_bar();
     let (r, m) = (&d.result, &d.metrics);
@@ -272,13 +306,15 @@ pub fn demo(out: &Path, quiet: bool, record: Option<std::path::PathBuf>) -> Resu
     }
     println!("trajectory: {}", d.picture.display());
     if let Some(session) = &d.session {
-        println!(
-            "recorded: {} ({})",
-            session.display(),
-            session
-                .join(pixelnav_recorder::mcap_session::FILE)
-                .display()
-        );
+        let mut files = vec![pixelnav_recorder::mcap_session::FILE];
+        if flags.rerun {
+            files.push(pixelnav_recorder::sink::RRD_FILE);
+        }
+        let files: Vec<String> = files
+            .iter()
+            .map(|f| session.join(f).display().to_string())
+            .collect();
+        println!("recorded: {} ({})", session.display(), files.join(", "));
     }
     Ok(())
 }

@@ -43,10 +43,8 @@ enum Command {
         out: std::path::PathBuf,
         #[arg(long)]
         quiet: bool,
-        /// Also record the run: a session (folder and `session.mcap`) in the first free
-        /// `DIR/NNNN`.
-        #[arg(long, value_name = "DIR")]
-        record: Option<std::path::PathBuf>,
+        #[command(flatten)]
+        record: eval_cmd::RecordFlags,
     },
     /// Fetch and verify what runs need and a robot may lack: the pinned ONNX Runtime library
     /// (from PyPI, checksummed) and the shipped models. Run it where there is a network, then
@@ -117,7 +115,7 @@ fn main() {
         Command::Eval(a) => eval_cmd::run(a),
         Command::Fuzz(a) => fuzz::run(a),
         Command::Setup => setup(),
-        Command::Demo { out, quiet, record } => eval_cmd::demo(&out, quiet, record),
+        Command::Demo { out, quiet, record } => eval_cmd::demo(&out, quiet, &record),
         Command::Latency(a) => pixelnav_monitor::service::run(a),
         Command::Record(c) => record_cmd::run(c),
         Command::Status(a) => pipeline_cmd::status(a),

@@ -10,7 +10,8 @@ use crate::progress::Progress;
 #[derive(Subcommand)]
 pub enum RecordCommand {
     /// Write a folder session's `session.mcap` (sessions recorded before the recorder wrote MCAP,
-    /// or with --no-mcap), with the channels the recorder writes today.
+    /// or with --no-mcap), with the channels the recorder writes today, or its `session.rrd`
+    /// for the rerun viewer (a pixelnav built with --features rerun).
     Convert(ConvertArgs),
 }
 
@@ -18,7 +19,7 @@ pub enum RecordCommand {
 pub struct ConvertArgs {
     /// The session folder (with session.json).
     dir: PathBuf,
-    /// The format to write: mcap.
+    /// The format to write: mcap or rrd.
     #[arg(long, default_value = "mcap")]
     to: String,
     /// How the MCAP file's chunks are compressed: zstd, lz4 or none.
@@ -35,19 +36,17 @@ pub fn run(c: RecordCommand) -> Result<()> {
 }
 
 fn convert(a: ConvertArgs) -> Result<()> {
-    match a.to.as_str() {
-        "mcap" => {}
-        "rrd" => anyhow::bail!(
-            "--to rrd: the rerun export is not implemented yet; --to mcap writes a file Foxglove opens"
-        ),
-        other => anyhow::bail!("--to {other:?}: the formats are mcap"),
-    }
-    let options = pixelnav_mcap::WriterOptions {
-        compression: a.compression,
-        ..Default::default()
+    use pixelnav_recorder::convert::{ConvertTo, convert_session};
+    let to = match a.to.as_str() {
+        "mcap" => ConvertTo::Mcap(pixelnav_mcap::WriterOptions {
+            compression: a.compression,
+            ..Default::default()
+        }),
+        "rrd" => ConvertTo::Rrd,
+        other => anyhow::bail!("--to {other:?}: the formats are mcap and rrd"),
     };
     let mut bar = Progress::new("convert", !a.quiet);
-    let c = pixelnav_recorder::convert::convert_to_mcap(&a.dir, options, &mut |done, all| {
+    let c = convert_session(&a.dir, to, &mut |done, all| {
         bar.update(
             done as f64 / all.max(1) as f64,
             &format!("{done}/{all} frames"),
@@ -56,7 +55,7 @@ fn convert(a: ConvertArgs) -> Result<()> {
     bar.finish("");
     println!(
         "{}: {} frames, {} masks, {} subgoal pixels, {} subgoals, {} commands, {} odometry",
-        a.dir.join(pixelnav_recorder::mcap_session::FILE).display(),
+        a.dir.join(to.file()).display(),
         c.frames,
         c.masks,
         c.subgoal_pixels,

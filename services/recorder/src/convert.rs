@@ -1,7 +1,8 @@
-//! `pixelnav record convert DIR --to mcap`: a session recorded as a folder (before the recorder
-//! wrote MCAP, or with `--no-mcap`) into its `session.mcap`, with the channels the recorder
-//! writes today. The file is written under a temporary name and renamed when complete, so a
-//! failed or interrupted conversion leaves no half file.
+//! `pixelnav record convert DIR --to mcap|rrd`: a session recorded as a folder (before the
+//! recorder wrote MCAP, or with `--no-mcap`) into its `session.mcap` or `session.rrd`, through
+//! the sink the recorder writes live. The file is written under a temporary name and renamed when
+//! complete, so a failed or interrupted conversion leaves no half file. Masks and subgoal pixels
+//! are in a folder only when it was recorded with `--stage-inputs`.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -9,8 +10,9 @@ use std::path::Path;
 use pixelnav_mcap::WriterOptions;
 use pixelnav_types::{FrameHeader, Odometry, Trace};
 
-use crate::mcap_session::{FILE, SessionMcap};
+use crate::mcap_session::SessionMcap;
 use crate::read::{Message, SessionError, err, read_session_with, read_traces};
+use crate::sink::{RRD_FILE, SessionSink, rerun_file};
 
 /// Messages written per kind.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
@@ -23,14 +25,40 @@ pub struct Converted {
     pub subgoal_pixels: u64,
 }
 
-/// Converts the folder session `dir` into `dir/session.mcap` (which must not exist);
-/// `progress` hears (frames done, frames in all).
-pub fn convert_to_mcap(
+/// What a session converts into.
+#[derive(Debug, Clone, Copy)]
+pub enum ConvertTo {
+    /// `session.mcap`, written this way.
+    Mcap(WriterOptions),
+    /// `session.rrd` (needs the `rerun` feature).
+    Rrd,
+}
+
+impl ConvertTo {
+    /// The file's name in the session folder.
+    pub fn file(&self) -> &'static str {
+        match self {
+            ConvertTo::Mcap(_) => crate::mcap_session::FILE,
+            ConvertTo::Rrd => RRD_FILE,
+        }
+    }
+
+    fn create(&self, path: &Path) -> Result<Box<dyn SessionSink>, SessionError> {
+        Ok(match self {
+            ConvertTo::Mcap(o) => Box::new(SessionMcap::create_at(path, *o)?),
+            ConvertTo::Rrd => rerun_file(path)?,
+        })
+    }
+}
+
+/// Converts the folder session `dir` into `dir/session.mcap` or `dir/session.rrd` (which must
+/// not exist); `progress` hears (frames done, frames in all).
+pub fn convert_session(
     dir: &Path,
-    options: WriterOptions,
+    to: ConvertTo,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Converted, SessionError> {
-    let out = dir.join(FILE);
+    let out = dir.join(to.file());
     if out.exists() {
         return Err(err(&out, "already there; remove it to convert again"));
     }
@@ -67,17 +95,18 @@ pub fn convert_to_mcap(
         })
         .collect::<Result<_, _>>()?;
 
-    let tmp = dir.join(format!("{FILE}.tmp.{}", std::process::id()));
+    let tmp = dir.join(format!("{}.tmp.{}", to.file(), std::process::id()));
     let _ = std::fs::remove_file(&tmp);
-    let written = write(
-        dir,
-        &tmp,
-        options,
-        &messages,
-        &frames,
-        &frame_traces,
-        progress,
-    );
+    let written = to.create(&tmp).and_then(|mut sink| {
+        write(
+            dir,
+            sink.as_mut(),
+            &messages,
+            &frames,
+            &frame_traces,
+            progress,
+        )
+    });
     match written {
         Ok(c) => {
             std::fs::rename(&tmp, &out)
@@ -93,14 +122,12 @@ pub fn convert_to_mcap(
 
 fn write(
     dir: &Path,
-    tmp: &Path,
-    options: WriterOptions,
+    m: &mut dyn SessionSink,
     messages: &[crate::read::Recorded],
     frames: &[(u64, f64, String)],
     frame_traces: &HashMap<u64, Trace>,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Converted, SessionError> {
-    let mut m = SessionMcap::create_at(tmp, options)?;
     let mut c = Converted::default();
     // The session's clock origin: CSV times are seconds since the first message.
     let mut t0_ns: Option<u64> = None;
@@ -175,6 +202,7 @@ fn write(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::mcap_session::FILE;
     use crate::session::{SessionOptions, SessionWriter};
     use pixelnav_types::{Command, Stage, Subgoal};
 
@@ -202,7 +230,7 @@ mod tests {
             every: 1,
             queue: 8,
             stage_inputs: false,
-            mcap: None,
+            sinks: Default::default(),
         };
         let mut w = SessionWriter::create(&dir, options).unwrap();
         let t0 = 7_000_000_000u64;
@@ -233,8 +261,12 @@ mod tests {
         assert!(!dir.join(FILE).exists(), "recorded without MCAP");
 
         let mut seen = 0;
-        let c =
-            convert_to_mcap(&dir, WriterOptions::default(), &mut |done, _| seen = done).unwrap();
+        let c = convert_session(
+            &dir,
+            ConvertTo::Mcap(WriterOptions::default()),
+            &mut |done, _| seen = done,
+        )
+        .unwrap();
         assert_eq!((c.frames, c.commands, c.odometry, c.subgoals), (3, 3, 3, 1));
         assert_eq!(seen, 3);
         let n = counts(&dir.join(FILE));
@@ -255,7 +287,12 @@ mod tests {
             "pixels and time kept"
         );
 
-        let e = convert_to_mcap(&dir, WriterOptions::default(), &mut |_, _| {}).unwrap_err();
+        let e = convert_session(
+            &dir,
+            ConvertTo::Mcap(WriterOptions::default()),
+            &mut |_, _| {},
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("already there"), "{e}");
         let leftovers = std::fs::read_dir(&dir)
             .unwrap()

@@ -14,6 +14,9 @@
 //! - `session.mcap`: every recorded message (masks and subgoal pixels always, frames every
 //!   `--every`-th as in `frames/`) on one timeline, for Foxglove and ROS 2's bag tools
 //!   ([`mcap_session`] lists the channels); off with `--no-mcap`;
+//! - with `--rerun` (and the `rerun` feature), `session.rrd`: the same timeline for the rerun
+//!   viewer, with the mask as a segmentation layer, the subgoal ray, the path from odometry and
+//!   per-stage latency (`--rerun-connect URL` streams it to a running viewer instead);
 //! - `session.json`: what was recorded and what was dropped, rewritten atomically as it goes.
 //!
 //! [`session::SessionWriter`] writes a session, [`read::read_session`] reads its messages back in
@@ -23,8 +26,11 @@
 pub mod convert;
 pub mod mcap_session;
 pub mod read;
+#[cfg(feature = "rerun")]
+pub mod rerun_session;
 pub mod service;
 pub mod session;
+pub mod sink;
 pub mod topics;
 pub mod traces;
 

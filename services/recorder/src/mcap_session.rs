@@ -13,6 +13,7 @@ use pixelnav_mcap::{Channel, McapFileError, McapWriter, WriterOptions};
 use pixelnav_types::{Command, FrameHeader, MaskHeader, Odometry, Subgoal, SubgoalPixel, Trace};
 use serde_json::{Value, json};
 
+use crate::sink::{SessionSink, SinkError};
 use crate::traces::trace_value;
 
 /// The file's name inside a session folder.
@@ -129,13 +130,23 @@ impl SessionMcap {
         })
     }
 
-    fn trace(&mut self, topic: &str, t: &Trace, extra: Value) -> Result<(), McapFileError> {
+    fn trace(&mut self, topic: &str, t: &Trace, extra: Value) -> Result<(), SinkError> {
         let mut v = trace_value(topic, t);
         v["extra"] = extra;
-        self.w.json(self.ch.trace, log_ns(t), &v)
+        Ok(self.w.json(self.ch.trace, log_ns(t), &v)?)
+    }
+}
+
+impl SessionSink for SessionMcap {
+    fn kind(&self) -> &'static str {
+        "mcap"
     }
 
-    pub fn frame(&mut self, h: &FrameHeader, rgb: &[u8]) -> Result<(), McapFileError> {
+    fn target(&self) -> String {
+        FILE.into()
+    }
+
+    fn frame(&mut self, h: &FrameHeader, rgb: &[u8]) -> Result<(), SinkError> {
         let image = Image {
             stamp_ns: h.trace.capture_ns,
             frame_id: CAMERA_FRAME,
@@ -150,7 +161,7 @@ impl SessionMcap {
     }
 
     /// The mask as mono8 with 255 = traversable (the bus's 1), so that viewers show it.
-    pub fn mask(&mut self, h: &MaskHeader, mask: &[u8]) -> Result<(), McapFileError> {
+    fn mask(&mut self, h: &MaskHeader, mask: &[u8]) -> Result<(), SinkError> {
         let n = (h.width * h.height) as usize;
         self.mask.clear();
         self.mask
@@ -170,7 +181,7 @@ impl SessionMcap {
         self.trace("mask", &h.trace, extra)
     }
 
-    pub fn command(&mut self, c: &Command) -> Result<(), McapFileError> {
+    fn command(&mut self, c: &Command) -> Result<(), SinkError> {
         let t = &c.trace;
         self.w.twist_stamped(
             self.ch.command,
@@ -185,7 +196,7 @@ impl SessionMcap {
         self.trace("command", t, extra)
     }
 
-    pub fn odometry(&mut self, o: &Odometry) -> Result<(), McapFileError> {
+    fn odometry(&mut self, o: &Odometry) -> Result<(), SinkError> {
         let m = OdometryOut {
             stamp_ns: o.trace.capture_ns,
             frame_id: ODOM_FRAME,
@@ -200,30 +211,30 @@ impl SessionMcap {
         self.trace("odometry", &o.trace, json!({"placed": o.placed}))
     }
 
-    pub fn subgoal(&mut self, s: &Subgoal) -> Result<(), McapFileError> {
+    fn subgoal(&mut self, s: &Subgoal) -> Result<(), SinkError> {
         let v = json!({"localized_node": s.localized_node, "subgoal_node": s.subgoal_node,
             "goal_node": s.goal_node, "path_nodes": s.path_nodes, "confidence": num(s.confidence),
             "state": s.state, "goal_reached": s.goal_reached, "trace": trace_value("subgoal", &s.trace)});
-        self.w.json(self.ch.subgoal, log_ns(&s.trace), &v)
+        Ok(self.w.json(self.ch.subgoal, log_ns(&s.trace), &v)?)
     }
 
-    pub fn subgoal_pixel(&mut self, p: &SubgoalPixel) -> Result<(), McapFileError> {
+    fn subgoal_pixel(&mut self, p: &SubgoalPixel) -> Result<(), SinkError> {
         let v = json!({"valid": p.valid, "u": num(p.u), "v": num(p.v), "alpha": num(p.alpha),
             "steer": num(p.steer), "bearing": num(p.bearing), "bearing_node": p.bearing_node,
             "inliers": p.inliers, "matches": p.matches, "subgoal_node": p.subgoal_node,
             "status": p.status,
             "status_name": pixelnav_types::subgoal_pixel_status::name(p.status),
             "goal_reached": p.goal_reached, "trace": trace_value("subgoal_pixel", &p.trace)});
-        self.w.json(self.ch.subgoal_pixel, log_ns(&p.trace), &v)
+        Ok(self.w.json(self.ch.subgoal_pixel, log_ns(&p.trace), &v)?)
     }
 
     /// Writes the open chunk: a kill from here on loses nothing recorded so far.
-    pub fn flush(&mut self) -> Result<(), McapFileError> {
-        self.w.flush()
+    fn flush(&mut self) -> Result<(), SinkError> {
+        Ok(self.w.flush()?)
     }
 
     /// The summary and footer; messages per channel topic.
-    pub fn finish(&mut self) -> Result<BTreeMap<String, u64>, McapFileError> {
-        self.w.finish()
+    fn finish(&mut self) -> Result<BTreeMap<String, u64>, SinkError> {
+        Ok(self.w.finish()?)
     }
 }

@@ -129,6 +129,12 @@ impl From<pixelnav_mcap::McapFileError> for SessionError {
     }
 }
 
+impl From<crate::sink::SinkError> for SessionError {
+    fn from(e: crate::sink::SinkError) -> SessionError {
+        err(&e.path, e.reason)
+    }
+}
+
 /// Why one CSV row is not a message.
 #[derive(Debug, thiserror::Error)]
 enum RowError {

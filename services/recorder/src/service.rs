@@ -7,6 +7,7 @@ use anyhow::{Result, bail};
 use pixelnav_bus::{EventLoop, Flow, Node, Task, Wake};
 
 use crate::session::{SessionOptions, SessionWriter, next_session};
+use crate::sink::{RerunTo, SinkOptions};
 use crate::topics::{TopicError, Topics};
 
 #[derive(clap::Args, Debug, Clone)]
@@ -39,6 +40,14 @@ pub struct RecorderArgs {
     /// kill can lose at most.
     #[arg(long, default_value_t = 1024)]
     pub mcap_chunk_kib: u64,
+    /// Also `session.rrd` in the session folder, for the rerun viewer (needs a pixelnav built
+    /// with `--features rerun`).
+    #[arg(long)]
+    pub rerun: bool,
+    /// Stream the session live to a rerun viewer at this gRPC address
+    /// (`rerun+http://127.0.0.1:9876/proxy`, what `rerun` listens on by default).
+    #[arg(long, value_name = "URL")]
+    pub rerun_connect: Option<String>,
 }
 
 struct Wiring<'a> {
@@ -83,10 +92,18 @@ pub fn run(args: RecorderArgs) -> Result<()> {
         every: args.every,
         queue: args.queue,
         stage_inputs: args.stage_inputs,
-        mcap: (!args.no_mcap).then_some(pixelnav_mcap::WriterOptions {
-            compression: args.mcap_compression,
-            chunk_bytes: args.mcap_chunk_kib.max(1) * 1024,
-        }),
+        sinks: SinkOptions {
+            mcap: (!args.no_mcap).then_some(pixelnav_mcap::WriterOptions {
+                compression: args.mcap_compression,
+                chunk_bytes: args.mcap_chunk_kib.max(1) * 1024,
+            }),
+            rerun: args
+                .rerun
+                .then_some(RerunTo::File)
+                .into_iter()
+                .chain(args.rerun_connect.clone().map(RerunTo::Viewer))
+                .collect(),
+        },
     };
     let inputs = options.records_stage_inputs();
     let session = SessionWriter::create(&dir, options)?;

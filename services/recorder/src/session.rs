@@ -12,7 +12,7 @@ use pixelnav_files::{AppendLog, FileError, write_atomically};
 use pixelnav_graph::tum::{PlanarPose, camera_convention_line};
 use pixelnav_types::{Command, FrameHeader, MaskHeader, Odometry, Subgoal, SubgoalPixel, Trace};
 
-use crate::mcap_session::SessionMcap;
+use crate::sink::{SessionSink, SinkError, SinkOptions};
 use crate::traces::trace_json;
 
 /// The manifest's format tag; a reader refuses others.
@@ -41,7 +41,7 @@ pub enum RecordError {
     #[error("the image writer panicked")]
     WriterPanicked,
     #[error(transparent)]
-    Mcap(#[from] pixelnav_mcap::McapFileError),
+    Sink(#[from] SinkError),
 }
 
 /// What to record beside frames, commands, subgoals and odometry.
@@ -56,19 +56,20 @@ pub struct SessionOptions {
     /// Also every mask and subgoal pixel: the controller's inputs, so that its stage can be
     /// replayed from the session.
     pub stage_inputs: bool,
-    /// Also `session.mcap` (every recorded message on one timeline), written this way.
-    pub mcap: Option<pixelnav_mcap::WriterOptions>,
+    /// Timelines of every recorded message beside the folder: `session.mcap`, rerun.
+    pub sinks: SinkOptions,
 }
 
 impl SessionOptions {
-    /// Whether masks and subgoal pixels are recorded (into the folder or the MCAP file).
+    /// Whether masks and subgoal pixels are recorded (into the folder, the MCAP file or rerun).
     pub fn records_stage_inputs(&self) -> bool {
-        self.stage_inputs || self.mcap.is_some()
+        self.stage_inputs || !self.sinks.is_empty()
     }
 }
 
-/// How often the MCAP file's open chunk is written out: what a kill can lose at most.
-const MCAP_FLUSH: Duration = Duration::from_secs(1);
+/// How often the sinks write out what they hold (the MCAP file its open chunk): what a kill can
+/// lose at most.
+const SINK_FLUSH: Duration = Duration::from_secs(1);
 
 #[derive(Debug, Default, Clone, Copy)]
 struct Counts {
@@ -138,6 +139,13 @@ pub fn next_session(root: &Path) -> PathBuf {
         .expect("a free session number")
 }
 
+/// A sink's manifest entry: kind, target, messages per channel once finished.
+type SinkEntry = (
+    &'static str,
+    String,
+    Option<std::collections::BTreeMap<String, u64>>,
+);
+
 pub struct SessionWriter {
     dir: PathBuf,
     options: SessionOptions,
@@ -150,11 +158,11 @@ pub struct SessionWriter {
     subgoal_pixels_csv: Option<AppendLog>,
     odometry_csv: AppendLog,
     traces: AppendLog,
-    /// `session.mcap`, unless recording without it; None after a failure stopped it.
-    mcap: Option<SessionMcap>,
-    /// Messages per MCAP channel, once the file is finished.
-    mcap_messages: Option<std::collections::BTreeMap<String, u64>>,
-    last_mcap_flush: Instant,
+    /// `session.mcap` and the rerun recordings asked for; empty after a failure stopped them.
+    sinks: Vec<Box<dyn SessionSink>>,
+    /// The manifest's entries of the sinks: kind -> (target, messages per channel once finished).
+    sink_entries: Vec<SinkEntry>,
+    last_sink_flush: Instant,
     /// None once finished.
     images: Option<Sender<Image>>,
     writer: Option<JoinHandle<Result<(), RecordError>>>,
@@ -206,15 +214,13 @@ impl SessionWriter {
             }
             Ok(())
         });
-        let mcap = options
-            .mcap
-            .map(|o| SessionMcap::create(dir, o))
-            .transpose()?;
+        let sinks = options.sinks.open(dir)?;
+        let sink_entries = sinks.iter().map(|k| (k.kind(), k.target(), None)).collect();
         let w = SessionWriter {
             dir: dir.to_path_buf(),
-            mcap,
-            mcap_messages: None,
-            last_mcap_flush: Instant::now(),
+            sinks,
+            sink_entries,
+            last_sink_flush: Instant::now(),
             frames_csv: log("frames.csv", Some("frame_id,capture_s,file"))?,
             frames_tum: log("frames.tum", None)?,
             masks_csv: optional(
@@ -289,10 +295,10 @@ impl SessionWriter {
             return;
         }
         drop(self.images.take());
-        if let Some(mut m) = self.mcap.take() {
-            // Its summary where the disk still takes it; otherwise the file ends after its last
-            // complete chunk.
-            let _ = m.finish();
+        for mut sink in self.sinks.drain(..) {
+            // The MCAP summary where the disk still takes it; otherwise the file ends after its
+            // last complete chunk.
+            let _ = sink.finish();
         }
         let writer = self.writer.take().map(|w| w.join());
         // The image writer's own error says more than "it stopped".
@@ -335,8 +341,8 @@ impl SessionWriter {
             return Ok(());
         }
         let t = self.rel(o.trace.capture_ns);
-        if let Some(m) = &mut self.mcap {
-            m.odometry(o)?;
+        for sink in &mut self.sinks {
+            sink.odometry(o)?;
         }
         if self.options.stage_inputs {
             self.traces.line(&trace_json("odometry", &o.trace))?;
@@ -374,8 +380,8 @@ impl SessionWriter {
         if !h.trace.frame_id.is_multiple_of(self.options.every) {
             return Ok(());
         }
-        if let Some(m) = &mut self.mcap {
-            m.frame(h, rgb)?;
+        for sink in &mut self.sinks {
+            sink.frame(h, rgb)?;
         }
         let t = self.rel(h.trace.capture_ns);
         let name = format!("{:06}.png", self.c.frames_recorded + self.c.frames_dropped);
@@ -399,8 +405,8 @@ impl SessionWriter {
         if !self.recording() {
             return Ok(());
         }
-        if let Some(m) = &mut self.mcap {
-            m.mask(h, mask)?;
+        for sink in &mut self.sinks {
+            sink.mask(h, mask)?;
         }
         if !self.options.stage_inputs {
             return Ok(());
@@ -445,8 +451,8 @@ impl SessionWriter {
             &m.trace,
             &row,
         )?;
-        if let Some(mcap) = &mut self.mcap {
-            mcap.command(m)?;
+        for sink in &mut self.sinks {
+            sink.command(m)?;
         }
         self.c.commands += 1;
         Ok(())
@@ -468,8 +474,8 @@ impl SessionWriter {
             &s.trace,
             &row,
         )?;
-        if let Some(m) = &mut self.mcap {
-            m.subgoal(s)?;
+        for sink in &mut self.sinks {
+            sink.subgoal(s)?;
         }
         self.c.subgoals += 1;
         Ok(())
@@ -481,8 +487,8 @@ impl SessionWriter {
         if !self.recording() {
             return Ok(());
         }
-        if let Some(m) = &mut self.mcap {
-            m.subgoal_pixel(p)?;
+        for sink in &mut self.sinks {
+            sink.subgoal_pixel(p)?;
         }
         let t = self.rel(p.trace.capture_ns);
         if let Some(csv) = &mut self.subgoal_pixels_csv {
@@ -496,14 +502,14 @@ impl SessionWriter {
         Ok(())
     }
 
-    /// Rewrites the manifest every 2 s, so a crash leaves an accurate one, and writes the MCAP
-    /// file's open chunk every second.
+    /// Rewrites the manifest every 2 s, so a crash leaves an accurate one, and flushes the sinks
+    /// every second.
     pub fn tick(&mut self) -> Result<(), RecordError> {
-        if let Some(m) = &mut self.mcap
-            && self.last_mcap_flush.elapsed() > MCAP_FLUSH
-        {
-            m.flush()?;
-            self.last_mcap_flush = Instant::now();
+        if self.last_sink_flush.elapsed() > SINK_FLUSH {
+            for sink in &mut self.sinks {
+                sink.flush()?;
+            }
+            self.last_sink_flush = Instant::now();
         }
         if self.stopped.is_none() && self.last_manifest.elapsed() > Duration::from_secs(2) {
             self.write_manifest(false)?;
@@ -531,11 +537,11 @@ impl SessionWriter {
             m["stopped"] = reason.as_str().into();
             m["unrecorded"] = c.unrecorded.into();
         }
-        if o.mcap.is_some() {
-            m["mcap"] = crate::mcap_session::FILE.into();
-        }
-        if let Some(counts) = &self.mcap_messages {
-            m["mcap_messages"] = serde_json::json!(counts);
+        for (kind, target, counts) in &self.sink_entries {
+            m[*kind] = target.as_str().into();
+            if let Some(counts) = counts {
+                m[format!("{kind}_messages")] = serde_json::json!(counts);
+            }
         }
         if o.stage_inputs {
             m["masks_recorded"] = c.masks_recorded.into();
@@ -561,8 +567,8 @@ impl SessionWriter {
         drop(self.images.take());
         let writer = self.writer.take().ok_or(RecordError::WriterStopped)?;
         writer.join().map_err(|_| RecordError::WriterPanicked)??;
-        if let Some(m) = &mut self.mcap {
-            self.mcap_messages = Some(m.finish()?);
+        for (sink, entry) in self.sinks.iter_mut().zip(&mut self.sink_entries) {
+            entry.2 = Some(sink.finish()?);
         }
         let (frames, masks) = self.written();
         let written = frames + masks;

@@ -1,0 +1,272 @@
+//! A session for the rerun viewer (`session.rrd`, or a live stream): the messages the MCAP file
+//! holds, drawn the way a robot builder scrubs through a run. Entities:
+//!
+//! - `camera/image` the frame; `camera/mask` the traversability mask as a segmentation layer
+//!   (class 1 traversable, class 0 not, from the annotation context on `camera`);
+//!   `camera/subgoal_pixel` and `camera/subgoal_ray` (from the bottom centre of the image, where
+//!   the robot stands, to the pixel the controller steers to), cleared while none is valid;
+//! - `top/path` the odometry's path and `top/robot` its pose as an arrow (metres, top view);
+//! - `graph/localized_node`, `graph/subgoal_node`, `graph/confidence`: the localizer's belief;
+//! - `matching/inliers`, `matching/matches`, `matching/alpha_deg`: the subgoal stage's two-view
+//!   fit; `status` logs each change of the subgoal pixel's status;
+//! - `command/v`, `command/w`;
+//! - `latency/<topic>/<stage>` each stage's time from receiving its input to publishing (ms) and
+//!   `latency/<topic>/end_to_end` capture to publication.
+//!
+//! Two timelines: `time` (seconds since the session's first message, by its last stage's
+//! publication, as in the MCAP file) and `frame` (the frame id every message carries), so a frame,
+//! its mask and its subgoal pixel line up.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use pixelnav_types::{
+    Command, FrameHeader, MaskHeader, Odometry, Stage, Subgoal, SubgoalPixel, Trace,
+    subgoal_pixel_status,
+};
+use rerun::{RecordingStream, RecordingStreamBuilder};
+
+use crate::sink::{SessionSink, SinkError};
+
+/// The application id a viewer groups our recordings under.
+const APP_ID: &str = "pixelnav";
+
+/// Odometry messages between two logs of the whole path (the path grows with the run: logging it
+/// whole on every message would make the file quadratic in the run's length).
+const PATH_EVERY: u64 = 10;
+
+pub struct SessionRerun {
+    rec: RecordingStream,
+    target: PathBuf,
+    counts: BTreeMap<String, u64>,
+    t0_ns: Option<u64>,
+    path: Vec<[f32; 2]>,
+    odometry_seen: u64,
+    /// The frame's size, for the subgoal ray's start.
+    image_size: Option<(u32, u32)>,
+    last_status: Option<u32>,
+}
+
+fn failed(target: &Path, e: impl std::fmt::Display) -> SinkError {
+    SinkError {
+        path: target.to_path_buf(),
+        reason: e.to_string(),
+    }
+}
+
+/// When the message reached the bus: its last stage's publication, else its capture.
+fn log_ns(t: &Trace) -> u64 {
+    t.last().map_or(t.capture_ns, |s| s.published_ns)
+}
+
+impl SessionRerun {
+    /// A recording written to `path`.
+    pub fn save(path: &Path) -> Result<SessionRerun, SinkError> {
+        let rec = RecordingStreamBuilder::new(APP_ID)
+            .save(path)
+            .map_err(|e| failed(path, e))?;
+        SessionRerun::new(rec, path.to_path_buf())
+    }
+
+    /// A live stream to the viewer at `url`; the SDK buffers while no viewer listens.
+    pub fn connect(url: &str) -> Result<SessionRerun, SinkError> {
+        let rec = RecordingStreamBuilder::new(APP_ID)
+            .connect_grpc_opts(url)
+            .map_err(|e| failed(Path::new(url), e))?;
+        SessionRerun::new(rec, PathBuf::from(url))
+    }
+
+    fn new(rec: RecordingStream, target: PathBuf) -> Result<SessionRerun, SinkError> {
+        let mut s = SessionRerun {
+            rec,
+            target,
+            counts: BTreeMap::new(),
+            t0_ns: None,
+            path: Vec::new(),
+            odometry_seen: 0,
+            image_size: None,
+            last_status: None,
+        };
+        let context = rerun::AnnotationContext::new([
+            (
+                0,
+                "not traversable",
+                rerun::Rgba32::from_unmultiplied_rgba(0, 0, 0, 0),
+            ),
+            (1, "traversable", rerun::Rgba32::from_rgb(40, 200, 90)),
+        ]);
+        s.log_static("camera", &context)?;
+        Ok(s)
+    }
+
+    fn log_static(
+        &mut self,
+        entity: &str,
+        what: &impl rerun::AsComponents,
+    ) -> Result<(), SinkError> {
+        let target = &self.target;
+        self.rec
+            .log_static(entity, what)
+            .map_err(|e| failed(target, e))
+    }
+
+    fn log(&mut self, entity: &str, what: &impl rerun::AsComponents) -> Result<(), SinkError> {
+        let target = &self.target;
+        self.rec.log(entity, what).map_err(|e| failed(target, e))
+    }
+
+    fn scalar(&mut self, entity: &str, value: f64) -> Result<(), SinkError> {
+        if value.is_finite() {
+            self.log(entity, &rerun::Scalars::single(value))?;
+        }
+        Ok(())
+    }
+
+    /// Sets both timelines to this message's and counts it under `channel`.
+    fn at(&mut self, channel: &str, t: &Trace) {
+        let ns = log_ns(t);
+        let t0 = *self.t0_ns.get_or_insert(ns);
+        self.rec
+            .set_duration_secs("time", (ns as f64 - t0 as f64) / 1e9);
+        self.rec.set_time_sequence("frame", t.frame_id as i64);
+        *self.counts.entry(channel.to_string()).or_default() += 1;
+    }
+
+    /// Each stage's processing time and the end-to-end age of a message of `topic`.
+    fn latency(&mut self, topic: &str, t: &Trace) -> Result<(), SinkError> {
+        for s in t.stamps() {
+            let stage = Stage::from_u32(s.stage).map_or("unknown", |s| s.name());
+            let ms = s.published_ns.saturating_sub(s.received_ns) as f64 / 1e6;
+            self.scalar(&format!("latency/{topic}/{stage}"), ms)?;
+        }
+        if let Some(last) = t.last() {
+            let ms = last.published_ns.saturating_sub(t.capture_ns) as f64 / 1e6;
+            self.scalar(&format!("latency/{topic}/end_to_end"), ms)?;
+        }
+        Ok(())
+    }
+}
+
+impl SessionSink for SessionRerun {
+    fn kind(&self) -> &'static str {
+        "rerun"
+    }
+
+    fn target(&self) -> String {
+        match self.target.file_name() {
+            Some(name) if self.target.exists() => name.to_string_lossy().into_owned(),
+            _ => self.target.display().to_string(),
+        }
+    }
+
+    fn frame(&mut self, h: &FrameHeader, rgb: &[u8]) -> Result<(), SinkError> {
+        self.at("frame", &h.trace);
+        self.image_size = Some((h.width, h.height));
+        // Rows may be padded: the viewer wants them packed.
+        let row = h.width as usize * 3;
+        let packed: Vec<u8> = if h.stride as usize == row {
+            rgb[..row * h.height as usize].to_vec()
+        } else {
+            rgb.chunks(h.stride as usize)
+                .take(h.height as usize)
+                .flat_map(|r| &r[..row])
+                .copied()
+                .collect()
+        };
+        self.log(
+            "camera/image",
+            &rerun::Image::from_rgb24(packed, [h.width, h.height]),
+        )?;
+        self.latency("frame", &h.trace)
+    }
+
+    fn mask(&mut self, h: &MaskHeader, mask: &[u8]) -> Result<(), SinkError> {
+        self.at("mask", &h.trace);
+        let n = (h.width * h.height) as usize;
+        let classes: Vec<u8> = mask[..n].iter().map(|&m| u8::from(m > 0)).collect();
+        let format = rerun::components::ImageFormat::l8([h.width, h.height]);
+        self.log(
+            "camera/mask",
+            &rerun::SegmentationImage::new(classes, format)
+                .with_opacity(0.45)
+                .with_draw_order(1.0),
+        )?;
+        self.latency("mask", &h.trace)
+    }
+
+    fn command(&mut self, c: &Command) -> Result<(), SinkError> {
+        self.at("command", &c.trace);
+        self.scalar("command/v", c.v as f64)?;
+        self.scalar("command/w", c.w as f64)?;
+        self.latency("command", &c.trace)
+    }
+
+    fn odometry(&mut self, o: &Odometry) -> Result<(), SinkError> {
+        self.at("odometry", &o.trace);
+        self.path.push([o.x, o.y]);
+        self.odometry_seen += 1;
+        let heading = [0.3 * o.theta.cos(), 0.3 * o.theta.sin()];
+        self.log(
+            "top/robot",
+            &rerun::Arrows2D::from_vectors([heading]).with_origins([[o.x, o.y]]),
+        )?;
+        if self.odometry_seen % PATH_EVERY == 1 {
+            let path = rerun::LineStrips2D::new([self.path.clone()]);
+            self.log("top/path", &path)?;
+        }
+        Ok(())
+    }
+
+    fn subgoal(&mut self, s: &Subgoal) -> Result<(), SinkError> {
+        self.at("subgoal", &s.trace);
+        self.scalar("graph/localized_node", s.localized_node as f64)?;
+        self.scalar("graph/subgoal_node", s.subgoal_node as f64)?;
+        self.scalar("graph/confidence", s.confidence as f64)?;
+        self.latency("subgoal", &s.trace)
+    }
+
+    fn subgoal_pixel(&mut self, p: &SubgoalPixel) -> Result<(), SinkError> {
+        self.at("subgoal_pixel", &p.trace);
+        if p.valid && p.u.is_finite() && p.v.is_finite() {
+            let pixel = rerun::Points2D::new([(p.u, p.v)])
+                .with_radii([rerun::Radius::new_ui_points(6.0)])
+                .with_colors([rerun::Color::from_rgb(255, 60, 40)])
+                .with_draw_order(3.0);
+            self.log("camera/subgoal_pixel", &pixel)?;
+            if let Some((w, h)) = self.image_size {
+                let ray = rerun::LineStrips2D::new([[(w as f32 / 2.0, h as f32), (p.u, p.v)]])
+                    .with_colors([rerun::Color::from_rgb(255, 200, 0)])
+                    .with_draw_order(2.0);
+                self.log("camera/subgoal_ray", &ray)?;
+            }
+        } else {
+            self.log("camera/subgoal_pixel", &rerun::Clear::flat())?;
+            self.log("camera/subgoal_ray", &rerun::Clear::flat())?;
+        }
+        if self.last_status != Some(p.status) {
+            self.last_status = Some(p.status);
+            let text = format!(
+                "subgoal pixel: {} (node {}, {} matches, {} inliers)",
+                subgoal_pixel_status::name(p.status),
+                p.subgoal_node,
+                p.matches,
+                p.inliers
+            );
+            self.log("status", &rerun::TextLog::new(text))?;
+        }
+        self.scalar("matching/inliers", p.inliers as f64)?;
+        self.scalar("matching/matches", p.matches as f64)?;
+        self.scalar("matching/alpha_deg", (p.alpha as f64).to_degrees())?;
+        self.latency("subgoal_pixel", &p.trace)
+    }
+
+    fn flush(&mut self) -> Result<(), SinkError> {
+        let target = &self.target;
+        self.rec.flush_blocking().map_err(|e| failed(target, e))
+    }
+
+    fn finish(&mut self) -> Result<BTreeMap<String, u64>, SinkError> {
+        self.flush()?;
+        Ok(self.counts.clone())
+    }
+}

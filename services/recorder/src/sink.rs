@@ -1,0 +1,120 @@
+//! A timeline of a session's messages beside its folder: the MCAP file ([`crate::mcap_session`]),
+//! a rerun recording ([`crate::rerun_session`], with the `rerun` feature). The recorder feeds
+//! every sink the same messages as they arrive; `record convert` feeds one from a folder session.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use pixelnav_types::{Command, FrameHeader, MaskHeader, Odometry, Subgoal, SubgoalPixel};
+
+/// A sink that cannot take a message: where it writes and why.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {reason}", path.display())]
+pub struct SinkError {
+    /// The file written, or the viewer's address.
+    pub path: PathBuf,
+    pub reason: String,
+}
+
+impl From<pixelnav_mcap::McapFileError> for SinkError {
+    fn from(e: pixelnav_mcap::McapFileError) -> SinkError {
+        SinkError {
+            path: e.path,
+            reason: e.reason,
+        }
+    }
+}
+
+/// One timeline of every recorded message.
+pub trait SessionSink {
+    /// The manifest's key for it ("mcap", "rerun"); its counts go under `<kind>_messages`.
+    fn kind(&self) -> &'static str;
+    /// What it writes to: a file name inside the session folder, or a viewer's address.
+    fn target(&self) -> String;
+    fn frame(&mut self, h: &FrameHeader, rgb: &[u8]) -> Result<(), SinkError>;
+    /// `mask` as published: 1 = traversable.
+    fn mask(&mut self, h: &MaskHeader, mask: &[u8]) -> Result<(), SinkError>;
+    fn command(&mut self, c: &Command) -> Result<(), SinkError>;
+    fn odometry(&mut self, o: &Odometry) -> Result<(), SinkError>;
+    fn subgoal(&mut self, s: &Subgoal) -> Result<(), SinkError>;
+    fn subgoal_pixel(&mut self, p: &SubgoalPixel) -> Result<(), SinkError>;
+    /// Makes what was written so far durable (a kill from here on loses none of it).
+    fn flush(&mut self) -> Result<(), SinkError>;
+    /// Completes it; messages written per channel.
+    fn finish(&mut self) -> Result<BTreeMap<String, u64>, SinkError>;
+}
+
+/// Where a rerun recording goes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RerunTo {
+    /// `session.rrd` in the session folder.
+    File,
+    /// A live stream to a viewer's gRPC address (`rerun+http://127.0.0.1:9876/proxy`).
+    Viewer(String),
+}
+
+/// The sinks a session writes besides its folder.
+#[derive(Debug, Clone, Default)]
+pub struct SinkOptions {
+    /// `session.mcap`, written this way.
+    pub mcap: Option<pixelnav_mcap::WriterOptions>,
+    /// Rerun recordings (needs the `rerun` feature).
+    pub rerun: Vec<RerunTo>,
+}
+
+impl SinkOptions {
+    /// Opens every sink for the session folder `dir`.
+    pub fn open(&self, dir: &Path) -> Result<Vec<Box<dyn SessionSink>>, SinkError> {
+        let mut sinks: Vec<Box<dyn SessionSink>> = Vec::new();
+        if let Some(o) = self.mcap {
+            sinks.push(Box::new(crate::mcap_session::SessionMcap::create(dir, o)?));
+        }
+        for to in &self.rerun {
+            sinks.push(open_rerun(dir, to)?);
+        }
+        Ok(sinks)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.mcap.is_none() && self.rerun.is_empty()
+    }
+}
+
+/// A session's rerun recording, inside its folder.
+pub const RRD_FILE: &str = "session.rrd";
+
+fn open_rerun(dir: &Path, to: &RerunTo) -> Result<Box<dyn SessionSink>, SinkError> {
+    match to {
+        RerunTo::File => rerun_file(&dir.join(RRD_FILE)),
+        RerunTo::Viewer(url) => rerun_viewer(url),
+    }
+}
+
+/// A rerun recording written to `path`.
+#[cfg(feature = "rerun")]
+pub fn rerun_file(path: &Path) -> Result<Box<dyn SessionSink>, SinkError> {
+    Ok(Box::new(crate::rerun_session::SessionRerun::save(path)?))
+}
+
+#[cfg(feature = "rerun")]
+fn rerun_viewer(url: &str) -> Result<Box<dyn SessionSink>, SinkError> {
+    Ok(Box::new(crate::rerun_session::SessionRerun::connect(url)?))
+}
+
+#[cfg(not(feature = "rerun"))]
+pub fn rerun_file(path: &Path) -> Result<Box<dyn SessionSink>, SinkError> {
+    Err(without_rerun(path))
+}
+
+#[cfg(not(feature = "rerun"))]
+fn rerun_viewer(url: &str) -> Result<Box<dyn SessionSink>, SinkError> {
+    Err(without_rerun(Path::new(url)))
+}
+
+#[cfg(not(feature = "rerun"))]
+fn without_rerun(path: &Path) -> SinkError {
+    SinkError {
+        path: path.to_path_buf(),
+        reason: "this pixelnav was built without rerun; build it with `cargo build --release --features rerun`".into(),
+    }
+}
