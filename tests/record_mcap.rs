@@ -5,64 +5,25 @@
 
 mod common;
 
-use std::collections::BTreeMap;
 use std::process::Stdio;
 use std::time::Duration;
 
-use common::{pixelnav, root, scratch, start_recorder, unique_pipeline};
+use common::{pixelnav, python_check, recorded_demo, scratch, start_recorder, unique_pipeline};
 
 /// The independent reader's account of `file` (scripts/record/check_mcap.py).
 fn check_mcap(file: &std::path::Path) -> serde_json::Value {
-    let setup = std::process::Command::new("bash")
-        .arg(root().join("scripts/setup-mcap-env.sh"))
-        .status()
-        .unwrap();
-    assert!(setup.success(), "scripts/setup-mcap-env.sh failed");
-    let out = std::process::Command::new(root().join(".venv-mcap/bin/python"))
-        .arg(root().join("scripts/record/check_mcap.py"))
-        .arg(file)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "check_mcap.py: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
-}
-
-/// `topic -> count` from the services' last words in a supervisor log
-/// (`[sim] sim: sent frame 613, odometry 613`).
-fn sent_counts(log: &str) -> BTreeMap<String, u64> {
-    let mut sent = BTreeMap::new();
-    for line in log.lines() {
-        let Some((_, counts)) = line.split_once(": sent ") else {
-            continue;
-        };
-        for c in counts.split(", ") {
-            let (topic, n) = c.rsplit_once(' ').unwrap();
-            *sent.entry(topic.to_string()).or_insert(0) += n.parse::<u64>().unwrap();
-        }
-    }
-    sent
+    python_check(
+        "scripts/setup-mcap-env.sh",
+        ".venv-mcap",
+        "scripts/record/check_mcap.py",
+        file,
+    )
 }
 
 #[test]
 fn the_demos_mcap_file_holds_every_message_its_publishers_sent() {
-    let dir = scratch("pixelnav-record-demo");
-    let (out, rec) = (dir.join("demo"), dir.join("rec"));
-    let status = pixelnav()
-        .args(["demo", "--quiet", "--out"])
-        .arg(&out)
-        .arg("--record")
-        .arg(&rec)
-        .stdout(Stdio::null())
-        .status()
-        .unwrap();
-    assert!(status.success(), "demo: {status}");
-    let log = std::fs::read_to_string(out.join("run/supervisor.log")).unwrap();
-    let sent = sent_counts(&log);
-    let file = rec.join("0000/session.mcap");
+    let (dir, session, sent) = recorded_demo("pixelnav-record-demo", &[]);
+    let file = session.join("session.mcap");
     let report = check_mcap(&file);
     println!("sent {sent:?}\n{report:#}");
     assert_eq!(report["ended"], "complete", "{report}");

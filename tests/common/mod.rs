@@ -210,3 +210,71 @@ impl Drop for Proc {
 pub fn json(line: &str) -> serde_json::Value {
     serde_json::from_str(line).unwrap_or_else(|e| panic!("not JSON ({e}): {line}"))
 }
+
+/// What a Python checker says of `file`, as JSON: `setup` (a script under scripts/) makes the
+/// virtual environment `venv`, whose python runs `script FILE`.
+pub fn python_check(
+    setup: &str,
+    venv: &str,
+    script: &str,
+    file: &std::path::Path,
+) -> serde_json::Value {
+    let status = Command::new("bash")
+        .arg(root().join(setup))
+        .status()
+        .unwrap();
+    assert!(status.success(), "{setup} failed");
+    let out = Command::new(root().join(venv).join("bin/python"))
+        .arg(root().join(script))
+        .arg(file)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{script}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// `topic -> count` from the services' last words in a supervisor log
+/// (`[sim] sim: sent frame 613, odometry 613`).
+pub fn sent_counts(log: &str) -> std::collections::BTreeMap<String, u64> {
+    let mut sent = std::collections::BTreeMap::new();
+    for line in log.lines() {
+        let Some((_, counts)) = line.split_once(": sent ") else {
+            continue;
+        };
+        for c in counts.split(", ") {
+            let (topic, n) = c.rsplit_once(' ').unwrap();
+            *sent.entry(topic.to_string()).or_insert(0) += n.parse::<u64>().unwrap();
+        }
+    }
+    sent
+}
+
+/// Runs `pixelnav demo --record` (with `extra` flags) in a fresh scratch folder `name`; returns
+/// the folder, the recorded session and what the publishers said they sent.
+pub fn recorded_demo(
+    name: &str,
+    extra: &[&str],
+) -> (
+    std::path::PathBuf,
+    std::path::PathBuf,
+    std::collections::BTreeMap<String, u64>,
+) {
+    let dir = scratch(name);
+    let (out, rec) = (dir.join("demo"), dir.join("rec"));
+    let status = pixelnav()
+        .args(["demo", "--quiet", "--out"])
+        .arg(&out)
+        .arg("--record")
+        .arg(&rec)
+        .args(extra)
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success(), "demo: {status}");
+    let log = std::fs::read_to_string(out.join("run/supervisor.log")).unwrap();
+    (dir, rec.join("0000"), sent_counts(&log))
+}

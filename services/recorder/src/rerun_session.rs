@@ -245,10 +245,13 @@ impl SessionSink for SessionRerun {
         }
         if self.last_status != Some(p.status) {
             self.last_status = Some(p.status);
+            let node = match p.subgoal_node {
+                u32::MAX => "none".to_string(),
+                n => n.to_string(),
+            };
             let text = format!(
-                "subgoal pixel: {} (node {}, {} matches, {} inliers)",
+                "subgoal pixel: {} (node {node}, {} matches, {} inliers)",
                 subgoal_pixel_status::name(p.status),
-                p.subgoal_node,
                 p.matches,
                 p.inliers
             );

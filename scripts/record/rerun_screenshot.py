@@ -1,0 +1,135 @@
+#!/usr/bin/env python3
+"""A screenshot of the rerun viewer (the pinned rerun-sdk wheel's) showing a session's .rrd,
+rendered in software: the viewer runs headless (no display, no GPU) on Mesa's lavapipe Vulkan
+driver (Debian's mesa-vulkan-drivers), and hands its picture over its gRPC connection. The layout is a blueprint written here (`session.rbl` beside the
+output): the camera with the mask, the subgoal ray and pixel; the top view of the odometry path;
+latency, commands and matching as time series; the subgoal stage's status log. With `--frame N`
+the recording is cut before frame N (`rerun rrd split`) and the viewer, following, draws that
+moment; otherwise its last.
+
+Why not a window under Xvfb: the viewer draws there, but lavapipe's Vulkan presentation never
+reaches Xvfb's (nor Xvnc's) framebuffer, so a grab of the screen is black; and the pointer, in
+the middle of a virtual screen, raises tooltips. The picture read back from the renderer is the
+same either way.
+
+Set up with `bash scripts/setup-rerun-env.sh`, run with
+`.venv-rerun/bin/python scripts/record/rerun_screenshot.py SESSION.rrd OUT.png [--frame N]`.
+"""
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import rerun.blueprint as rrb
+from PIL import Image
+from rerun.experimental import ViewerClient
+
+APP_ID = "pixelnav"  # the recorder's application id: a blueprint applies to its recordings
+SIZE = (1600, 1000)
+
+
+def blueprint():
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Spatial2DView(origin="/camera", name="camera: frame, mask, subgoal ray and pixel"),
+                rrb.Spatial2DView(origin="/top", name="top view: odometry path (m)"),
+                row_shares=[3, 2],
+            ),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="/latency", name="per-stage latency (ms)"),
+                rrb.TimeSeriesView(origin="/command", name="command v (m/s), w (rad/s)"),
+                rrb.TimeSeriesView(origin="/matching", name="matching: matches, inliers, alpha (deg)"),
+                rrb.TextLogView(origin="/status", name="subgoal status"),
+            ),
+            column_shares=[3, 2],
+        ),
+        rrb.TimePanel(timeline="frame", play_state="following"),
+        collapse_panels=True,
+    )
+
+
+def main():
+    args = sys.argv[1:]
+    frame = None
+    if len(args) == 4 and args[2] == "--frame" and args[3].isdigit():
+        frame = int(args[3])
+        args = args[:2]
+    if len(args) != 2:
+        sys.exit("usage: rerun_screenshot.py SESSION.rrd OUT.png [--frame N]")
+    rrd, out = Path(args[0]), Path(args[1])
+    if not rrd.is_file():
+        sys.exit(f"{rrd}: no such recording")
+    with tempfile.TemporaryDirectory() as work:
+        if frame is not None:
+            rrd = cut_before(rrd, frame, Path(work))
+        shoot(rrd, out)
+
+
+def cut_before(rrd, frame, work):
+    """The part of `rrd` before frame `frame` (static data included)."""
+    viewer = Path(sys.executable).with_name("rerun")
+    done = subprocess.run([str(viewer), "rrd", "split", "--output-dir", str(work), "--timeline", "frame",
+                           "--time", str(frame), str(rrd)], capture_output=True, text=True)
+    parts = sorted(work.glob(f"*_0__{frame}.rrd"))
+    if done.returncode != 0 or not parts:
+        sys.exit(f"rerun rrd split {rrd} at frame {frame}: {done.stderr.strip()[-500:]}")
+    return parts[0]
+
+
+def shoot(rrd, out):
+    rbl = out.with_suffix(".rbl")
+    blueprint().save(APP_ID, rbl)
+    port = free_port()
+    with tempfile.TemporaryDirectory() as home:
+        # A fresh HOME: the viewer restores the layout it last showed for an application id,
+        # which would override the blueprint.
+        env = dict(os.environ, HOME=home, XDG_RUNTIME_DIR=home, RERUN_ANALYTICS="false", CI="1")
+        viewer = Path(sys.executable).with_name("rerun")
+        log = open(out.with_suffix(".viewer.log"), "w")
+        proc = subprocess.Popen([str(viewer), "--headless", "--port", str(port),
+                                 "--window-size", f"{SIZE[0]}x{SIZE[1]}", str(rrd), str(rbl)],
+                                env=env, stdout=log, stderr=log)
+        try:
+            wait_loaded(proc, rrd)
+            client = ViewerClient.connect(f"rerun+http://127.0.0.1:{port}/proxy")
+            out.unlink(missing_ok=True)
+            client.save_screenshot(str(out))
+            picture = wait_written(out)
+        finally:
+            proc.terminate()
+            proc.wait()
+    print(f"{out}: {picture.size[0]}x{picture.size[1]}, blueprint {rbl}")
+
+
+def wait_written(out):
+    """The screenshot, once the viewer has finished writing it (it writes after answering)."""
+    for _ in range(120):
+        try:
+            picture = Image.open(out)
+            picture.load()
+            return picture
+        except (OSError, SyntaxError):
+            time.sleep(0.5)
+    sys.exit(f"the viewer wrote no complete screenshot to {out}")
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_loaded(proc, rrd):
+    """Gives the viewer time to load the file: about 10 MB/s on two cores with lavapipe, and
+    a few seconds to lay the views out."""
+    time.sleep(5 + rrd.stat().st_size / 10e6)
+    if proc.poll() is not None:
+        sys.exit(f"the viewer exited ({proc.returncode}) before the screenshot")
+
+
+if __name__ == "__main__":
+    main()
