@@ -13,7 +13,8 @@ the middle of a virtual screen, raises tooltips. The picture read back from the 
 same either way.
 
 Set up with `bash scripts/setup-rerun-env.sh`, run with
-`.venv-rerun/bin/python scripts/record/rerun_screenshot.py SESSION.rrd OUT.png [--frame N]`.
+`.venv-rerun/bin/python scripts/record/rerun_screenshot.py SESSION.rrd OUT.png [--frame N]`, or,
+to watch a run stream live, `... --live OUT.png --after SECONDS -- ./target/release/pixelnav demo`.
 """
 import os
 import socket
@@ -54,6 +55,8 @@ def blueprint():
 
 def main():
     args = sys.argv[1:]
+    if args[:1] == ["--live"]:
+        return live(args[1:])
     frame = None
     if len(args) == 4 and args[2] == "--frame" and args[3].isdigit():
         frame = int(args[3])
@@ -80,21 +83,47 @@ def cut_before(rrd, frame, work):
     return parts[0]
 
 
-def shoot(rrd, out):
+def live(args):
+    """`--live OUT.png --after S -- CMD...`: a headless viewer listens, CMD runs with
+    `--rerun-connect URL` added (a `pixelnav demo` or `eval`), and the screenshot is taken S
+    seconds in, while the run streams."""
+    if len(args) < 5 or args[1] != "--after" or args[3] != "--":
+        sys.exit("usage: rerun_screenshot.py --live OUT.png --after SECONDS -- CMD...")
+    out, after, command = Path(args[0]), float(args[2]), args[4:]
+
+    def streamed(port):
+        url = f"rerun+http://127.0.0.1:{port}/proxy"
+        run = subprocess.Popen([*command, "--rerun-connect", url])
+        time.sleep(after)
+        if run.poll() is not None:
+            sys.exit(f"{command[0]} ended ({run.returncode}) before the screenshot")
+        return run
+
+    run = shoot(None, out, streamed)
+    sys.exit(run.wait())
+
+
+def shoot(rrd, out, before=None):
+    """Opens `rrd` (or nothing) in a headless viewer, runs `before(port)` once it has loaded,
+    and saves the viewer's picture to `out`; returns what `before` returned."""
     rbl = out.with_suffix(".rbl")
     blueprint().save(APP_ID, rbl)
     port = free_port()
+    result = None
     with tempfile.TemporaryDirectory() as home:
         # A fresh HOME: the viewer restores the layout it last showed for an application id,
         # which would override the blueprint.
         env = dict(os.environ, HOME=home, XDG_RUNTIME_DIR=home, RERUN_ANALYTICS="false", CI="1")
         viewer = Path(sys.executable).with_name("rerun")
         log = open(out.with_suffix(".viewer.log"), "w")
+        files = [str(rrd)] if rrd else []
         proc = subprocess.Popen([str(viewer), "--headless", "--port", str(port),
-                                 "--window-size", f"{SIZE[0]}x{SIZE[1]}", str(rrd), str(rbl)],
+                                 "--window-size", f"{SIZE[0]}x{SIZE[1]}", *files, str(rbl)],
                                 env=env, stdout=log, stderr=log)
         try:
             wait_loaded(proc, rrd)
+            if before:
+                result = before(port)
             client = ViewerClient.connect(f"rerun+http://127.0.0.1:{port}/proxy")
             out.unlink(missing_ok=True)
             client.save_screenshot(str(out))
@@ -103,6 +132,7 @@ def shoot(rrd, out):
             proc.terminate()
             proc.wait()
     print(f"{out}: {picture.size[0]}x{picture.size[1]}, blueprint {rbl}")
+    return result
 
 
 def wait_written(out):
@@ -126,7 +156,7 @@ def free_port():
 def wait_loaded(proc, rrd):
     """Gives the viewer time to load the file: about 10 MB/s on two cores with lavapipe, and
     a few seconds to lay the views out."""
-    time.sleep(5 + rrd.stat().st_size / 10e6)
+    time.sleep(5 + (rrd.stat().st_size / 10e6 if rrd else 0))
     if proc.poll() is not None:
         sys.exit(f"the viewer exited ({proc.returncode}) before the screenshot")
 

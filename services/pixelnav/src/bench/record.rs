@@ -18,6 +18,10 @@ pub struct RecordArgs {
     /// The demo's folder (its taught space is reused between runs).
     #[arg(long, default_value = ".cache/bench-record")]
     out: PathBuf,
+    /// Also one run writing `session.rrd` beside the MCAP file (the first compression), for
+    /// the rerun recording's cost (a pixelnav built with `--features rerun`).
+    #[arg(long)]
+    rerun: bool,
     /// Also write the report (JSON) to this file.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -31,6 +35,7 @@ struct RunCost {
     cpu_s: BTreeMap<String, f64>,
     frames: u64,
     mcap_bytes: Option<u64>,
+    rrd_bytes: Option<u64>,
     sim_time_s: f64,
 }
 
@@ -66,12 +71,19 @@ fn costs_from_log(log: &str) -> (BTreeMap<String, f64>, u64) {
     (cpu, frames)
 }
 
-fn run_demo(out: &Path, compression: Option<&str>) -> Result<RunCost> {
-    let label = compression.map_or("no recorder".to_string(), |c| format!("recorder, {c}"));
-    let record = compression.map(|c| pixelnav_eval::RecordTo {
-        dir: out.join(format!("rec-{c}")),
-        args: vec!["--mcap-compression".into(), c.into()],
-        per_run: false,
+fn run_demo(out: &Path, compression: Option<&str>, rerun: bool) -> Result<RunCost> {
+    let rrd = if rerun { " + rrd" } else { "" };
+    let label = compression.map_or("no recorder".to_string(), |c| format!("recorder, {c}{rrd}"));
+    let record = compression.map(|c| {
+        let mut args = vec!["--mcap-compression".to_string(), c.to_string()];
+        if rerun {
+            args.push("--rerun".into());
+        }
+        pixelnav_eval::RecordTo {
+            dir: out.join(format!("rec-{c}{}", if rerun { "-rrd" } else { "" })),
+            args,
+            per_run: false,
+        }
     });
     if let Some(r) = &record {
         let _ = std::fs::remove_dir_all(&r.dir);
@@ -87,16 +99,18 @@ fn run_demo(out: &Path, compression: Option<&str>) -> Result<RunCost> {
         "{}: no service said its CPU time (is the binary older than `bench record`?)",
         log_path.display()
     );
-    let mcap_bytes = d
-        .session
-        .as_ref()
-        .and_then(|s| std::fs::metadata(s.join(pixelnav_recorder::mcap_session::FILE)).ok())
-        .map(|m| m.len());
+    let bytes = |file: &str| {
+        d.session
+            .as_ref()
+            .and_then(|s| std::fs::metadata(s.join(file)).ok())
+            .map(|m| m.len())
+    };
     Ok(RunCost {
         label,
         cpu_s,
         frames,
-        mcap_bytes,
+        mcap_bytes: bytes(pixelnav_recorder::mcap_session::FILE),
+        rrd_bytes: bytes(pixelnav_recorder::sink::RRD_FILE),
         sim_time_s: d.result.time_s,
     })
 }
@@ -107,10 +121,18 @@ pub fn run(a: RecordArgs) -> Result<()> {
         c.parse::<pixelnav_mcap::Compression>()
             .map_err(|e| anyhow::anyhow!("--compression: {e}"))?;
     }
-    let reference = run_demo(&a.out, None)?;
+    if a.rerun && !cfg!(feature = "rerun") {
+        anyhow::bail!(
+            "--rerun: this pixelnav was built without rerun; build it with `cargo build --release --features rerun`"
+        );
+    }
+    let reference = run_demo(&a.out, None, false)?;
     let mut runs = vec![];
     for c in &compressions {
-        runs.push(run_demo(&a.out, Some(c))?);
+        runs.push(run_demo(&a.out, Some(c), false)?);
+    }
+    if a.rerun {
+        runs.push(run_demo(&a.out, compressions.first().copied(), true)?);
     }
     let per_frame = |r: &RunCost| r.total() / r.frames as f64 * 1e3;
     let row = |r: &RunCost| {
@@ -126,6 +148,7 @@ pub fn run(a: RecordArgs) -> Result<()> {
             "recorder_cpu_ms_per_frame": r.recorder() / r.frames as f64 * 1e3,
             "ratio_to_reference_per_frame": per_frame(r) / per_frame(&reference),
             "mcap_bytes": r.mcap_bytes,
+            "rrd_bytes": r.rrd_bytes,
         })
     };
     let report = json!({
@@ -143,12 +166,20 @@ pub fn run(a: RecordArgs) -> Result<()> {
         return Ok(());
     }
     println!(
-        "{:<20} {:>7} {:>12} {:>12} {:>13} {:>9} {:>9} {:>10}",
-        "run", "frames", "pipeline s", "ms/frame", "x reference", "recorder", "share", "MCAP MB"
+        "{:<26} {:>7} {:>12} {:>12} {:>13} {:>9} {:>9} {:>10} {:>8}",
+        "run",
+        "frames",
+        "pipeline s",
+        "ms/frame",
+        "x reference",
+        "recorder",
+        "share",
+        "MCAP MB",
+        "RRD MB"
     );
     for r in std::iter::once(&reference).chain(&runs) {
         println!(
-            "{:<20} {:>7} {:>12.1} {:>12.1} {:>13.3} {:>8.2}s {:>8.2}% {:>10}",
+            "{:<26} {:>7} {:>12.1} {:>12.1} {:>13.3} {:>8.2}s {:>8.2}% {:>10} {:>8}",
             r.label,
             r.frames,
             r.total(),
@@ -156,11 +187,15 @@ pub fn run(a: RecordArgs) -> Result<()> {
             per_frame(r) / per_frame(&reference),
             r.recorder(),
             100.0 * r.recorder() / r.total(),
-            r.mcap_bytes
-                .map_or("-".into(), |b| format!("{:.1}", b as f64 / 1e6)),
+            megabytes(r.mcap_bytes),
+            megabytes(r.rrd_bytes),
         );
     }
     Ok(())
+}
+
+fn megabytes(bytes: Option<u64>) -> String {
+    bytes.map_or("-".into(), |b| format!("{:.1}", b as f64 / 1e6))
 }
 
 #[cfg(test)]
