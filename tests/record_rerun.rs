@@ -39,7 +39,8 @@ mod with_rerun {
             ("command", "/command/v", "Scalars"),
             ("odometry", "/top/robot", "Arrows2D"),
             ("subgoal_pixel", "/matching/inliers", "Scalars"),
-            ("subgoal", "/graph/confidence", "Scalars"),
+            ("subgoal", "/belief/confidence", "Scalars"),
+            ("subgoal", "/graph/localized", "Points2D"),
         ] {
             let n = sent[topic];
             assert!(n > 50, "{topic}: only {n} sent");
@@ -53,6 +54,7 @@ mod with_rerun {
             "{pixels}"
         );
         assert_eq!(e["/camera"]["AnnotationContext"], 1, "the mask's classes");
+        assert_eq!(e["/graph/nodes"]["Points2D"], 1, "the taught graph, static");
         for stage in ["camera", "traversability", "controller", "end_to_end"] {
             let latency = &e[format!("/latency/command/{stage}")]["Scalars"];
             assert!(latency.as_u64().unwrap() + 2 >= sent["command"], "{stage}");

@@ -3,6 +3,7 @@
 rendered in software: the viewer runs headless (no display, no GPU) on Mesa's lavapipe Vulkan
 driver (Debian's mesa-vulkan-drivers), and hands its picture over its gRPC connection. The layout is a blueprint written here (`session.rbl` beside the
 output): the camera with the mask, the subgoal ray and pixel; the top view of the odometry path;
+the taught graph with the localized and subgoal nodes;
 latency, commands and matching as time series; the subgoal stage's status log. With `--frame N`
 the recording is cut before frame N (`rerun rrd split`) and the viewer, following, draws that
 moment; otherwise its last.
@@ -37,7 +38,10 @@ def blueprint():
         rrb.Horizontal(
             rrb.Vertical(
                 rrb.Spatial2DView(origin="/camera", name="camera: frame, mask, subgoal ray and pixel"),
-                rrb.Spatial2DView(origin="/top", name="top view: odometry path (m)"),
+                rrb.Horizontal(
+                    rrb.Spatial2DView(origin="/top", name="top view: odometry path (m)"),
+                    rrb.Spatial2DView(origin="/graph", name="taught graph: localized (red), subgoal (green)"),
+                ),
                 row_shares=[3, 2],
             ),
             rrb.Vertical(

@@ -103,7 +103,12 @@ pub fn run_one(
         if record.per_run {
             record.dir = record.dir.join(spec.relative_dir());
         }
-        add_recorder(&mut cfg, &ctx.config.eval_pipeline(), &record)?;
+        add_recorder(
+            &mut cfg,
+            &ctx.config.eval_pipeline(),
+            &record,
+            &inputs.graph,
+        )?;
     }
     write_toml(&pipe, &cfg)?;
     let _ = std::fs::remove_file(&episode);
@@ -161,6 +166,7 @@ fn add_recorder(
     cfg: &mut PipelineConfig,
     template: &std::path::Path,
     record: &RecordTo,
+    graph: &std::path::Path,
 ) -> Result<(), EvalError> {
     let root = &record.dir;
     std::fs::create_dir_all(root).map_err(EvalError::io(root))?;
@@ -181,6 +187,9 @@ fn add_recorder(
         cfg.pipeline.clone(),
         "--under".into(),
         root.display().to_string(),
+        // Drawn in rerun recordings only.
+        "--graph".into(),
+        absolute(graph).display().to_string(),
     ];
     recorder.args.extend(record.args.iter().cloned());
     cfg.services.insert(0, recorder);

@@ -22,6 +22,9 @@ pub struct ConvertArgs {
     /// The format to write: mcap or rrd.
     #[arg(long, default_value = "mcap")]
     to: String,
+    /// With --to rrd: the taught graph to draw, with the localizer's belief on it.
+    #[arg(long)]
+    graph: Option<PathBuf>,
     /// How the MCAP file's chunks are compressed: zstd, lz4 or none.
     #[arg(long, default_value = "lz4")]
     compression: pixelnav_mcap::Compression,
@@ -42,7 +45,7 @@ fn convert(a: ConvertArgs) -> Result<()> {
             compression: a.compression,
             ..Default::default()
         }),
-        "rrd" => ConvertTo::Rrd,
+        "rrd" => ConvertTo::Rrd(a.graph.as_deref()),
         other => anyhow::bail!("--to {other:?}: the formats are mcap and rrd"),
     };
     let mut bar = Progress::new("convert", !a.quiet);

@@ -27,26 +27,26 @@ pub struct Converted {
 
 /// What a session converts into.
 #[derive(Debug, Clone, Copy)]
-pub enum ConvertTo {
+pub enum ConvertTo<'a> {
     /// `session.mcap`, written this way.
     Mcap(WriterOptions),
-    /// `session.rrd` (needs the `rerun` feature).
-    Rrd,
+    /// `session.rrd` (needs the `rerun` feature), with this taught graph drawn.
+    Rrd(Option<&'a Path>),
 }
 
-impl ConvertTo {
+impl ConvertTo<'_> {
     /// The file's name in the session folder.
     pub fn file(&self) -> &'static str {
         match self {
             ConvertTo::Mcap(_) => crate::mcap_session::FILE,
-            ConvertTo::Rrd => RRD_FILE,
+            ConvertTo::Rrd(_) => RRD_FILE,
         }
     }
 
     fn create(&self, path: &Path) -> Result<Box<dyn SessionSink>, SessionError> {
         Ok(match self {
             ConvertTo::Mcap(o) => Box::new(SessionMcap::create_at(path, *o)?),
-            ConvertTo::Rrd => rerun_file(path)?,
+            ConvertTo::Rrd(graph) => rerun_file(path, *graph)?,
         })
     }
 }
@@ -55,7 +55,7 @@ impl ConvertTo {
 /// not exist); `progress` hears (frames done, frames in all).
 pub fn convert_session(
     dir: &Path,
-    to: ConvertTo,
+    to: ConvertTo<'_>,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Converted, SessionError> {
     let out = dir.join(to.file());

@@ -6,7 +6,9 @@
 //!   `camera/subgoal_pixel` and `camera/subgoal_ray` (from the bottom centre of the image, where
 //!   the robot stands, to the pixel the controller steers to), cleared while none is valid;
 //! - `top/path` the odometry's path and `top/robot` its pose as an arrow (metres, top view);
-//! - `graph/localized_node`, `graph/subgoal_node`, `graph/confidence`: the localizer's belief;
+//! - `belief/localized_node`, `belief/subgoal_node`, `belief/confidence`: the localizer's belief;
+//!   with the taught graph given (`--graph`), `graph/nodes` and `graph/edges` in the teach run's
+//!   frame, and `graph/localized` and `graph/subgoal` the belief's nodes on it;
 //! - `matching/inliers`, `matching/matches`, `matching/alpha_deg`: the subgoal stage's two-view
 //!   fit; `status` logs each change of the subgoal pixel's status;
 //! - `command/v`, `command/w`;
@@ -45,6 +47,8 @@ pub struct SessionRerun {
     /// The frame's size, for the subgoal ray's start.
     image_size: Option<(u32, u32)>,
     last_status: Option<u32>,
+    /// The taught graph's node positions, once drawn.
+    nodes: Vec<[f32; 2]>,
 }
 
 fn failed(target: &Path, e: impl std::fmt::Display) -> SinkError {
@@ -86,6 +90,7 @@ impl SessionRerun {
             odometry_seen: 0,
             image_size: None,
             last_status: None,
+            nodes: Vec::new(),
         };
         let context = rerun::AnnotationContext::new([
             (
@@ -97,6 +102,47 @@ impl SessionRerun {
         ]);
         s.log_static("camera", &context)?;
         Ok(s)
+    }
+
+    /// Draws the taught graph at `path` (static), so that each subgoal shows where on it the
+    /// localizer believes the robot is.
+    pub fn draw_graph(&mut self, path: &Path) -> Result<(), SinkError> {
+        let graph = pixelnav_graph::Graph::load(path).map_err(|e| failed(path, e))?;
+        self.nodes = graph
+            .nodes
+            .iter()
+            .map(|n| [n.pose[0] as f32, n.pose[1] as f32])
+            .collect();
+        let nodes = rerun::Points2D::new(self.nodes.clone())
+            .with_radii([rerun::Radius::new_ui_points(2.5)])
+            .with_colors([rerun::Color::from_rgb(150, 150, 150)]);
+        self.log_static("graph/nodes", &nodes)?;
+        let edges: Vec<[[f32; 2]; 2]> = graph
+            .edges
+            .iter()
+            .filter_map(|e| {
+                Some([
+                    *self.nodes.get(e.a as usize)?,
+                    *self.nodes.get(e.b as usize)?,
+                ])
+            })
+            .collect();
+        let edges = rerun::LineStrips2D::new(edges)
+            .with_colors([rerun::Color::from_rgb(90, 90, 90)])
+            .with_draw_order(0.5);
+        self.log_static("graph/edges", &edges)
+    }
+
+    /// A node of the drawn graph as a marker at `entity`.
+    fn node_marker(&mut self, entity: &str, node: u32, color: [u8; 3]) -> Result<(), SinkError> {
+        let Some(&at) = self.nodes.get(node as usize) else {
+            return self.log(entity, &rerun::Clear::flat());
+        };
+        let marker = rerun::Points2D::new([at])
+            .with_radii([rerun::Radius::new_ui_points(7.0)])
+            .with_colors([rerun::Color::from_rgb(color[0], color[1], color[2])])
+            .with_draw_order(3.0);
+        self.log(entity, &marker)
     }
 
     fn log_static(
@@ -219,9 +265,13 @@ impl SessionSink for SessionRerun {
 
     fn subgoal(&mut self, s: &Subgoal) -> Result<(), SinkError> {
         self.at("subgoal", &s.trace);
-        self.scalar("graph/localized_node", s.localized_node as f64)?;
-        self.scalar("graph/subgoal_node", s.subgoal_node as f64)?;
-        self.scalar("graph/confidence", s.confidence as f64)?;
+        self.scalar("belief/localized_node", s.localized_node as f64)?;
+        self.scalar("belief/subgoal_node", s.subgoal_node as f64)?;
+        self.scalar("belief/confidence", s.confidence as f64)?;
+        if !self.nodes.is_empty() {
+            self.node_marker("graph/localized", s.localized_node, [255, 60, 40])?;
+            self.node_marker("graph/subgoal", s.subgoal_node, [40, 200, 90])?;
+        }
         self.latency("subgoal", &s.trace)
     }
 

@@ -48,6 +48,9 @@ pub struct RecorderArgs {
     /// (`rerun+http://127.0.0.1:9876/proxy`, what `rerun` listens on by default).
     #[arg(long, value_name = "URL")]
     pub rerun_connect: Option<String>,
+    /// The taught graph, drawn in the rerun recordings with the localizer's belief on it.
+    #[arg(long, value_name = "FILE")]
+    pub graph: Option<PathBuf>,
 }
 
 struct Wiring<'a> {
@@ -103,6 +106,7 @@ pub fn run(args: RecorderArgs) -> Result<()> {
                 .into_iter()
                 .chain(args.rerun_connect.clone().map(RerunTo::Viewer))
                 .collect(),
+            graph: args.graph.clone(),
         },
     };
     let inputs = options.records_stage_inputs();

@@ -60,6 +60,8 @@ pub struct SinkOptions {
     pub mcap: Option<pixelnav_mcap::WriterOptions>,
     /// Rerun recordings (needs the `rerun` feature).
     pub rerun: Vec<RerunTo>,
+    /// The taught graph, drawn in rerun recordings with the localizer's belief on it.
+    pub graph: Option<PathBuf>,
 }
 
 impl SinkOptions {
@@ -70,7 +72,7 @@ impl SinkOptions {
             sinks.push(Box::new(crate::mcap_session::SessionMcap::create(dir, o)?));
         }
         for to in &self.rerun {
-            sinks.push(open_rerun(dir, to)?);
+            sinks.push(open_rerun(dir, to, self.graph.as_deref())?);
         }
         Ok(sinks)
     }
@@ -83,31 +85,43 @@ impl SinkOptions {
 /// A session's rerun recording, inside its folder.
 pub const RRD_FILE: &str = "session.rrd";
 
-fn open_rerun(dir: &Path, to: &RerunTo) -> Result<Box<dyn SessionSink>, SinkError> {
+fn open_rerun(
+    dir: &Path,
+    to: &RerunTo,
+    graph: Option<&Path>,
+) -> Result<Box<dyn SessionSink>, SinkError> {
     match to {
-        RerunTo::File => rerun_file(&dir.join(RRD_FILE)),
-        RerunTo::Viewer(url) => rerun_viewer(url),
+        RerunTo::File => rerun_file(&dir.join(RRD_FILE), graph),
+        RerunTo::Viewer(url) => rerun_viewer(url, graph),
     }
 }
 
-/// A rerun recording written to `path`.
+/// A rerun recording written to `path` (with the taught graph drawn, when given).
 #[cfg(feature = "rerun")]
-pub fn rerun_file(path: &Path) -> Result<Box<dyn SessionSink>, SinkError> {
-    Ok(Box::new(crate::rerun_session::SessionRerun::save(path)?))
+pub fn rerun_file(path: &Path, graph: Option<&Path>) -> Result<Box<dyn SessionSink>, SinkError> {
+    let mut s = crate::rerun_session::SessionRerun::save(path)?;
+    if let Some(g) = graph {
+        s.draw_graph(g)?;
+    }
+    Ok(Box::new(s))
 }
 
 #[cfg(feature = "rerun")]
-fn rerun_viewer(url: &str) -> Result<Box<dyn SessionSink>, SinkError> {
-    Ok(Box::new(crate::rerun_session::SessionRerun::connect(url)?))
+fn rerun_viewer(url: &str, graph: Option<&Path>) -> Result<Box<dyn SessionSink>, SinkError> {
+    let mut s = crate::rerun_session::SessionRerun::connect(url)?;
+    if let Some(g) = graph {
+        s.draw_graph(g)?;
+    }
+    Ok(Box::new(s))
 }
 
 #[cfg(not(feature = "rerun"))]
-pub fn rerun_file(path: &Path) -> Result<Box<dyn SessionSink>, SinkError> {
+pub fn rerun_file(path: &Path, _graph: Option<&Path>) -> Result<Box<dyn SessionSink>, SinkError> {
     Err(without_rerun(path))
 }
 
 #[cfg(not(feature = "rerun"))]
-fn rerun_viewer(url: &str) -> Result<Box<dyn SessionSink>, SinkError> {
+fn rerun_viewer(url: &str, _graph: Option<&Path>) -> Result<Box<dyn SessionSink>, SinkError> {
     Err(without_rerun(Path::new(url)))
 }
 
