@@ -13,8 +13,35 @@ mod with_rerun {
     use std::time::Duration;
 
     use super::common::{
-        pixelnav, python_check, recorded_demo, scratch, start_recorder, unique_pipeline,
+        pixelnav, python_check, recorded_demo, scratch, start_recorder_with, unique_pipeline,
     };
+
+    /// A recorder (with `args`) hears 30 frames of `bus publish-test` and stops on SIGTERM;
+    /// returns the session folder.
+    fn record_30_frames(tag: &str, args: &[&str]) -> std::path::PathBuf {
+        let name = unique_pipeline(tag);
+        let dir = scratch(&format!("pixelnav-{tag}-{name}"));
+        let session = dir.join("session");
+        let mut recorder = start_recorder_with(&name, &session, args, &[], Stdio::inherit());
+        std::thread::sleep(Duration::from_millis(1000));
+        let status = pixelnav()
+            .args(["bus", "publish-test", "--pipeline", &name])
+            .args(["--count", "30", "--rate", "30"])
+            .stdout(Stdio::null())
+            .status()
+            .unwrap();
+        assert!(status.success());
+        std::thread::sleep(Duration::from_millis(1500));
+        // SAFETY: a signal to our own child.
+        unsafe { libc::kill(recorder.id() as i32, libc::SIGTERM) };
+        assert!(recorder.wait().unwrap().success());
+        session
+    }
+
+    fn manifest(session: &std::path::Path) -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(session.join("session.json")).unwrap())
+            .unwrap()
+    }
 
     fn check_rrd(file: &std::path::Path) -> serde_json::Value {
         python_check(
@@ -56,35 +83,25 @@ mod with_rerun {
         assert_eq!(e["/camera"]["AnnotationContext"], 1, "the mask's classes");
         assert_eq!(e["/graph/nodes"]["Points2D"], 1, "the taught graph, static");
         for stage in ["camera", "traversability", "controller", "end_to_end"] {
-            let latency = &e[format!("/latency/command/{stage}")]["Scalars"];
-            assert!(latency.as_u64().unwrap() + 2 >= sent["command"], "{stage}");
-        }
-        let manifest: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(session.join("session.json")).unwrap())
+            // Commands without a trace of the stage (the stop at start-up) have no entry.
+            let latency = e[format!("/latency/command/{stage}")]["Scalars"]
+                .as_u64()
                 .unwrap();
+            assert!(
+                latency <= sent["command"] && latency + 2 >= sent["command"],
+                "{stage}: {latency}"
+            );
+        }
+        let manifest = manifest(&session);
         assert_eq!(manifest["rerun"], "session.rrd");
         assert_eq!(manifest["rerun_messages"]["frame"], sent["frame"]);
+        assert!(manifest.get("rerun_dropped").is_none(), "{manifest}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
     fn a_folder_session_converts_to_rrd() {
-        let name = unique_pipeline("rrd-convert");
-        let dir = scratch(&format!("pixelnav-rrd-convert-{name}"));
-        let session = dir.join("session");
-        let mut recorder = start_recorder(&name, &session, &[], Stdio::null());
-        std::thread::sleep(Duration::from_millis(500));
-        let status = pixelnav()
-            .args(["bus", "publish-test", "--pipeline", &name])
-            .args(["--count", "30", "--rate", "30"])
-            .stdout(Stdio::null())
-            .status()
-            .unwrap();
-        assert!(status.success());
-        std::thread::sleep(Duration::from_millis(500));
-        // SAFETY: a signal to our own child.
-        unsafe { libc::kill(recorder.id() as i32, libc::SIGTERM) };
-        assert!(recorder.wait().unwrap().success());
+        let session = record_30_frames("rrd-convert", &[]);
         let out = pixelnav()
             .args(["record", "convert", "--to", "rrd", "--quiet"])
             .arg(&session)
@@ -106,7 +123,20 @@ mod with_rerun {
             .unwrap();
         assert!(!again.status.success());
         assert!(String::from_utf8_lossy(&again.stderr).contains("already there"));
-        let _ = std::fs::remove_dir_all(&dir);
+        let _ = std::fs::remove_dir_all(session.parent().unwrap());
+    }
+
+    #[test]
+    fn a_viewer_that_is_not_there_costs_the_session_nothing() {
+        // Nothing listens on port 9: the stream cannot be delivered.
+        let url = "rerun+http://127.0.0.1:9/proxy";
+        let session = record_30_frames("rrd-no-viewer", &["--rerun-connect", url]);
+        let m = manifest(&session);
+        assert_eq!(m["complete"], true, "{m}");
+        assert_eq!(m["frames_recorded"], 30, "{m}");
+        assert_eq!(m["mcap_messages"]["/pixelnav/frame"], 30, "{m}");
+        assert_eq!(m["rerun_connect"], url, "{m}");
+        let _ = std::fs::remove_dir_all(session.parent().unwrap());
     }
 }
 
@@ -116,8 +146,20 @@ fn without_the_rerun_feature_its_flags_are_refused_before_anything_runs() {
     let dir = common::scratch("pixelnav-no-rerun");
     let out = dir.join("demo");
     let out_s = out.to_str().unwrap();
+    let session = dir.join("session");
+    let session_s = session.to_str().unwrap();
     for args in [
         vec!["demo", "--quiet", "--rerun", "--out", out_s],
+        vec![
+            "service",
+            "recorder",
+            "--pipeline",
+            "p",
+            "--out",
+            session_s,
+            "--rerun",
+        ],
+        vec!["record", "convert", "--to", "rrd", session_s],
         vec![
             "demo",
             "--quiet",
@@ -132,7 +174,10 @@ fn without_the_rerun_feature_its_flags_are_refused_before_anything_runs() {
             err.contains("built without rerun") && err.contains("--features rerun"),
             "{args:?}: {err}"
         );
-        assert!(!out.exists(), "{args:?} ran before refusing");
+        assert!(
+            !out.exists() && !session.exists(),
+            "{args:?} ran before refusing"
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

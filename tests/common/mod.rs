@@ -80,9 +80,21 @@ pub fn start_recorder(
     env: &[(&str, &str)],
     stderr: std::process::Stdio,
 ) -> std::process::Child {
+    start_recorder_with(name, session, &[], env, stderr)
+}
+
+/// [`start_recorder`] with more of the recorder's flags.
+pub fn start_recorder_with(
+    name: &str,
+    session: &std::path::Path,
+    args: &[&str],
+    env: &[(&str, &str)],
+    stderr: std::process::Stdio,
+) -> std::process::Child {
     let child = pixelnav()
         .args(["service", "recorder", "--pipeline", name, "--out"])
         .arg(session)
+        .args(args)
         .envs(env.iter().copied())
         .stdout(std::process::Stdio::null())
         .stderr(stderr)

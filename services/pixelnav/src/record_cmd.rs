@@ -45,9 +45,15 @@ fn convert(a: ConvertArgs) -> Result<()> {
             compression: a.compression,
             ..Default::default()
         }),
+        "rrd" if !cfg!(feature = "rerun") => anyhow::bail!(
+            "--to rrd: this pixelnav was built without rerun; build it with `cargo build --release --features rerun`"
+        ),
         "rrd" => ConvertTo::Rrd(a.graph.as_deref()),
         other => anyhow::bail!("--to {other:?}: the formats are mcap and rrd"),
     };
+    if a.graph.is_some() && !matches!(to, ConvertTo::Rrd(_)) {
+        anyhow::bail!("--graph is drawn in rerun recordings only: give it with --to rrd");
+    }
     let mut bar = Progress::new("convert", !a.quiet);
     let c = convert_session(&a.dir, to, &mut |done, all| {
         bar.update(

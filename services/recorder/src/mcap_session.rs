@@ -138,7 +138,7 @@ impl SessionMcap {
 }
 
 impl SessionSink for SessionMcap {
-    fn kind(&self) -> &'static str {
+    fn manifest_key(&self) -> &'static str {
         "mcap"
     }
 

@@ -33,13 +33,17 @@ use crate::sink::{SessionSink, SinkError};
 /// The application id a viewer groups our recordings under.
 const APP_ID: &str = "pixelnav";
 
-/// Odometry messages between two logs of the whole path (the path grows with the run: logging it
-/// whole on every message would make the file quadratic in the run's length).
+/// Odometry messages between two logs of the whole path (a line strip is logged whole: every
+/// message would make the file grow with the square of the run's length, every tenth a tenth of
+/// that; the last poses are logged at the end).
 const PATH_EVERY: u64 = 10;
 
 pub struct SessionRerun {
     rec: RecordingStream,
+    /// The file or the viewer's address, for errors.
     target: PathBuf,
+    /// A live viewer (optional: its failure drops it) rather than a file.
+    viewer: bool,
     counts: BTreeMap<String, u64>,
     t0_ns: Option<u64>,
     path: Vec<[f32; 2]>,
@@ -72,18 +76,22 @@ impl SessionRerun {
         SessionRerun::new(rec, path.to_path_buf())
     }
 
-    /// A live stream to the viewer at `url`; the SDK buffers while no viewer listens.
+    /// A live stream to the viewer at `url`. The SDK sends in the background; a viewer that is
+    /// not there or goes away makes a flush fail, and the recorder then drops this sink only.
     pub fn connect(url: &str) -> Result<SessionRerun, SinkError> {
         let rec = RecordingStreamBuilder::new(APP_ID)
             .connect_grpc_opts(url)
             .map_err(|e| failed(Path::new(url), e))?;
-        SessionRerun::new(rec, PathBuf::from(url))
+        let mut s = SessionRerun::new(rec, PathBuf::from(url))?;
+        s.viewer = true;
+        Ok(s)
     }
 
     fn new(rec: RecordingStream, target: PathBuf) -> Result<SessionRerun, SinkError> {
         let mut s = SessionRerun {
             rec,
             target,
+            viewer: false,
             counts: BTreeMap::new(),
             t0_ns: None,
             path: Vec::new(),
@@ -168,14 +176,19 @@ impl SessionRerun {
         Ok(())
     }
 
-    /// Sets both timelines to this message's and counts it under `channel`.
-    fn at(&mut self, channel: &str, t: &Trace) {
+    /// Sets both timelines to this message's.
+    fn at(&mut self, t: &Trace) {
         let ns = log_ns(t);
         let t0 = *self.t0_ns.get_or_insert(ns);
         self.rec
             .set_duration_secs("time", (ns as f64 - t0 as f64) / 1e9);
         self.rec.set_time_sequence("frame", t.frame_id as i64);
+    }
+
+    /// One more message of `channel` logged.
+    fn logged(&mut self, channel: &str) -> Result<(), SinkError> {
         *self.counts.entry(channel.to_string()).or_default() += 1;
+        Ok(())
     }
 
     /// Each stage's processing time and the end-to-end age of a message of `topic`.
@@ -194,19 +207,27 @@ impl SessionRerun {
 }
 
 impl SessionSink for SessionRerun {
-    fn kind(&self) -> &'static str {
-        "rerun"
+    fn manifest_key(&self) -> &'static str {
+        if self.viewer {
+            "rerun_connect"
+        } else {
+            "rerun"
+        }
+    }
+
+    fn essential(&self) -> bool {
+        !self.viewer
     }
 
     fn target(&self) -> String {
         match self.target.file_name() {
-            Some(name) if self.target.exists() => name.to_string_lossy().into_owned(),
+            Some(name) if !self.viewer => name.to_string_lossy().into_owned(),
             _ => self.target.display().to_string(),
         }
     }
 
     fn frame(&mut self, h: &FrameHeader, rgb: &[u8]) -> Result<(), SinkError> {
-        self.at("frame", &h.trace);
+        self.at(&h.trace);
         self.image_size = Some((h.width, h.height));
         // Rows may be padded: the viewer wants them packed.
         let row = h.width as usize * 3;
@@ -223,11 +244,12 @@ impl SessionSink for SessionRerun {
             "camera/image",
             &rerun::Image::from_rgb24(packed, [h.width, h.height]),
         )?;
-        self.latency("frame", &h.trace)
+        self.latency("frame", &h.trace)?;
+        self.logged("frame")
     }
 
     fn mask(&mut self, h: &MaskHeader, mask: &[u8]) -> Result<(), SinkError> {
-        self.at("mask", &h.trace);
+        self.at(&h.trace);
         let n = (h.width * h.height) as usize;
         let classes: Vec<u8> = mask[..n].iter().map(|&m| u8::from(m > 0)).collect();
         let format = rerun::components::ImageFormat::l8([h.width, h.height]);
@@ -237,18 +259,20 @@ impl SessionSink for SessionRerun {
                 .with_opacity(0.45)
                 .with_draw_order(1.0),
         )?;
-        self.latency("mask", &h.trace)
+        self.latency("mask", &h.trace)?;
+        self.logged("mask")
     }
 
     fn command(&mut self, c: &Command) -> Result<(), SinkError> {
-        self.at("command", &c.trace);
+        self.at(&c.trace);
         self.scalar("command/v", c.v as f64)?;
         self.scalar("command/w", c.w as f64)?;
-        self.latency("command", &c.trace)
+        self.latency("command", &c.trace)?;
+        self.logged("command")
     }
 
     fn odometry(&mut self, o: &Odometry) -> Result<(), SinkError> {
-        self.at("odometry", &o.trace);
+        self.at(&o.trace);
         self.path.push([o.x, o.y]);
         self.odometry_seen += 1;
         let heading = [0.3 * o.theta.cos(), 0.3 * o.theta.sin()];
@@ -260,11 +284,11 @@ impl SessionSink for SessionRerun {
             let path = rerun::LineStrips2D::new([self.path.clone()]);
             self.log("top/path", &path)?;
         }
-        Ok(())
+        self.logged("odometry")
     }
 
     fn subgoal(&mut self, s: &Subgoal) -> Result<(), SinkError> {
-        self.at("subgoal", &s.trace);
+        self.at(&s.trace);
         self.scalar("belief/localized_node", s.localized_node as f64)?;
         self.scalar("belief/subgoal_node", s.subgoal_node as f64)?;
         self.scalar("belief/confidence", s.confidence as f64)?;
@@ -272,11 +296,12 @@ impl SessionSink for SessionRerun {
             self.node_marker("graph/localized", s.localized_node, [255, 60, 40])?;
             self.node_marker("graph/subgoal", s.subgoal_node, [40, 200, 90])?;
         }
-        self.latency("subgoal", &s.trace)
+        self.latency("subgoal", &s.trace)?;
+        self.logged("subgoal")
     }
 
     fn subgoal_pixel(&mut self, p: &SubgoalPixel) -> Result<(), SinkError> {
-        self.at("subgoal_pixel", &p.trace);
+        self.at(&p.trace);
         if p.valid && p.u.is_finite() && p.v.is_finite() {
             let pixel = rerun::Points2D::new([(p.u, p.v)])
                 .with_radii([rerun::Radius::new_ui_points(6.0)])
@@ -310,16 +335,38 @@ impl SessionSink for SessionRerun {
         self.scalar("matching/inliers", p.inliers as f64)?;
         self.scalar("matching/matches", p.matches as f64)?;
         self.scalar("matching/alpha_deg", (p.alpha as f64).to_degrees())?;
-        self.latency("subgoal_pixel", &p.trace)
+        self.latency("subgoal_pixel", &p.trace)?;
+        self.logged("subgoal_pixel")
     }
 
+    /// A file is flushed to the disk; a viewer's stream is only pushed on (the event loop does
+    /// not wait on the network).
     fn flush(&mut self) -> Result<(), SinkError> {
         let target = &self.target;
-        self.rec.flush_blocking().map_err(|e| failed(target, e))
+        let flushed = if self.viewer {
+            self.rec.flush_async()
+        } else {
+            self.rec.flush_blocking()
+        };
+        flushed.map_err(|e| failed(target, e))
     }
 
+    /// The whole path once more (the last poses since its last log), then the file closed.
     fn finish(&mut self) -> Result<BTreeMap<String, u64>, SinkError> {
-        self.flush()?;
+        if !self.path.is_empty() {
+            let path = rerun::LineStrips2D::new([self.path.clone()]);
+            self.log("top/path", &path)?;
+        }
+        let target = &self.target;
+        let flushed = if self.viewer {
+            self.rec
+                .flush_with_timeout(std::time::Duration::from_secs(2))
+        } else {
+            self.rec.flush_blocking()
+        };
+        flushed.map_err(|e| failed(target, e))?;
+        // Ends the stream: the file's footer is written now, not when the process exits.
+        self.rec.disconnect();
         Ok(self.counts.clone())
     }
 }

@@ -139,12 +139,17 @@ pub fn next_session(root: &Path) -> PathBuf {
         .expect("a free session number")
 }
 
-/// A sink's manifest entry: kind, target, messages per channel once finished.
-type SinkEntry = (
-    &'static str,
-    String,
-    Option<std::collections::BTreeMap<String, u64>>,
-);
+/// One sink and its manifest entry.
+struct SinkSlot {
+    /// None once it was dropped or finished.
+    sink: Option<Box<dyn SessionSink>>,
+    key: &'static str,
+    target: String,
+    /// Messages per channel, once finished.
+    counts: Option<std::collections::BTreeMap<String, u64>>,
+    /// Why an optional sink (a viewer) was dropped.
+    dropped: Option<String>,
+}
 
 pub struct SessionWriter {
     dir: PathBuf,
@@ -158,10 +163,8 @@ pub struct SessionWriter {
     subgoal_pixels_csv: Option<AppendLog>,
     odometry_csv: AppendLog,
     traces: AppendLog,
-    /// `session.mcap` and the rerun recordings asked for; empty after a failure stopped them.
-    sinks: Vec<Box<dyn SessionSink>>,
-    /// The manifest's entries of the sinks: kind -> (target, messages per channel once finished).
-    sink_entries: Vec<SinkEntry>,
+    /// `session.mcap` and the rerun recordings asked for.
+    sinks: Vec<SinkSlot>,
     last_sink_flush: Instant,
     /// None once finished.
     images: Option<Sender<Image>>,
@@ -214,12 +217,21 @@ impl SessionWriter {
             }
             Ok(())
         });
-        let sinks = options.sinks.open(dir)?;
-        let sink_entries = sinks.iter().map(|k| (k.kind(), k.target(), None)).collect();
+        let sinks = options
+            .sinks
+            .open(dir)?
+            .into_iter()
+            .map(|sink| SinkSlot {
+                key: sink.manifest_key(),
+                target: sink.target(),
+                sink: Some(sink),
+                counts: None,
+                dropped: None,
+            })
+            .collect();
         let w = SessionWriter {
             dir: dir.to_path_buf(),
             sinks,
-            sink_entries,
             last_sink_flush: Instant::now(),
             frames_csv: log("frames.csv", Some("frame_id,capture_s,file"))?,
             frames_tum: log("frames.tum", None)?,
@@ -295,10 +307,12 @@ impl SessionWriter {
             return;
         }
         drop(self.images.take());
-        for mut sink in self.sinks.drain(..) {
+        for slot in &mut self.sinks {
             // The MCAP summary where the disk still takes it; otherwise the file ends after its
             // last complete chunk.
-            let _ = sink.finish();
+            if let Some(mut sink) = slot.sink.take() {
+                let _ = sink.finish();
+            }
         }
         let writer = self.writer.take().map(|w| w.join());
         // The image writer's own error says more than "it stopped".
@@ -330,6 +344,32 @@ impl SessionWriter {
         let _ = self.write_manifest(false);
     }
 
+    /// Hands a message to every sink. An essential sink's failure (the MCAP file's disk) is the
+    /// recording's; an optional one (a viewer that went away) is dropped with a warning, and the
+    /// folder and the files go on.
+    fn each_sink(
+        &mut self,
+        mut f: impl FnMut(&mut dyn SessionSink) -> Result<(), SinkError>,
+    ) -> Result<(), RecordError> {
+        for slot in &mut self.sinks {
+            let Some(sink) = slot.sink.as_mut() else {
+                continue;
+            };
+            if let Err(e) = f(sink.as_mut()) {
+                if sink.essential() {
+                    return Err(e.into());
+                }
+                eprintln!(
+                    "recorder: {} dropped: {e}; the session goes on without it",
+                    slot.target
+                );
+                slot.dropped = Some(e.to_string());
+                slot.sink = None;
+            }
+        }
+        Ok(())
+    }
+
     /// Seconds since the session's first message.
     fn rel(&mut self, ns: u64) -> f64 {
         let base = *self.t0.get_or_insert(ns);
@@ -341,9 +381,7 @@ impl SessionWriter {
             return Ok(());
         }
         let t = self.rel(o.trace.capture_ns);
-        for sink in &mut self.sinks {
-            sink.odometry(o)?;
-        }
+        self.each_sink(|sink| sink.odometry(o))?;
         if self.options.stage_inputs {
             self.traces.line(&trace_json("odometry", &o.trace))?;
         }
@@ -380,9 +418,7 @@ impl SessionWriter {
         if !h.trace.frame_id.is_multiple_of(self.options.every) {
             return Ok(());
         }
-        for sink in &mut self.sinks {
-            sink.frame(h, rgb)?;
-        }
+        self.each_sink(|sink| sink.frame(h, rgb))?;
         let t = self.rel(h.trace.capture_ns);
         let name = format!("{:06}.png", self.c.frames_recorded + self.c.frames_dropped);
         let path = self.dir.join("frames").join(&name);
@@ -405,9 +441,7 @@ impl SessionWriter {
         if !self.recording() {
             return Ok(());
         }
-        for sink in &mut self.sinks {
-            sink.mask(h, mask)?;
-        }
+        self.each_sink(|sink| sink.mask(h, mask))?;
         if !self.options.stage_inputs {
             return Ok(());
         }
@@ -451,9 +485,7 @@ impl SessionWriter {
             &m.trace,
             &row,
         )?;
-        for sink in &mut self.sinks {
-            sink.command(m)?;
-        }
+        self.each_sink(|sink| sink.command(m))?;
         self.c.commands += 1;
         Ok(())
     }
@@ -474,9 +506,7 @@ impl SessionWriter {
             &s.trace,
             &row,
         )?;
-        for sink in &mut self.sinks {
-            sink.subgoal(s)?;
-        }
+        self.each_sink(|sink| sink.subgoal(s))?;
         self.c.subgoals += 1;
         Ok(())
     }
@@ -487,9 +517,7 @@ impl SessionWriter {
         if !self.recording() {
             return Ok(());
         }
-        for sink in &mut self.sinks {
-            sink.subgoal_pixel(p)?;
-        }
+        self.each_sink(|sink| sink.subgoal_pixel(p))?;
         let t = self.rel(p.trace.capture_ns);
         if let Some(csv) = &mut self.subgoal_pixels_csv {
             let row = format!(
@@ -506,9 +534,7 @@ impl SessionWriter {
     /// every second.
     pub fn tick(&mut self) -> Result<(), RecordError> {
         if self.last_sink_flush.elapsed() > SINK_FLUSH {
-            for sink in &mut self.sinks {
-                sink.flush()?;
-            }
+            self.each_sink(|sink| sink.flush())?;
             self.last_sink_flush = Instant::now();
         }
         if self.stopped.is_none() && self.last_manifest.elapsed() > Duration::from_secs(2) {
@@ -537,10 +563,14 @@ impl SessionWriter {
             m["stopped"] = reason.as_str().into();
             m["unrecorded"] = c.unrecorded.into();
         }
-        for (kind, target, counts) in &self.sink_entries {
-            m[*kind] = target.as_str().into();
-            if let Some(counts) = counts {
-                m[format!("{kind}_messages")] = serde_json::json!(counts);
+        for slot in &self.sinks {
+            let key = slot.key;
+            m[key] = slot.target.as_str().into();
+            if let Some(counts) = &slot.counts {
+                m[format!("{key}_messages")] = serde_json::json!(counts);
+            }
+            if let Some(why) = &slot.dropped {
+                m[format!("{key}_dropped")] = why.as_str().into();
             }
         }
         if o.stage_inputs {
@@ -567,8 +597,15 @@ impl SessionWriter {
         drop(self.images.take());
         let writer = self.writer.take().ok_or(RecordError::WriterStopped)?;
         writer.join().map_err(|_| RecordError::WriterPanicked)??;
-        for (sink, entry) in self.sinks.iter_mut().zip(&mut self.sink_entries) {
-            entry.2 = Some(sink.finish()?);
+        for slot in &mut self.sinks {
+            let Some(mut sink) = slot.sink.take() else {
+                continue;
+            };
+            match sink.finish() {
+                Ok(counts) => slot.counts = Some(counts),
+                Err(e) if !sink.essential() => slot.dropped = Some(e.to_string()),
+                Err(e) => return Err(e.into()),
+            }
         }
         let (frames, masks) = self.written();
         let written = frames + masks;

@@ -27,8 +27,14 @@ impl From<pixelnav_mcap::McapFileError> for SinkError {
 
 /// One timeline of every recorded message.
 pub trait SessionSink {
-    /// The manifest's key for it ("mcap", "rerun"); its counts go under `<kind>_messages`.
-    fn kind(&self) -> &'static str;
+    /// The manifest's key for it ("mcap", "rerun", "rerun_connect"); its counts go under
+    /// `<key>_messages`.
+    fn manifest_key(&self) -> &'static str;
+    /// Whether its failure stops the recording (a file on the session's disk), or only drops it
+    /// (a viewer that is not there or went away).
+    fn essential(&self) -> bool {
+        true
+    }
     /// What it writes to: a file name inside the session folder, or a viewer's address.
     fn target(&self) -> String;
     fn frame(&mut self, h: &FrameHeader, rgb: &[u8]) -> Result<(), SinkError>;
@@ -65,6 +71,20 @@ pub struct SinkOptions {
 }
 
 impl SinkOptions {
+    /// Refuses what this build cannot write, before anything is created.
+    pub fn check(&self) -> Result<(), SinkError> {
+        match self.rerun.first() {
+            Some(to) if !cfg!(feature = "rerun") => {
+                let path = match to {
+                    RerunTo::File => PathBuf::from(RRD_FILE),
+                    RerunTo::Viewer(url) => PathBuf::from(url),
+                };
+                Err(without_rerun(&path))
+            }
+            _ => Ok(()),
+        }
+    }
+
     /// Opens every sink for the session folder `dir`.
     pub fn open(&self, dir: &Path) -> Result<Vec<Box<dyn SessionSink>>, SinkError> {
         let mut sinks: Vec<Box<dyn SessionSink>> = Vec::new();
@@ -100,18 +120,22 @@ fn open_rerun(
 #[cfg(feature = "rerun")]
 pub fn rerun_file(path: &Path, graph: Option<&Path>) -> Result<Box<dyn SessionSink>, SinkError> {
     let mut s = crate::rerun_session::SessionRerun::save(path)?;
-    if let Some(g) = graph {
-        s.draw_graph(g)?;
-    }
+    draw_graph(&mut s, graph);
     Ok(Box::new(s))
+}
+
+/// The graph is a drawing aid: one that cannot be read is said, not fatal.
+#[cfg(feature = "rerun")]
+fn draw_graph(s: &mut crate::rerun_session::SessionRerun, graph: Option<&Path>) {
+    if let Some(Err(e)) = graph.map(|g| s.draw_graph(g)) {
+        eprintln!("recorder: the rerun recording goes on without the graph: {e}");
+    }
 }
 
 #[cfg(feature = "rerun")]
 fn rerun_viewer(url: &str, graph: Option<&Path>) -> Result<Box<dyn SessionSink>, SinkError> {
     let mut s = crate::rerun_session::SessionRerun::connect(url)?;
-    if let Some(g) = graph {
-        s.draw_graph(g)?;
-    }
+    draw_graph(&mut s, graph);
     Ok(Box::new(s))
 }
 
@@ -125,7 +149,6 @@ fn rerun_viewer(url: &str, _graph: Option<&Path>) -> Result<Box<dyn SessionSink>
     Err(without_rerun(Path::new(url)))
 }
 
-#[cfg(not(feature = "rerun"))]
 fn without_rerun(path: &Path) -> SinkError {
     SinkError {
         path: path.to_path_buf(),
