@@ -18,6 +18,7 @@ Set up with `bash scripts/setup-rerun-env.sh`, run with
 to watch a run stream live, `... --live OUT.png --after SECONDS -- ./target/release/pixelnav demo`.
 """
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -121,9 +122,11 @@ def shoot(rrd, out, before=None):
         viewer = Path(sys.executable).with_name("rerun")
         log = open(out.with_suffix(".viewer.log"), "w")
         files = [str(rrd)] if rrd else []
+        # Its own process group: the `rerun` entry point is a Python wrapper around the viewer
+        # binary, and ending the wrapper alone leaves the viewer running.
         proc = subprocess.Popen([str(viewer), "--headless", "--port", str(port),
                                  "--window-size", f"{SIZE[0]}x{SIZE[1]}", *files, str(rbl)],
-                                env=env, stdout=log, stderr=log)
+                                env=env, stdout=log, stderr=log, start_new_session=True)
         try:
             wait_loaded(proc, rrd)
             if before:
@@ -133,7 +136,7 @@ def shoot(rrd, out, before=None):
             client.save_screenshot(str(out))
             picture = wait_written(out)
         finally:
-            proc.terminate()
+            os.killpg(proc.pid, signal.SIGTERM)
             proc.wait()
     print(f"{out}: {picture.size[0]}x{picture.size[1]}, blueprint {rbl}")
     return result
