@@ -53,6 +53,16 @@ pub struct EvalArgs {
     quiet: bool,
 }
 
+/// Refuses `flag` in a pixelnav built without the `rerun` feature, saying how to get it.
+pub(crate) fn require_rerun(flag: &str) -> Result<()> {
+    if !cfg!(feature = "rerun") {
+        anyhow::bail!(
+            "{flag}: this pixelnav was built without rerun; build it with `cargo build --release --features rerun`"
+        );
+    }
+    Ok(())
+}
+
 /// Recording the runs of `demo` and `eval`.
 #[derive(clap::Args, Debug, Clone, Default)]
 pub struct RecordFlags {
@@ -76,10 +86,8 @@ impl RecordFlags {
     /// under it when only rerun was asked for).
     pub fn record_to(&self, out: &Path, per_run: bool) -> Result<Option<pixelnav_eval::RecordTo>> {
         let rerun = self.rerun || self.rerun_connect.is_some();
-        if rerun && !cfg!(feature = "rerun") {
-            anyhow::bail!(
-                "--rerun/--rerun-connect: this pixelnav was built without rerun; build it with `cargo build --release --features rerun`"
-            );
+        if rerun {
+            require_rerun("--rerun/--rerun-connect")?;
         }
         let dir = match (&self.record, rerun) {
             (Some(dir), _) => dir.clone(),

@@ -45,10 +45,10 @@ fn convert(a: ConvertArgs) -> Result<()> {
             compression: a.compression,
             ..Default::default()
         }),
-        "rrd" if !cfg!(feature = "rerun") => anyhow::bail!(
-            "--to rrd: this pixelnav was built without rerun; build it with `cargo build --release --features rerun`"
-        ),
-        "rrd" => ConvertTo::Rrd(a.graph.as_deref()),
+        "rrd" => {
+            crate::eval_cmd::require_rerun("--to rrd")?;
+            ConvertTo::Rrd(a.graph.as_deref())
+        }
         other => anyhow::bail!("--to {other:?}: the formats are mcap and rrd"),
     };
     if a.graph.is_some() && !matches!(to, ConvertTo::Rrd(_)) {

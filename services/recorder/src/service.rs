@@ -109,8 +109,6 @@ pub fn run(args: RecorderArgs) -> Result<()> {
             graph: args.graph.clone(),
         },
     };
-    // Before the session folder exists: a build without rerun refuses --rerun here.
-    options.sinks.check()?;
     let inputs = options.records_stage_inputs();
     let session = SessionWriter::create(&dir, options)?;
     let node = Node::open(&args.pipeline, "recorder")?;

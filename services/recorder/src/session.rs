@@ -188,6 +188,8 @@ impl SessionWriter {
         if options.every == 0 {
             return Err(RecordError::ZeroEvery);
         }
+        // Before anything is created: a build without rerun refuses --rerun here.
+        options.sinks.check()?;
         let mut folders = vec![dir.join("frames")];
         if options.stage_inputs {
             folders.push(dir.join("masks"));

@@ -121,10 +121,8 @@ pub fn run(a: RecordArgs) -> Result<()> {
         c.parse::<pixelnav_mcap::Compression>()
             .map_err(|e| anyhow::anyhow!("--compression: {e}"))?;
     }
-    if a.rerun && !cfg!(feature = "rerun") {
-        anyhow::bail!(
-            "--rerun: this pixelnav was built without rerun; build it with `cargo build --release --features rerun`"
-        );
+    if a.rerun {
+        crate::eval_cmd::require_rerun("--rerun")?;
     }
     let reference = run_demo(&a.out, None, false)?;
     let mut runs = vec![];
