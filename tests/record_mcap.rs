@@ -27,7 +27,8 @@ fn the_demos_mcap_file_holds_every_message_its_publishers_sent() {
     let report = check_mcap(&file);
     println!("sent {sent:?}\n{report:#}");
     assert_eq!(report["ended"], "complete", "{report}");
-    for topic in ["frame", "mask", "subgoal_pixel", "command", "odometry"] {
+    let topics = ["frame", "mask", "subgoal_pixel", "command", "odometry"];
+    for topic in topics.into_iter().chain(["matches", "rollouts"]) {
         let channel = format!("/pixelnav/{topic}");
         let n = sent[topic];
         assert!(n > 100, "{topic}: only {n} sent");
@@ -50,6 +51,13 @@ fn the_demos_mcap_file_holds_every_message_its_publishers_sent() {
         ),
         "{frame}"
     );
+    for (channel, field) in [("matches", "matches"), ("rollouts", "sampled")] {
+        let sample = &report["channels"][format!("/pixelnav/{channel}")]["sample"];
+        assert!(
+            sample.as_array().unwrap().contains(&field.into()),
+            "{sample}"
+        );
+    }
     let mask = &report["channels"]["/pixelnav/mask"]["sample"];
     assert_eq!(mask["encoding"], "mono8", "{mask}");
     let command = &report["channels"]["/pixelnav/command"];

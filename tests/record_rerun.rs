@@ -1,9 +1,10 @@
 //! Rerun recordings, opened by the rerun tools of the pinned version (`rerun rrd verify` and
 //! `rerun rrd print` from the rerun-sdk wheel, set up by scripts/setup-rerun-env.sh). With the
 //! `rerun` feature (`cargo test --release -p pixelnav --features rerun --test record_rerun`): the
-//! demo's `session.rrd` holds one image, mask, command, pose, subgoal-pixel fit and belief per
-//! message its publishers sent, and a folder session converts to one. Without it: the rerun flags
-//! are refused with the way to get them, before anything runs.
+//! demo's `session.rrd` holds one image, mask, command, pose, subgoal-pixel fit, belief, set of
+//! keypoint matches and set of MPPI rollouts per message its publishers sent, and a folder session
+//! converts to one. Without it: the rerun flags are refused with the way to get them, before
+//! anything runs.
 
 mod common;
 
@@ -68,6 +69,9 @@ mod with_rerun {
             ("subgoal_pixel", "/matching/inliers", "Scalars"),
             ("subgoal", "/belief/confidence", "Scalars"),
             ("subgoal", "/graph/localized", "Points2D"),
+            ("matches", "/camera/matches", "LineStrips2D"),
+            ("rollouts", "/top/rollouts/chosen", "LineStrips2D"),
+            ("rollouts", "/top/rollouts/sampled", "LineStrips2D"),
         ] {
             let n = sent[topic];
             assert!(n > 50, "{topic}: only {n} sent");

@@ -232,6 +232,65 @@ impl SubgoalPixel {
     }
 }
 
+/// One keypoint match between the current frame and the node image the subgoal stage matched
+/// it with (paper section 3.4's M = {(x_i, x'_i)}), each in its own image's pixels.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("pixelnav.KeypointMatch.v1")]
+pub struct KeypointMatch {
+    pub x: f32,
+    pub y: f32,
+    pub node_x: f32,
+    pub node_y: f32,
+    /// Consistent with the essential matrix RANSAC found (false when none was found).
+    pub inlier: bool,
+    pub _reserved: [u8; 3],
+}
+
+/// The matches behind one subgoal pixel (same trace), for viewers. Payload: `[KeypointMatch]`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("pixelnav.MatchesHeader.v1")]
+pub struct MatchesHeader {
+    pub trace: Trace,
+    /// The node image matched (`SubgoalPixel::subgoal_node`).
+    pub node: u32,
+    /// Size of the image the current frame's coordinates refer to.
+    pub image_width: u32,
+    pub image_height: u32,
+    pub inliers: u32,
+}
+
+/// A ground point of a rollout, metres in the robot frame at planning time (x forward, y left).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("pixelnav.RolloutPoint.v1")]
+pub struct RolloutPoint {
+    pub x: f32,
+    pub y: f32,
+}
+
+/// MPPI's rollouts of one control step (same trace as its command), for viewers. Payload:
+/// `paths * points_per_path` [`RolloutPoint`]s, path after path: the chosen sequence's first,
+/// then sampled ones.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("pixelnav.RolloutsHeader.v1")]
+pub struct RolloutsHeader {
+    pub trace: Trace,
+    pub paths: u32,
+    /// The start (the robot) and one point per horizon step.
+    pub points_per_path: u32,
+}
+
+impl RolloutsHeader {
+    /// Path `i` of `points`, if the payload holds it.
+    pub fn path<'a>(&self, points: &'a [RolloutPoint], i: usize) -> Option<&'a [RolloutPoint]> {
+        let n = self.points_per_path as usize;
+        points.get(i.checked_mul(n)?..(i + 1).checked_mul(n)?)
+    }
+}
+
 /// A velocity command for a unicycle base.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]

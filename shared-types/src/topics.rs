@@ -44,6 +44,10 @@ pub const GLOBAL_DESCRIPTOR: Topic<GlobalDescriptorHeader, [f32]> =
 pub const SUBGOAL: Topic<(), Subgoal> = Topic::new("subgoal", 4);
 pub const SUBGOAL_PIXEL: Topic<(), SubgoalPixel> = Topic::new("subgoal_pixel", 4);
 pub const COMMAND: Topic<(), Command> = Topic::new("command", 4);
+/// For viewers and recordings: the matches behind each subgoal pixel, the rollouts behind each
+/// command. No stage reads them.
+pub const MATCHES: Topic<MatchesHeader, [KeypointMatch]> = Topic::new("matches", 2);
+pub const ROLLOUTS: Topic<RolloutsHeader, [RolloutPoint]> = Topic::new("rollouts", 2);
 pub const HEARTBEAT: Topic<(), Heartbeat> = Topic {
     max_publishers: 32,
     ..Topic::new("heartbeat", 64)

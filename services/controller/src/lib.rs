@@ -32,6 +32,7 @@ pub struct ControllerConfig {
     pub obstacles: ObstacleSampling,
     pub grid: GridConfig,
     pub behaviour: Behaviour,
+    pub viewer: ViewerConfig,
 }
 
 impl pixelnav_config::Section for ControllerConfig {
@@ -112,6 +113,21 @@ impl Default for Behaviour {
             obstacle_memory_s: 0.0,
             obstacle_memory_m: 0.0,
         }
+    }
+}
+
+/// What the controller publishes for viewers and recordings only (no stage reads it).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ViewerConfig {
+    /// Sampled MPPI rollouts sent with each command on the `rollouts` topic, beside the chosen
+    /// one (0 = the topic stays silent).
+    pub rollouts: usize,
+}
+
+impl Default for ViewerConfig {
+    fn default() -> Self {
+        ViewerConfig { rollouts: 16 }
     }
 }
 

@@ -6,7 +6,9 @@ use std::path::PathBuf;
 use anyhow::Result;
 use pixelnav_bus::{Flow, Node, Publisher, Source, Subscriber, Task, Wake};
 use pixelnav_config::RobotConfig;
-use pixelnav_types::{Command, MaskHeader, Odometry, SubgoalPixel, monotonic_ns, topics};
+use pixelnav_types::{
+    Command, MaskHeader, Odometry, RolloutPoint, RolloutsHeader, SubgoalPixel, monotonic_ns, topics,
+};
 
 use crate::ControllerConfig;
 use crate::stage::ControllerStage;
@@ -31,6 +33,8 @@ struct Wiring<'a> {
     /// Only to learn that the robot was placed by hand; the controller does not wait for it.
     odometry: Subscriber<(), Odometry>,
     commands: Publisher<(), Command>,
+    /// For viewers: what each command was chosen from.
+    rollouts: Publisher<RolloutsHeader, [RolloutPoint]>,
     stage: ControllerStage,
 }
 
@@ -50,6 +54,9 @@ impl Task for Wiring<'_> {
                 .stage
                 .on_mask(mask.user_header(), mask.payload(), received);
             self.commands.send(command)?;
+            if let Some((header, points)) = self.stage.rollouts() {
+                self.rollouts.send_copy(header, points)?;
+            }
         }
         Ok(Flow::Continue)
     }
@@ -66,10 +73,9 @@ impl Task for Wiring<'_> {
 
 pub fn run(args: ControllerArgs) -> Result<()> {
     let robot = RobotConfig::load(&args.robot)?;
-    let stage = ControllerStage::new(
-        pixelnav_config::load_validated::<ControllerConfig>(&args.method)?,
-        &robot,
-    )?;
+    let cfg = pixelnav_config::load_validated::<ControllerConfig>(&args.method)?;
+    let stage = ControllerStage::new(cfg, &robot)?;
+    let rollout_points = (cfg.viewer.rollouts + 1) * (cfg.mppi.horizon + 1);
     let node = Node::open(&args.pipeline, &args.name)?;
     let masks = node.bus().slice_subscriber(&topics::MASK)?;
     let subgoals = node.bus().subscriber(&topics::SUBGOAL_PIXEL)?;
@@ -78,6 +84,9 @@ pub fn run(args: ControllerArgs) -> Result<()> {
         subgoals: &subgoals,
         odometry: node.bus().subscriber(&topics::ODOMETRY)?,
         commands: node.bus().publisher(&topics::COMMAND)?,
+        rollouts: node
+            .bus()
+            .slice_publisher(&topics::ROLLOUTS, rollout_points)?,
         stage,
     };
     let sources: [&dyn Source; 2] = [&masks, &subgoals];

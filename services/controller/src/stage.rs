@@ -3,7 +3,8 @@
 
 use pixelnav_config::RobotConfig;
 use pixelnav_types::{
-    Command, MaskHeader, Odometry, PlacedWatch, Stage, SubgoalPixel, monotonic_ns,
+    Command, MaskHeader, Odometry, PlacedWatch, RolloutPoint, RolloutsHeader, Stage, SubgoalPixel,
+    monotonic_ns,
 };
 
 use crate::{ControllerConfig, PlanInput, Planner};
@@ -17,6 +18,11 @@ pub struct ControllerStage {
     timeout_ns: u64,
     max_age_ns: u64,
     control_period_s: f64,
+    /// Sampled rollouts kept per step for viewers.
+    viewer_rollouts: usize,
+    /// The last step's rollouts (the chosen one first), robot frame, for [`Self::rollouts`].
+    rollouts: Vec<RolloutPoint>,
+    rollouts_header: RolloutsHeader,
 }
 
 impl ControllerStage {
@@ -29,6 +35,9 @@ impl ControllerStage {
             timeout_ns: robot.command_timeout().as_nanos() as u64,
             max_age_ns: (cfg.behaviour.subgoal_max_age_s * 1e9) as u64,
             control_period_s: robot.control_period_s,
+            viewer_rollouts: cfg.viewer.rollouts,
+            rollouts: Vec::new(),
+            rollouts_header: RolloutsHeader::default(),
         })
     }
 
@@ -71,10 +80,13 @@ impl ControllerStage {
             (plan.v, plan.w)
         };
         let now = monotonic_ns();
+        let trace = header.trace.derive(Stage::Controller, received_ns, now);
+        // Before the warm start is shifted: the rollouts this command was chosen from.
+        self.keep_rollouts(trace);
         self.previous = (v, w);
         self.planner.advance(self.control_period_s, v, w);
         Command {
-            trace: header.trace.derive(Stage::Controller, received_ns, now),
+            trace,
             v,
             w,
             issued_ns: now,
@@ -83,6 +95,31 @@ impl ControllerStage {
             goal_reached,
             _reserved: [0; 6],
         }
+    }
+
+    fn keep_rollouts(&mut self, trace: pixelnav_types::Trace) {
+        self.rollouts.clear();
+        if self.viewer_rollouts == 0 {
+            return;
+        }
+        let mppi = self.planner.mppi();
+        let chosen = mppi.path(mppi.nominal());
+        let sampled = mppi.sampled_paths(self.viewer_rollouts);
+        for path in std::iter::once(&chosen).chain(&sampled) {
+            let points = path.iter().map(|&(x, y)| RolloutPoint { x, y });
+            self.rollouts.extend(points);
+        }
+        self.rollouts_header = RolloutsHeader {
+            trace,
+            paths: 1 + sampled.len() as u32,
+            points_per_path: chosen.len() as u32,
+        };
+    }
+
+    /// The rollouts behind the last command (same trace): the chosen one, then the sampled
+    /// ones; `None` when none are kept (`[controller.viewer] rollouts = 0`).
+    pub fn rollouts(&self) -> Option<(RolloutsHeader, &[RolloutPoint])> {
+        (!self.rollouts.is_empty()).then_some((self.rollouts_header, &self.rollouts[..]))
     }
 
     /// The command that leaves the base stopped when the controller exits, with the pipeline's
@@ -95,5 +132,60 @@ impl ControllerStage {
             idle: true,
             ..Command::default()
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pixelnav_types::Trace;
+
+    fn step(cfg: ControllerConfig) -> (ControllerStage, Command) {
+        let robot = RobotConfig::default();
+        let mut stage = ControllerStage::new(cfg, &robot).unwrap();
+        let k = robot.camera.intrinsics;
+        let (w, h) = (k.width, k.height);
+        let trace = Trace::new(5, 1_000_000);
+        stage.on_subgoal_pixel(&SubgoalPixel {
+            trace,
+            u: w as f32 / 2.0,
+            v: h as f32 * 0.6,
+            valid: true,
+            ..SubgoalPixel::default()
+        });
+        let header = MaskHeader {
+            trace,
+            width: w,
+            height: h,
+            ..MaskHeader::default()
+        };
+        let free = vec![1u8; (w * h) as usize];
+        let command = stage.on_mask(&header, &free, 2_000_000);
+        (stage, command)
+    }
+
+    #[test]
+    fn each_command_keeps_the_rollouts_it_was_chosen_from() {
+        let cfg = ControllerConfig::default();
+        let (stage, command) = step(cfg);
+        let (h, points) = stage.rollouts().expect("rollouts kept by default");
+        assert_eq!(h.trace, command.trace, "the command's trace");
+        assert_eq!(h.paths as usize, 1 + cfg.viewer.rollouts);
+        assert_eq!(h.points_per_path as usize, cfg.mppi.horizon + 1);
+        assert_eq!(points.len(), (h.paths * h.points_per_path) as usize);
+        for i in 0..h.paths as usize {
+            assert_eq!(h.path(points, i).unwrap()[0], RolloutPoint::default());
+        }
+        assert!(h.path(points, h.paths as usize).is_none());
+        // Free floor, the pixel straight ahead: the chosen rollout drives forward.
+        let chosen = h.path(points, 0).unwrap();
+        assert!(
+            command.v > 0.0 && chosen.last().unwrap().x > 0.1,
+            "{chosen:?}"
+        );
+
+        let mut off = cfg;
+        off.viewer.rollouts = 0;
+        assert!(step(off).0.rollouts().is_none());
     }
 }

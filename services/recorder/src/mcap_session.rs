@@ -1,7 +1,7 @@
 //! A session's `session.mcap`: every recorded message on one timeline, readable by Foxglove and
 //! ROS 2's bag tools. Frames and masks are `sensor_msgs/msg/Image`, commands
-//! `geometry_msgs/msg/TwistStamped`, odometry `nav_msgs/msg/Odometry` (ROS 2 CDR); subgoals and
-//! subgoal pixels JSON; `/pixelnav/trace` holds every message's trace with the fields its ROS
+//! `geometry_msgs/msg/TwistStamped`, odometry `nav_msgs/msg/Odometry` (ROS 2 CDR); subgoals,
+//! subgoal pixels, the keypoint matches behind them and MPPI's rollouts JSON; `/pixelnav/trace` holds every message's trace with the fields its ROS
 //! type has no room for, so nothing the folder records is missing. Messages are logged at their
 //! last stage's publication time (CLOCK_MONOTONIC), the order the bus delivered them in.
 
@@ -10,7 +10,10 @@ use std::path::Path;
 
 use pixelnav_mcap::ros2::{Image, OdometryOut, image_type, odometry_type, twist_stamped_type};
 use pixelnav_mcap::{Channel, McapFileError, McapWriter, WriterOptions};
-use pixelnav_types::{Command, FrameHeader, MaskHeader, Odometry, Subgoal, SubgoalPixel, Trace};
+use pixelnav_types::{
+    Command, FrameHeader, KeypointMatch, MaskHeader, MatchesHeader, Odometry, RolloutPoint,
+    RolloutsHeader, Subgoal, SubgoalPixel, Trace,
+};
 use serde_json::{Value, json};
 
 use crate::sink::{SessionSink, SinkError};
@@ -27,6 +30,8 @@ pub mod channel {
     pub const ODOMETRY: &str = "/pixelnav/odometry";
     pub const SUBGOAL: &str = "/pixelnav/subgoal";
     pub const SUBGOAL_PIXEL: &str = "/pixelnav/subgoal_pixel";
+    pub const MATCHES: &str = "/pixelnav/matches";
+    pub const ROLLOUTS: &str = "/pixelnav/rollouts";
     pub const TRACE: &str = "/pixelnav/trace";
 }
 
@@ -42,6 +47,8 @@ struct Channels {
     odometry: Channel,
     subgoal: Channel,
     subgoal_pixel: Channel,
+    matches: Channel,
+    rollouts: Channel,
     trace: Channel,
 }
 
@@ -110,6 +117,29 @@ impl SessionMcap {
                         "steer": number, "bearing": number, "bearing_node": int,
                         "inliers": int, "matches": int, "subgoal_node": int, "status": int,
                         "status_name": {"type": "string"}, "goal_reached": boolean,
+                        "trace": trace_schema()}),
+                ),
+            )?,
+            matches: w.json_channel(
+                channel::MATCHES,
+                "pixelnav.Matches",
+                &schema(
+                    "The keypoint matches behind a subgoal pixel: current frame (x, y), node image (node_x, node_y)",
+                    json!({"node": int, "image_width": int, "image_height": int, "inliers": int,
+                        "matches": {"type": "array", "items": {"type": "object", "properties": {
+                            "x": number, "y": number, "node_x": number, "node_y": number,
+                            "inlier": boolean}}},
+                        "trace": trace_schema()}),
+                ),
+            )?,
+            rollouts: w.json_channel(
+                channel::ROLLOUTS,
+                "pixelnav.Rollouts",
+                &schema(
+                    "MPPI's rollouts behind a command, metres in base_link at planning time (x forward, y left): the chosen one, then sampled ones",
+                    json!({"frame_id": {"type": "string"},
+                        "chosen": {"type": "array", "items": {"type": "array", "items": number}},
+                        "sampled": {"type": "array", "items": {"type": "array", "items": {"type": "array", "items": number}}},
                         "trace": trace_schema()}),
                 ),
             )?,
@@ -226,6 +256,28 @@ impl SessionSink for SessionMcap {
             "status_name": pixelnav_types::subgoal_pixel_status::name(p.status),
             "goal_reached": p.goal_reached, "trace": trace_value("subgoal_pixel", &p.trace)});
         Ok(self.w.json(self.ch.subgoal_pixel, log_ns(&p.trace), &v)?)
+    }
+
+    fn matches(&mut self, h: &MatchesHeader, matches: &[KeypointMatch]) -> Result<(), SinkError> {
+        let list: Vec<Value> = matches
+            .iter()
+            .map(|m| json!({"x": m.x, "y": m.y, "node_x": m.node_x, "node_y": m.node_y, "inlier": m.inlier}))
+            .collect();
+        let v = json!({"node": h.node, "image_width": h.image_width,
+            "image_height": h.image_height, "inliers": h.inliers, "matches": list,
+            "trace": trace_value("matches", &h.trace)});
+        Ok(self.w.json(self.ch.matches, log_ns(&h.trace), &v)?)
+    }
+
+    fn rollouts(&mut self, h: &RolloutsHeader, points: &[RolloutPoint]) -> Result<(), SinkError> {
+        let path = |i: usize| -> Value {
+            let p = h.path(points, i).unwrap_or(&[]);
+            p.iter().map(|q| json!([q.x, q.y])).collect()
+        };
+        let sampled: Vec<Value> = (1..h.paths as usize).map(path).collect();
+        let v = json!({"frame_id": BASE_FRAME, "chosen": path(0), "sampled": sampled,
+            "trace": trace_value("rollouts", &h.trace)});
+        Ok(self.w.json(self.ch.rollouts, log_ns(&h.trace), &v)?)
     }
 
     /// Writes the open chunk: a kill from here on loses nothing recorded so far.

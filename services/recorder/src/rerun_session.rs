@@ -5,7 +5,11 @@
 //!   (class 1 traversable, class 0 not, from the annotation context on `camera`);
 //!   `camera/subgoal_pixel` and `camera/subgoal_ray` (from the bottom centre of the image, where
 //!   the robot stands, to the pixel the controller steers to), cleared while none is valid;
+//!   `camera/matches` the keypoint matches behind it, each a line from the keypoint in the frame
+//!   to where its match lies in the node image (green inlier, red outlier);
 //! - `top/path` the odometry's path and `top/robot` its pose as an arrow (metres, top view);
+//!   `top/rollouts/chosen` and `top/rollouts/sampled` MPPI's rollouts behind each command, placed
+//!   at the newest odometry pose;
 //! - `belief/localized_node`, `belief/subgoal_node`, `belief/confidence`: the localizer's belief;
 //!   with the taught graph given (`--graph`), `graph/nodes` and `graph/edges` in the teach run's
 //!   frame, and `graph/localized` and `graph/subgoal` the belief's nodes on it;
@@ -23,8 +27,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use pixelnav_types::{
-    Command, FrameHeader, MaskHeader, Odometry, Stage, Subgoal, SubgoalPixel, Trace,
-    subgoal_pixel_status,
+    Command, FrameHeader, KeypointMatch, MaskHeader, MatchesHeader, Odometry, RolloutPoint,
+    RolloutsHeader, Stage, Subgoal, SubgoalPixel, Trace, subgoal_pixel_status,
 };
 use rerun::{RecordingStream, RecordingStreamBuilder};
 
@@ -53,6 +57,8 @@ pub struct SessionRerun {
     last_status: Option<u32>,
     /// The taught graph's node positions, once drawn.
     nodes: Vec<[f32; 2]>,
+    /// The newest odometry pose (x, y, theta): where rollouts start.
+    pose: Option<[f32; 3]>,
 }
 
 fn failed(target: &Path, e: impl std::fmt::Display) -> SinkError {
@@ -99,6 +105,7 @@ impl SessionRerun {
             image_size: None,
             last_status: None,
             nodes: Vec::new(),
+            pose: None,
         };
         let context = rerun::AnnotationContext::new([
             (
@@ -274,6 +281,7 @@ impl SessionSink for SessionRerun {
     fn odometry(&mut self, o: &Odometry) -> Result<(), SinkError> {
         self.at(&o.trace);
         self.path.push([o.x, o.y]);
+        self.pose = Some([o.x, o.y, o.theta]);
         self.odometry_seen += 1;
         let heading = [0.3 * o.theta.cos(), 0.3 * o.theta.sin()];
         self.log(
@@ -337,6 +345,60 @@ impl SessionSink for SessionRerun {
         self.scalar("matching/alpha_deg", (p.alpha as f64).to_degrees())?;
         self.latency("subgoal_pixel", &p.trace)?;
         self.logged("subgoal_pixel")
+    }
+
+    fn matches(&mut self, h: &MatchesHeader, matches: &[KeypointMatch]) -> Result<(), SinkError> {
+        self.at(&h.trace);
+        // Features may come at another resolution than the frame drawn under them.
+        let (sx, sy) = match self.image_size {
+            Some((w, hh)) if h.image_width > 0 && h.image_height > 0 => (
+                w as f32 / h.image_width as f32,
+                hh as f32 / h.image_height as f32,
+            ),
+            _ => (1.0, 1.0),
+        };
+        let lines: Vec<[[f32; 2]; 2]> = matches
+            .iter()
+            .map(|m| [[m.x * sx, m.y * sy], [m.node_x * sx, m.node_y * sy]])
+            .collect();
+        let colors: Vec<rerun::Color> = matches
+            .iter()
+            .map(|m| match m.inlier {
+                true => rerun::Color::from_rgb(40, 220, 90),
+                false => rerun::Color::from_rgb(230, 50, 40),
+            })
+            .collect();
+        let strips = rerun::LineStrips2D::new(lines)
+            .with_colors(colors)
+            .with_draw_order(1.5);
+        self.log("camera/matches", &strips)?;
+        self.logged("matches")
+    }
+
+    fn rollouts(&mut self, h: &RolloutsHeader, points: &[RolloutPoint]) -> Result<(), SinkError> {
+        self.at(&h.trace);
+        let [ox, oy, theta] = self.pose.unwrap_or_default();
+        let (s, c) = theta.sin_cos();
+        let place = |p: &[RolloutPoint]| -> Vec<[f32; 2]> {
+            p.iter()
+                .map(|q| [ox + c * q.x - s * q.y, oy + s * q.x + c * q.y])
+                .collect()
+        };
+        let paths: Vec<Vec<[f32; 2]>> = (0..h.paths as usize)
+            .filter_map(|i| h.path(points, i).map(place))
+            .collect();
+        if let Some((chosen, sampled)) = paths.split_first() {
+            let sampled = rerun::LineStrips2D::new(sampled.to_vec())
+                .with_colors([rerun::Color::from_rgb(150, 170, 255)])
+                .with_draw_order(1.0);
+            self.log("top/rollouts/sampled", &sampled)?;
+            let chosen = rerun::LineStrips2D::new([chosen.clone()])
+                .with_colors([rerun::Color::from_rgb(30, 60, 230)])
+                .with_radii([rerun::Radius::new_ui_points(2.0)])
+                .with_draw_order(2.0);
+            self.log("top/rollouts/chosen", &chosen)?;
+        }
+        self.logged("rollouts")
     }
 
     /// A file is flushed to the disk; a viewer's stream is only pushed on (the event loop does

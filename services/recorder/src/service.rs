@@ -109,10 +109,10 @@ pub fn run(args: RecorderArgs) -> Result<()> {
             graph: args.graph.clone(),
         },
     };
-    let inputs = options.records_stage_inputs();
+    let (inputs, viewer) = (options.records_stage_inputs(), !options.sinks.is_empty());
     let session = SessionWriter::create(&dir, options)?;
     let node = Node::open(&args.pipeline, "recorder")?;
-    let t = Topics::open(node.bus(), inputs)?;
+    let t = Topics::open(node.bus(), inputs, viewer)?;
     let sources = t.sources();
     eprintln!(
         "recorder: recording pipeline {} into {}",

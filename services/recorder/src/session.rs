@@ -10,7 +10,10 @@ use std::time::{Duration, Instant};
 use crossbeam_channel::{Sender, TrySendError, bounded};
 use pixelnav_files::{AppendLog, FileError, write_atomically};
 use pixelnav_graph::tum::{PlanarPose, camera_convention_line};
-use pixelnav_types::{Command, FrameHeader, MaskHeader, Odometry, Subgoal, SubgoalPixel, Trace};
+use pixelnav_types::{
+    Command, FrameHeader, KeypointMatch, MaskHeader, MatchesHeader, Odometry, RolloutPoint,
+    RolloutsHeader, Subgoal, SubgoalPixel, Trace, encoding,
+};
 
 use crate::sink::{SessionSink, SinkError, SinkOptions};
 use crate::traces::trace_json;
@@ -84,6 +87,8 @@ struct Counts {
     odometry: u64,
     /// Messages that arrived after recording stopped.
     unrecorded: u64,
+    /// Messages whose payload does not fit their header (skipped, said once per topic).
+    malformed: u64,
 }
 
 /// A PNG to write off the event loop.
@@ -177,6 +182,8 @@ pub struct SessionWriter {
     t0: Option<u64>,
     pose: PlanarPose,
     last_manifest: Instant,
+    /// Topics a malformed message was already reported for.
+    malformed_topics: Vec<&'static str>,
 }
 
 impl SessionWriter {
@@ -264,6 +271,7 @@ impl SessionWriter {
             t0: None,
             pose: PlanarPose::default(),
             last_manifest: Instant::now(),
+            malformed_topics: Vec::new(),
         };
         w.write_manifest(false)?;
         Ok(w)
@@ -411,8 +419,22 @@ impl SessionWriter {
         }
     }
 
+    /// Whether a message's payload fits its header; one that does not is counted, said once per
+    /// topic and skipped (a publisher's bug must not take the recorder down).
+    fn well_formed(&mut self, topic: &'static str, problem: Option<String>) -> bool {
+        let Some(problem) = problem else {
+            return true;
+        };
+        self.c.malformed += 1;
+        if !self.malformed_topics.contains(&topic) {
+            self.malformed_topics.push(topic);
+            eprintln!("recorder: skipping malformed {topic} messages: {problem}");
+        }
+        false
+    }
+
     pub fn on_frame(&mut self, h: &FrameHeader, rgb: &[u8]) -> Result<(), RecordError> {
-        if !self.recording() {
+        if !self.recording() || !self.well_formed("frame", frame_problem(h, rgb.len())) {
             return Ok(());
         }
         self.c.frames_seen += 1;
@@ -440,7 +462,11 @@ impl SessionWriter {
     }
 
     pub fn on_mask(&mut self, h: &MaskHeader, mask: &[u8]) -> Result<(), RecordError> {
-        if !self.recording() {
+        let needed = h.width as u64 * h.height as u64;
+        let problem = too_short(mask.len(), needed, || {
+            format!("bytes for a {}x{} mask", h.width, h.height)
+        });
+        if !self.recording() || !self.well_formed("mask", problem) {
             return Ok(());
         }
         self.each_sink(|sink| sink.mask(h, mask))?;
@@ -532,6 +558,34 @@ impl SessionWriter {
         Ok(())
     }
 
+    /// Only the timelines (MCAP, rerun) hold matches; the folder does not.
+    pub fn on_matches(
+        &mut self,
+        h: &MatchesHeader,
+        matches: &[KeypointMatch],
+    ) -> Result<(), RecordError> {
+        if !self.recording() {
+            return Ok(());
+        }
+        self.each_sink(|sink| sink.matches(h, matches))
+    }
+
+    /// Only the timelines (MCAP, rerun) hold rollouts; the folder does not.
+    pub fn on_rollouts(
+        &mut self,
+        h: &RolloutsHeader,
+        points: &[RolloutPoint],
+    ) -> Result<(), RecordError> {
+        let needed = h.paths as u64 * h.points_per_path as u64;
+        let problem = too_short(points.len(), needed, || {
+            format!("points for {} paths of {}", h.paths, h.points_per_path)
+        });
+        if !self.recording() || !self.well_formed("rollouts", problem) {
+            return Ok(());
+        }
+        self.each_sink(|sink| sink.rollouts(h, points))
+    }
+
     /// Rewrites the manifest every 2 s, so a crash leaves an accurate one, and flushes the sinks
     /// every second.
     pub fn tick(&mut self) -> Result<(), RecordError> {
@@ -561,6 +615,9 @@ impl SessionWriter {
             "odometry": c.odometry,
             "frames_written": self.written().0,
         });
+        if c.malformed > 0 {
+            m["malformed"] = c.malformed.into();
+        }
         if let Some(reason) = &self.stopped {
             m["stopped"] = reason.as_str().into();
             m["unrecorded"] = c.unrecorded.into();
@@ -637,6 +694,32 @@ impl SessionWriter {
         ))
     }
 }
+/// What is wrong with a frame of `len` payload bytes under `h`, if anything.
+fn frame_problem(h: &FrameHeader, len: usize) -> Option<String> {
+    if h.encoding != encoding::RGB8 {
+        return Some(format!(
+            "encoding {} (only RGB8 = 1 is recorded)",
+            h.encoding
+        ));
+    }
+    if (h.stride as u64) < h.width as u64 * 3 {
+        return Some(format!("stride {} < 3 x width {}", h.stride, h.width));
+    }
+    let needed = h.stride as u64 * h.height as u64;
+    too_short(len, needed, || {
+        format!(
+            "bytes for a {}x{} frame of stride {}",
+            h.width, h.height, h.stride
+        )
+    })
+}
+
+/// "`len` <what> (needs `needed`)" when a payload of `len` elements is shorter than its header
+/// says.
+fn too_short(len: usize, needed: u64, what: impl FnOnce() -> String) -> Option<String> {
+    ((len as u64) < needed).then(|| format!("{len} {} (needs {needed})", what()))
+}
+
 /// One CSV row and its trace line, always together: [`crate::read::read_session`] pairs the n-th row of
 /// a topic with the n-th trace line of that topic.
 fn row_and_trace(
@@ -649,4 +732,72 @@ fn row_and_trace(
     csv.line(row)?;
     traces.line(&trace_json(topic, trace))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pixelnav_types::Stage;
+
+    fn trace(i: u64, stage: Stage) -> Trace {
+        let t = 1_000_000_000 + i * 100_000_000;
+        Trace::new(i, t).derive(stage, t + 1_000, t + 2_000)
+    }
+
+    #[test]
+    fn messages_whose_payload_does_not_fit_their_header_are_skipped_and_counted() {
+        let dir = pixelnav_files::scratch_dir("malformed").unwrap();
+        let options = SessionOptions {
+            pipeline: "p".into(),
+            every: 1,
+            queue: 8,
+            stage_inputs: true,
+            sinks: SinkOptions {
+                mcap: Some(Default::default()),
+                ..Default::default()
+            },
+        };
+        let mut w = SessionWriter::create(&dir, options).unwrap();
+        let h = FrameHeader::rgb8(trace(0, Stage::Camera), 0, 4, 2);
+        w.on_frame(&h, &[7; 24]).unwrap();
+        w.on_frame(&h, &[7; 23]).unwrap();
+        let padded_wrong = FrameHeader { stride: 11, ..h };
+        w.on_frame(&padded_wrong, &[7; 24]).unwrap();
+        let m = MaskHeader {
+            trace: trace(0, Stage::Traversability),
+            width: 4,
+            height: 2,
+            ..MaskHeader::default()
+        };
+        w.on_mask(&m, &[1; 8]).unwrap();
+        w.on_mask(&m, &[1; 7]).unwrap();
+        let r = RolloutsHeader {
+            trace: trace(0, Stage::Controller),
+            paths: 2,
+            points_per_path: 3,
+        };
+        w.on_rollouts(&r, &[RolloutPoint::default(); 6]).unwrap();
+        w.on_rollouts(&r, &[RolloutPoint::default(); 5]).unwrap();
+        let matches = MatchesHeader {
+            trace: trace(0, Stage::Subgoal),
+            node: 3,
+            image_width: 4,
+            image_height: 2,
+            inliers: 1,
+        };
+        w.on_matches(&matches, &[KeypointMatch::default(); 2])
+            .unwrap();
+        w.finish().unwrap();
+        let manifest: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("session.json")).unwrap()).unwrap();
+        assert_eq!(manifest["malformed"], 4, "{manifest}");
+        assert_eq!(manifest["frames_recorded"], 1, "{manifest}");
+        assert_eq!(manifest["masks_recorded"], 1, "{manifest}");
+        let counts = &manifest["mcap_messages"];
+        assert_eq!(counts["/pixelnav/frame"], 1, "{manifest}");
+        assert_eq!(counts["/pixelnav/mask"], 1, "{manifest}");
+        assert_eq!(counts["/pixelnav/rollouts"], 1, "{manifest}");
+        assert_eq!(counts["/pixelnav/matches"], 1, "{manifest}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

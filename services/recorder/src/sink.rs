@@ -5,7 +5,10 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use pixelnav_types::{Command, FrameHeader, MaskHeader, Odometry, Subgoal, SubgoalPixel};
+use pixelnav_types::{
+    Command, FrameHeader, KeypointMatch, MaskHeader, MatchesHeader, Odometry, RolloutPoint,
+    RolloutsHeader, Subgoal, SubgoalPixel,
+};
 
 /// A sink that cannot take a message: where it writes and why.
 #[derive(Debug, thiserror::Error)]
@@ -44,6 +47,10 @@ pub trait SessionSink {
     fn odometry(&mut self, o: &Odometry) -> Result<(), SinkError>;
     fn subgoal(&mut self, s: &Subgoal) -> Result<(), SinkError>;
     fn subgoal_pixel(&mut self, p: &SubgoalPixel) -> Result<(), SinkError>;
+    /// The keypoint matches behind a subgoal pixel.
+    fn matches(&mut self, h: &MatchesHeader, matches: &[KeypointMatch]) -> Result<(), SinkError>;
+    /// MPPI's rollouts behind a command; `points` holds `h.paths` whole paths.
+    fn rollouts(&mut self, h: &RolloutsHeader, points: &[RolloutPoint]) -> Result<(), SinkError>;
     /// Makes what was written so far durable (a kill from here on loses none of it).
     fn flush(&mut self) -> Result<(), SinkError>;
     /// Completes it; messages written per channel.

@@ -1,25 +1,36 @@
 //! The topics the recorder subscribes to, and which session file each message goes to.
 
 use pixelnav_bus::{Bus, BusError, Source, Subscriber};
-use pixelnav_types::{Command, FrameHeader, MaskHeader, Odometry, Subgoal, SubgoalPixel, topics};
+use pixelnav_types::{
+    Command, FrameHeader, KeypointMatch, MaskHeader, MatchesHeader, Odometry, RolloutPoint,
+    RolloutsHeader, Subgoal, SubgoalPixel, topics,
+};
 
 use crate::session::{RecordError, SessionWriter};
 
 /// The controller's inputs beside the frames: masks and subgoal pixels.
 type StageInputs = (Subscriber<MaskHeader, [u8]>, Subscriber<(), SubgoalPixel>);
 
-/// The recorded topics; masks and subgoal pixels only with `--stage-inputs`.
+/// What viewers draw beside: the matches behind subgoal pixels, the rollouts behind commands.
+type ViewerTopics = (
+    Subscriber<MatchesHeader, [KeypointMatch]>,
+    Subscriber<RolloutsHeader, [RolloutPoint]>,
+);
+
+/// The recorded topics; masks and subgoal pixels only with `--stage-inputs`, matches and
+/// rollouts only for the timelines (MCAP, rerun).
 pub struct Topics {
     frames: Subscriber<FrameHeader, [u8]>,
     commands: Subscriber<(), Command>,
     subgoals: Subscriber<(), Subgoal>,
     odometry: Subscriber<(), Odometry>,
     inputs: Option<StageInputs>,
+    viewer: Option<ViewerTopics>,
 }
 
 impl Topics {
-    /// With `stage_inputs`, masks and subgoal pixels too.
-    pub fn open(bus: &Bus, stage_inputs: bool) -> Result<Topics, BusError> {
+    /// With `stage_inputs`, masks and subgoal pixels too; with `viewer`, matches and rollouts.
+    pub fn open(bus: &Bus, stage_inputs: bool, viewer: bool) -> Result<Topics, BusError> {
         let inputs = || -> Result<_, BusError> {
             Ok((
                 bus.slice_subscriber(&topics::MASK)?,
@@ -32,6 +43,14 @@ impl Topics {
             subgoals: bus.subscriber(&topics::SUBGOAL)?,
             odometry: bus.subscriber(&topics::ODOMETRY)?,
             inputs: stage_inputs.then(inputs).transpose()?,
+            viewer: viewer
+                .then(|| -> Result<_, BusError> {
+                    Ok((
+                        bus.slice_subscriber(&topics::MATCHES)?,
+                        bus.slice_subscriber(&topics::ROLLOUTS)?,
+                    ))
+                })
+                .transpose()?,
         })
     }
 
@@ -41,6 +60,9 @@ impl Topics {
             vec![&self.frames, &self.commands, &self.subgoals, &self.odometry];
         if let Some((masks, pixels)) = &self.inputs {
             sources.extend([masks as &dyn Source, pixels]);
+        }
+        if let Some((matches, rollouts)) = &self.viewer {
+            sources.extend([matches as &dyn Source, rollouts]);
         }
         sources
     }
@@ -59,6 +81,14 @@ impl Topics {
             }
             while let Some(p) = pixels.receive()? {
                 s.on_subgoal_pixel(p.payload())?;
+            }
+        }
+        if let Some((matches, rollouts)) = &self.viewer {
+            while let Some(m) = matches.receive()? {
+                s.on_matches(m.user_header(), m.payload())?;
+            }
+            while let Some(r) = rollouts.receive()? {
+                s.on_rollouts(r.user_header(), r.payload())?;
             }
         }
         while let Some(m) = self.commands.receive()? {

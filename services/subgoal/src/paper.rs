@@ -167,9 +167,13 @@ pub fn relative_yaw(
     subgoal: &Features,
     cfg: &PaperConfig,
 ) -> Yaw {
-    let tv = two_view(k, current, subgoal, cfg);
+    yaw_of(&two_view(k, current, subgoal, cfg), cfg)
+}
+
+/// alpha from the matches and pose of [`two_view`].
+pub fn yaw_of(tv: &TwoView, cfg: &PaperConfig) -> Yaw {
     let matches = tv.matches.len();
-    match tv.pose {
+    match &tv.pose {
         Some(pose) => Yaw {
             alpha: pose.yaw,
             bearing: Some(pose.bearing()).filter(|b| b.1).map(|b| b.0),

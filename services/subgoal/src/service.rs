@@ -8,8 +8,8 @@ use pixelnav_bus::{Flow, Node, Publisher, Source, Subscriber, Task, Wake};
 use pixelnav_config::RobotConfig;
 use pixelnav_graph::{Graph, file::GraphMeta};
 use pixelnav_types::{
-    FeaturePoint, FeaturesHeader, MaskHeader, Odometry, Stage, Subgoal, SubgoalPixel, monotonic_ns,
-    topics,
+    FeaturePoint, FeaturesHeader, KeypointMatch, MaskHeader, MatchesHeader, Odometry, Stage,
+    Subgoal, SubgoalPixel, monotonic_ns, topics,
 };
 
 use crate::{FeatureBuffers, SubgoalError, SubgoalStage, load_config};
@@ -32,6 +32,8 @@ struct Wiring<'a> {
     subgoals: &'a Subscriber<(), Subgoal>,
     odometry: Subscriber<(), Odometry>,
     pixels: Publisher<(), SubgoalPixel>,
+    /// For viewers: the matches behind each pixel.
+    matches: Publisher<MatchesHeader, [KeypointMatch]>,
     stage: SubgoalStage<Graph>,
     buffers: FeatureBuffers,
     /// Descriptor length and extractor the graph was built with.
@@ -71,6 +73,9 @@ impl Task for Wiring<'_> {
         let mut out = self.stage.select(&frame).message;
         out.trace = fh.trace.derive(Stage::Subgoal, received, monotonic_ns());
         self.pixels.send(out)?;
+        if let Some((header, matches)) = self.stage.matches(&out) {
+            self.matches.send_copy(header, matches)?;
+        }
         Ok(Flow::Continue)
     }
 
@@ -101,6 +106,7 @@ pub fn run(args: SubgoalArgs) -> Result<()> {
         subgoals: &subgoals,
         odometry: bus.subscriber(&topics::ODOMETRY)?,
         pixels: bus.publisher(&topics::SUBGOAL_PIXEL)?,
+        matches: bus.slice_publisher(&topics::MATCHES, 1024)?,
         stage,
         buffers: FeatureBuffers::default(),
         graph: meta,

@@ -4,8 +4,8 @@
 
 use pixelnav_camera::GroundCamera;
 use pixelnav_types::{
-    FeaturePoint, FeaturesHeader, Odometry, PlacedWatch, Subgoal, SubgoalPixel,
-    subgoal_pixel_status,
+    FeaturePoint, FeaturesHeader, KeypointMatch, MatchesHeader, Odometry, PlacedWatch, Subgoal,
+    SubgoalPixel, subgoal_pixel_status,
 };
 
 use crate::bearing::{BearingHold, bearing_nodes, bearing_pull, steering};
@@ -13,7 +13,7 @@ use crate::detour::{Side, choose_pixel, detour_side};
 use crate::floor::FloorView;
 use crate::hold::AlphaHold;
 use crate::nodes::{NodeCache, TaughtRoute};
-use crate::paper::{Features, PixelChoice, Yaw, YawStatus, relative_yaw};
+use crate::paper::{Features, PixelChoice, TwoView, Yaw, YawStatus, two_view, yaw_of};
 use crate::{SubgoalConfig, SubgoalError, fallback};
 
 /// The current frame's features.
@@ -97,6 +97,11 @@ pub struct SubgoalStage<R: TaughtRoute> {
     subgoal: Option<Subgoal>,
     mask: Option<Mask>,
     odometry: Option<Odometry>,
+    /// This frame's matches with each node tried, for viewers: (node, matches).
+    tried: Vec<(u32, Vec<KeypointMatch>)>,
+    /// The matches behind the last selection's node, and the frame's size.
+    matches: Option<(u32, Vec<KeypointMatch>)>,
+    frame_size: (u32, u32),
 }
 
 impl<R: TaughtRoute> SubgoalStage<R> {
@@ -113,6 +118,9 @@ impl<R: TaughtRoute> SubgoalStage<R> {
             subgoal: None,
             mask: None,
             odometry: None,
+            tried: Vec::new(),
+            matches: None,
+            frame_size: (0, 0),
         }
     }
 
@@ -155,6 +163,8 @@ impl<R: TaughtRoute> SubgoalStage<R> {
             yaw: None,
             ray: None,
         };
+        self.matches = None;
+        self.frame_size = (frame.width, frame.height);
         let out = &mut sel.message;
         match (self.subgoal, self.mask.is_some()) {
             (None, _) => out.status = subgoal_pixel_status::NO_SUBGOAL,
@@ -200,13 +210,20 @@ impl<R: TaughtRoute> SubgoalStage<R> {
             nodes,
             bearing_hold,
             odometry,
+            tried,
             ..
         } = self;
         let k = camera.intrinsics.scaled(frame.width, frame.height);
         let dim = route.descriptor_dim();
+        tried.clear();
         let mut yaw_to = |n: u32| {
             let image = nodes.get(&*route, n);
-            relative_yaw(&k, &frame.features, &image.features(dim), &cfg.paper)
+            let node_features = image.features(dim);
+            let tv = two_view(&k, &frame.features, &node_features, &cfg.paper);
+            if !tried.iter().any(|(m, _)| *m == n) {
+                tried.push((n, keypoint_matches(&tv, &frame.features, &node_features)));
+            }
+            yaw_of(&tv, &cfg.paper)
         };
         let fallbacks = fallback::fallbacks(&cfg.fallback, &*route, s);
         let (node, mut yaw) = fallback::first_matched(s.subgoal_node, &fallbacks, &mut yaw_to);
@@ -237,7 +254,23 @@ impl<R: TaughtRoute> SubgoalStage<R> {
         );
         yaw.bearing = pull.map(|(_, b)| b);
         nodes.trim();
+        let at = tried.iter().position(|(n, _)| *n == node);
+        self.matches = at.map(|i| self.tried.swap_remove(i));
         (node, yaw, pull)
+    }
+
+    /// The keypoint matches behind `pixel`, the last [`Self::select`]'s message (its trace
+    /// theirs), for viewers; `None` when no node was matched.
+    pub fn matches(&self, pixel: &SubgoalPixel) -> Option<(MatchesHeader, &[KeypointMatch])> {
+        let (node, matches) = self.matches.as_ref()?;
+        let header = MatchesHeader {
+            trace: pixel.trace,
+            node: *node,
+            image_width: self.frame_size.0,
+            image_height: self.frame_size.1,
+            inliers: pixel.inliers,
+        };
+        Some((header, matches))
     }
 
     /// The heading change to draw the ray for: the (pulled) yaw, or without one a held angle.
@@ -278,4 +311,24 @@ impl<R: TaughtRoute> SubgoalStage<R> {
         out.valid = true;
         Some((c, chosen))
     }
+}
+
+/// The matches of `tv` as pixel pairs, each marked inlier when RANSAC's pose agrees with it.
+fn keypoint_matches(tv: &TwoView, current: &Features, node: &Features) -> Vec<KeypointMatch> {
+    let inliers = tv.pose.as_ref().map(|p| &p.inliers[..]).unwrap_or(&[]);
+    tv.matches
+        .iter()
+        .enumerate()
+        .map(|(i, m)| {
+            let ((x, y), (node_x, node_y)) = (current.points[m.a], node.points[m.b]);
+            KeypointMatch {
+                x: x as f32,
+                y: y as f32,
+                node_x: node_x as f32,
+                node_y: node_y as f32,
+                inlier: inliers.get(i).copied().unwrap_or(false),
+                _reserved: [0; 3],
+            }
+        })
+        .collect()
 }

@@ -268,6 +268,35 @@ fn a_fallback_node_is_matched_when_the_subgoal_image_cannot_be() {
     assert!(!off.valid, "nothing to hold on the first frame: {off:?}");
 }
 
+#[test]
+fn the_matches_published_are_those_of_the_node_the_pixel_came_from() {
+    let s = scene();
+    let g = route(&s, Some(8));
+    let (pts, desc) = view(&s, 1.0, 0.0, 0.0);
+    let mut st = SubgoalStage::new(all_on(), g.clone(), camera());
+    st.on_subgoal(subgoal(4, 8));
+    st.on_mask(40, 30, &open_floor()).unwrap();
+    let mut msg = st.select(&frame(&pts, &desc, 1.0)).message;
+    msg.trace.frame_id = 42;
+    // Node 8 (blind) was tried first; the fallback's matches are the ones behind the pixel.
+    let (h, matches) = st.matches(&msg).expect("a node was matched");
+    assert_eq!((h.node, h.trace.frame_id), (msg.subgoal_node, 42));
+    assert_ne!(h.node, 8);
+    assert_eq!(matches.len() as u32, msg.matches);
+    let inliers = matches.iter().filter(|m| m.inlier).count() as u32;
+    assert_eq!((inliers, h.inliers), (msg.inliers, msg.inliers));
+    assert!(msg.inliers > 20, "{msg:?}");
+    // The frame's side is a keypoint of this frame (not of the node's image).
+    for m in matches {
+        let here = |p: &(f64, f64)| (p.0 as f32, p.1 as f32) == (m.x, m.y);
+        assert!(pts.iter().any(here), "{m:?}");
+    }
+    // Without a subgoal nothing is matched, and no matches are left from before.
+    let mut empty = SubgoalStage::new(all_on(), g, camera());
+    let none = empty.select(&frame(&pts, &desc, 1.0)).message;
+    assert!(empty.matches(&none).is_none());
+}
+
 /// A stage that steered once on a good match with the robot turned `heading` right of the
 /// route, at capture time 1 s.
 fn after_one_good_frame(s: &Scene, g: &Graph, cfg: SubgoalConfig) -> (SubgoalStage<Graph>, f32) {
