@@ -38,9 +38,9 @@ def blueprint():
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
-                rrb.Spatial2DView(origin="/camera", name="camera: frame, mask, subgoal ray and pixel"),
+                rrb.Spatial2DView(origin="/camera", name="camera: frame, mask, matches (green inlier, red outlier), subgoal ray and pixel"),
                 rrb.Horizontal(
-                    rrb.Spatial2DView(origin="/top", name="top view: odometry path (m)"),
+                    rrb.Spatial2DView(origin="/top", name="top view: odometry path, MPPI rollouts: chosen (orange), sampled (m)"),
                     rrb.Spatial2DView(origin="/graph", name="taught graph: localized (red), subgoal (green)"),
                 ),
                 row_shares=[3, 2],

@@ -8,8 +8,8 @@
 //!   `camera/matches` the keypoint matches behind it, each a line from the keypoint in the frame
 //!   to where its match lies in the node image (green inlier, red outlier);
 //! - `top/path` the odometry's path and `top/robot` its pose as an arrow (metres, top view);
-//!   `top/rollouts/chosen` and `top/rollouts/sampled` MPPI's rollouts behind each command, placed
-//!   at the newest odometry pose;
+//!   `top/rollouts/chosen` (orange) and `top/rollouts/sampled` (light blue) MPPI's rollouts behind
+//!   each command, placed at the newest odometry pose;
 //! - `belief/localized_node`, `belief/subgoal_node`, `belief/confidence`: the localizer's belief;
 //!   with the taught graph given (`--graph`), `graph/nodes` and `graph/edges` in the teach run's
 //!   frame, and `graph/localized` and `graph/subgoal` the belief's nodes on it;
@@ -393,8 +393,8 @@ impl SessionSink for SessionRerun {
                 .with_draw_order(1.0);
             self.log("top/rollouts/sampled", &sampled)?;
             let chosen = rerun::LineStrips2D::new([chosen.clone()])
-                .with_colors([rerun::Color::from_rgb(30, 60, 230)])
-                .with_radii([rerun::Radius::new_ui_points(2.0)])
+                .with_colors([rerun::Color::from_rgb(255, 150, 0)])
+                .with_radii([rerun::Radius::new_ui_points(2.5)])
                 .with_draw_order(2.0);
             self.log("top/rollouts/chosen", &chosen)?;
         }
