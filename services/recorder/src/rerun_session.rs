@@ -7,7 +7,8 @@
 //!   the robot stands, to the pixel the controller steers to), cleared while none is valid;
 //!   `camera/matches` the keypoint matches behind it, each a line from the keypoint in the frame
 //!   to where its match lies in the node image (green inlier, red outlier);
-//! - `top/path` the odometry's path and `top/robot` its pose as an arrow (metres, top view);
+//! - `top/path` the odometry's path (every tenth pose the whole line, `top/path_tail` the poses
+//!   since) and `top/robot` its pose as an arrow (metres, top view);
 //!   `top/rollouts/chosen` (orange) and `top/rollouts/sampled` (light blue) MPPI's rollouts behind
 //!   each command, placed at the newest odometry pose;
 //! - `belief/localized_node`, `belief/subgoal_node`, `belief/confidence`: the localizer's belief;
@@ -39,7 +40,7 @@ const APP_ID: &str = "pixelnav";
 
 /// Odometry messages between two logs of the whole path (a line strip is logged whole: every
 /// message would make the file grow with the square of the run's length, every tenth a tenth of
-/// that; the last poses are logged at the end).
+/// that; the poses since go to `top/path_tail`, and the whole path once more at the end).
 const PATH_EVERY: u64 = 10;
 
 pub struct SessionRerun {
@@ -292,6 +293,10 @@ impl SessionSink for SessionRerun {
             let path = rerun::LineStrips2D::new([self.path.clone()]);
             self.log("top/path", &path)?;
         }
+        // The poses since the whole path's last log, so that the line reaches the robot.
+        let since = (self.odometry_seen - 1) % PATH_EVERY + 2;
+        let tail = &self.path[self.path.len().saturating_sub(since as usize)..];
+        self.log("top/path_tail", &rerun::LineStrips2D::new([tail.to_vec()]))?;
         self.logged("odometry")
     }
 
