@@ -74,6 +74,11 @@ fn log_ns(t: &Trace) -> u64 {
     t.last().map_or(t.capture_ns, |s| s.published_ns)
 }
 
+/// The odometry's path (or its tail) as one line, one colour.
+fn path_line(points: Vec<[f32; 2]>) -> rerun::LineStrips2D {
+    rerun::LineStrips2D::new([points]).with_colors([rerun::Color::from_rgb(80, 140, 230)])
+}
+
 impl SessionRerun {
     /// A recording written to `path`.
     pub fn save(path: &Path) -> Result<SessionRerun, SinkError> {
@@ -290,13 +295,12 @@ impl SessionSink for SessionRerun {
             &rerun::Arrows2D::from_vectors([heading]).with_origins([[o.x, o.y]]),
         )?;
         if self.odometry_seen % PATH_EVERY == 1 {
-            let path = rerun::LineStrips2D::new([self.path.clone()]);
-            self.log("top/path", &path)?;
+            self.log("top/path", &path_line(self.path.clone()))?;
         }
         // The poses since the whole path's last log, so that the line reaches the robot.
         let since = (self.odometry_seen - 1) % PATH_EVERY + 2;
         let tail = &self.path[self.path.len().saturating_sub(since as usize)..];
-        self.log("top/path_tail", &rerun::LineStrips2D::new([tail.to_vec()]))?;
+        self.log("top/path_tail", &path_line(tail.to_vec()))?;
         self.logged("odometry")
     }
 
@@ -421,8 +425,7 @@ impl SessionSink for SessionRerun {
     /// The whole path once more (the last poses since its last log), then the file closed.
     fn finish(&mut self) -> Result<BTreeMap<String, u64>, SinkError> {
         if !self.path.is_empty() {
-            let path = rerun::LineStrips2D::new([self.path.clone()]);
-            self.log("top/path", &path)?;
+            self.log("top/path", &path_line(self.path.clone()))?;
         }
         let target = &self.target;
         let flushed = if self.viewer {
