@@ -11,12 +11,15 @@
 //!   values as published: 1 = traversable) with `masks.csv`, and `subgoal_pixels.csv`;
 //! - `traces.jsonl`: the trace of every message (topic, frame, per-stage stamps; odometry only
 //!   with `--stage-inputs`);
-//! - `session.mcap`: every recorded message (masks and subgoal pixels always, frames every
-//!   `--every`-th as in `frames/`) on one timeline, for Foxglove and ROS 2's bag tools
-//!   ([`mcap_session`] lists the channels); off with `--no-mcap`;
+//! - `session.mcap`: every recorded message (masks, subgoal pixels, keypoint matches and MPPI
+//!   rollouts always, frames every `--every`-th as in `frames/`) on one timeline, for Foxglove
+//!   and ROS 2's bag tools ([`mcap_session`] lists the channels); off with `--no-mcap`;
 //! - with `--rerun` (and the `rerun` feature), `session.rrd`: the same timeline for the rerun
-//!   viewer, with the mask as a segmentation layer, the subgoal ray, the path from odometry and
-//!   per-stage latency (`--rerun-connect URL` streams it to a running viewer instead);
+//!   viewer, with the mask as a segmentation layer, the matches, the subgoal ray, the path from
+//!   odometry with the rollouts and per-stage latency (`--rerun-connect URL` streams it to a
+//!   running viewer instead);
+//! - `malformed` in `session.json` counts messages skipped because their payload is shorter than
+//!   their header says;
 //! - `session.json`: what was recorded and what was dropped, rewritten atomically as it goes.
 //!
 //! [`session::SessionWriter`] writes a session, [`read::read_session`] reads its messages back in
