@@ -26,6 +26,7 @@
 //! the order they were published, so a stage can be replayed on them (see the controller's
 //! regression test).
 
+pub mod args;
 pub mod convert;
 pub mod mcap_session;
 pub mod read;
