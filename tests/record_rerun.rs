@@ -86,6 +86,11 @@ mod with_rerun {
         );
         assert_eq!(e["/camera"]["AnnotationContext"], 1, "the mask's classes");
         assert_eq!(e["/graph/nodes"]["Points2D"], 1, "the taught graph, static");
+        // The robot's path on the graph grows as the localizer moves along the taught route.
+        let trail = e["/graph/localized_trail"]["LineStrips2D"]
+            .as_u64()
+            .unwrap();
+        assert!((10..=sent["subgoal"]).contains(&trail), "{trail}");
         for stage in ["camera", "traversability", "controller", "end_to_end"] {
             // Commands without a trace of the stage (the stop at start-up) have no entry.
             let latency = e[format!("/latency/command/{stage}")]["Scalars"]

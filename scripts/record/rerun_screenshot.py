@@ -41,7 +41,7 @@ def blueprint():
                 rrb.Spatial2DView(origin="/camera", name="camera: frame, mask, matches (green inlier, red outlier), subgoal ray and pixel"),
                 rrb.Horizontal(
                     rrb.Spatial2DView(origin="/top", name="top view (m): path, rollouts chosen (orange), sampled"),
-                    rrb.Spatial2DView(origin="/graph", name="taught graph: localized (red), subgoal (green)"),
+                    rrb.Spatial2DView(origin="/graph", name="taught graph: localized (red) and its trail, subgoal (green)"),
                 ),
                 row_shares=[3, 2],
             ),

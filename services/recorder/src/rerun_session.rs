@@ -13,7 +13,8 @@
 //!   each command, placed at the newest odometry pose;
 //! - `belief/localized_node`, `belief/subgoal_node`, `belief/confidence`: the localizer's belief;
 //!   with the taught graph given (`--graph`), `graph/nodes` and `graph/edges` in the teach run's
-//!   frame, and `graph/localized` and `graph/subgoal` the belief's nodes on it;
+//!   frame, `graph/localized` and `graph/subgoal` the belief's nodes on it, and
+//!   `graph/localized_trail` the robot's path on the graph (the nodes it was localized at);
 //! - `matching/inliers`, `matching/matches`, `matching/alpha_deg`: the subgoal stage's two-view
 //!   fit; `status` logs each change of the subgoal pixel's status;
 //! - `command/v`, `command/w`;
@@ -58,6 +59,8 @@ pub struct SessionRerun {
     last_status: Option<u32>,
     /// The taught graph's node positions, once drawn.
     nodes: Vec<[f32; 2]>,
+    /// The positions of the nodes the robot was localized at, in order.
+    trail: Vec<[f32; 2]>,
     /// The newest odometry pose (x, y, theta): where rollouts start.
     pose: Option<[f32; 3]>,
 }
@@ -111,6 +114,7 @@ impl SessionRerun {
             image_size: None,
             last_status: None,
             nodes: Vec::new(),
+            trail: Vec::new(),
             pose: None,
         };
         let context = rerun::AnnotationContext::new([
@@ -164,6 +168,22 @@ impl SessionRerun {
             .with_colors([rerun::Color::from_rgb(color[0], color[1], color[2])])
             .with_draw_order(3.0);
         self.log(entity, &marker)
+    }
+
+    /// The robot's path on the graph, as the localizer saw it: the nodes it was localized at, in
+    /// order (logged when the node changes).
+    fn localized_trail(&mut self, node: u32) -> Result<(), SinkError> {
+        let Some(&at) = self.nodes.get(node as usize) else {
+            return Ok(());
+        };
+        if self.trail.last() == Some(&at) {
+            return Ok(());
+        }
+        self.trail.push(at);
+        let trail = rerun::LineStrips2D::new([self.trail.clone()])
+            .with_colors([rerun::Color::from_rgb(255, 120, 90)])
+            .with_draw_order(2.0);
+        self.log("graph/localized_trail", &trail)
     }
 
     fn log_static(
@@ -312,6 +332,7 @@ impl SessionSink for SessionRerun {
         if !self.nodes.is_empty() {
             self.node_marker("graph/localized", s.localized_node, [255, 60, 40])?;
             self.node_marker("graph/subgoal", s.subgoal_node, [40, 200, 90])?;
+            self.localized_trail(s.localized_node)?;
         }
         self.latency("subgoal", &s.trace)?;
         self.logged("subgoal")
