@@ -50,13 +50,17 @@ pub fn prepare_space(
     let space = PreparedSpace::in_dir(world, dir);
     let stamp = dir.join("prepared.stamp");
     let read = |p: &Path| std::fs::read_to_string(p).map_err(EvalError::io(p));
-    // The extractor too: a model file changed under the same method file makes node features
-    // that the pipeline's extractor refuses, so the graph is rebuilt.
-    let features = pixelnav_config::load_validated::<pixelnav_features::FeaturesConfig>(method)?;
+    // The method as resolved (its `base` files laid under it: a change there counts too), read
+    // once. The extractor too: a model file changed under the same method file makes node
+    // features that the pipeline's extractor refuses, so the graph is rebuilt.
+    let method_table = pixelnav_config::load_table(method)?;
+    let features = pixelnav_config::validated_section::<pixelnav_features::FeaturesConfig>(
+        method,
+        &method_table,
+    )?;
     let want = format!(
-        "{}\n{}\nextractor {:08x}\n",
+        "{}\n{method_table}\nextractor {:08x}\n",
         read(world)?,
-        read(method)?,
         pixelnav_features::fingerprint(&features)?
     );
     if space.graph.is_file() && std::fs::read_to_string(&stamp).ok().as_deref() == Some(&want) {

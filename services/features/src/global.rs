@@ -38,10 +38,25 @@ impl Default for GlobalConfig {
     }
 }
 
+/// The pixels GeM reads and their scales, region by region, kept from frame to frame so that a
+/// frame walks each region once and allocates nothing for it.
+#[derive(Debug, Default)]
+pub struct GemSamples {
+    /// (pixel index, scale) of every pixel read.
+    at: Vec<(usize, f32)>,
+    /// Where each region's pixels start in `at` (one more entry at the end).
+    starts: Vec<usize>,
+}
+
 /// GeM of a descriptor map; length `dim * grid[0] * grid[1]`, L2-normalised. `local`: the map
 /// is the keypoint model's, whose pixels are L2-normalised first (as the keypoint descriptors;
 /// see [`DescriptorMap::inverse_norm`]); a separate global model's map is pooled as it comes.
-pub fn gem(map: DescriptorMap, cfg: &GlobalConfig, local: bool) -> Vec<f32> {
+pub fn gem(
+    map: DescriptorMap,
+    cfg: &GlobalConfig,
+    local: bool,
+    samples: &mut GemSamples,
+) -> Vec<f32> {
     let DescriptorMap {
         data,
         dim,
@@ -53,42 +68,38 @@ pub fn gem(map: DescriptorMap, cfg: &GlobalConfig, local: bool) -> Vec<f32> {
     let stride = (cfg.stride / map_stride).max(1);
     let plane = w * h;
     let region = |r: usize, n: usize, g: usize| (r * n / g, (r + 1) * n / g);
-    // The scale of each pixel GeM reads.
-    let mut scale = vec![1.0f32; if local { plane } else { 0 }];
-    if local {
-        for ry in 0..gy {
-            for rx in 0..gx {
-                let ((x0, x1), (y0, y1)) = (region(rx, w, gx), region(ry, h, gy));
-                for y in (y0..y1).step_by(stride) {
-                    for x in (x0..x1).step_by(stride) {
-                        scale[y * w + x] = map.inverse_norm(y * w + x);
-                    }
+    let GemSamples { at, starts } = samples;
+    at.clear();
+    starts.clear();
+    for ry in 0..gy {
+        for rx in 0..gx {
+            starts.push(at.len());
+            let ((x0, x1), (y0, y1)) = (region(rx, w, gx), region(ry, h, gy));
+            for y in (y0..y1).step_by(stride) {
+                for x in (x0..x1).step_by(stride) {
+                    let i = y * w + x;
+                    at.push((i, if local { map.inverse_norm(i) } else { 1.0 }));
                 }
             }
         }
     }
-    let at = |p: &[f32], i: usize| if local { p[i] * scale[i] } else { p[i] };
+    starts.push(at.len());
     let mut out = Vec::with_capacity(dim * gx * gy);
-    for ry in 0..gy {
-        for rx in 0..gx {
-            let ((x0, x1), (y0, y1)) = (region(rx, w, gx), region(ry, h, gy));
-            for c in 0..dim {
-                let p = &data[c * plane..(c + 1) * plane];
-                let (mut sum, mut n) = (0.0f32, 0usize);
-                for y in (y0..y1).step_by(stride) {
-                    for x in (x0..x1).step_by(stride) {
-                        // GeM is defined on non-negative activations.
-                        let v = at(p, y * w + x).max(1e-6);
-                        sum += if cfg.p == 3.0 {
-                            v * v * v
-                        } else {
-                            v.powf(cfg.p)
-                        };
-                        n += 1;
-                    }
-                }
-                out.push((sum / n.max(1) as f32).powf(1.0 / cfg.p));
+    for r in starts.windows(2) {
+        let pixels = &at[r[0]..r[1]];
+        for c in 0..dim {
+            let p = &data[c * plane..(c + 1) * plane];
+            let mut sum = 0.0f32;
+            for &(i, scale) in pixels {
+                // GeM is defined on non-negative activations.
+                let v = (p[i] * scale).max(1e-6);
+                sum += if cfg.p == 3.0 {
+                    v * v * v
+                } else {
+                    v.powf(cfg.p)
+                };
             }
+            out.push((sum / pixels.len().max(1) as f32).powf(1.0 / cfg.p));
         }
     }
     pixelnav_geometry::normalize_l2(&mut out);
@@ -121,7 +132,7 @@ mod tests {
             h,
             stride: 1,
         };
-        let g = gem(map, &cfg, false);
+        let g = gem(map, &cfg, false, &mut GemSamples::default());
         let n = (1.0f32 + 4.0 + 9.0).sqrt();
         for (c, v) in g.iter().enumerate() {
             assert!((v - (c + 1) as f32 / n).abs() < 1e-5);
@@ -133,6 +144,7 @@ mod tests {
                 ..cfg
             },
             false,
+            &mut GemSamples::default(),
         );
         assert_eq!(g4.len(), 12);
     }
@@ -162,9 +174,9 @@ mod tests {
             stride: 1,
             ..GlobalConfig::default()
         };
-        let local = gem(map, &cfg, true);
+        let local = gem(map, &cfg, true, &mut GemSamples::default());
         assert!((local[0] - local[1]).abs() < 1e-5, "{local:?}");
-        let raw = gem(map, &cfg, false);
+        let raw = gem(map, &cfg, false, &mut GemSamples::default());
         assert!(raw[0] > 5.0 * raw[1], "{raw:?}");
     }
 }

@@ -114,6 +114,8 @@ pub struct Extractor {
     /// See [`Extractor::fingerprint`].
     fingerprint: u32,
     input: Vec<f32>,
+    /// GeM's pixel list, reused from frame to frame.
+    gem: global::GemSamples,
 }
 
 impl Extractor {
@@ -189,6 +191,7 @@ impl Extractor {
             height,
             desc_stride,
             input: Vec::new(),
+            gem: Default::default(),
         })
     }
 
@@ -233,6 +236,7 @@ impl Extractor {
     ) -> Result<FrameFeatures, InferenceError> {
         assert_eq!(rgb.len(), width * height * 3, "RGB8 buffer size");
         let (mw, mh) = (self.width, self.height);
+        let gem = &mut self.gem;
         let separate_global = match self.global_model.as_mut() {
             None => None,
             Some((m, gw, gh)) => {
@@ -253,7 +257,7 @@ impl Extractor {
                         h: s[2] as usize,
                         stride: 1,
                     };
-                    global::gem(map, g, false)
+                    global::gem(map, g, false, gem)
                 })?)
             }
         };
@@ -276,7 +280,8 @@ impl Extractor {
                 let dim = map.dim;
                 let mut kps = detect::detect(scores, w, h, cfg);
                 let descriptors = detect::sample_descriptors(map, &kps);
-                let global = separate_global.unwrap_or_else(|| global::gem(map, &cfg.global, true));
+                let global =
+                    separate_global.unwrap_or_else(|| global::gem(map, &cfg.global, true, gem));
                 for k in &mut kps {
                     // Pixel centres map onto pixel centres.
                     k.x = (k.x + 0.5) * sx - 0.5;
