@@ -7,7 +7,21 @@ use std::time::Duration;
 use common::{Proc, json, pixelnav, run_err, run_ok, unique_pipeline};
 
 fn publisher(pipeline: &str, count: u32, rate: u32, camera: u32) -> Proc {
+    publisher_in(None, pipeline, count, rate, camera)
+}
+
+/// `pixelnav` in `domain` (`PIXELNAV_DOMAIN`), or in none.
+fn pixelnav_in(domain: Option<&str>) -> std::process::Command {
     let mut c = pixelnav();
+    match domain {
+        Some(d) => c.env("PIXELNAV_DOMAIN", d),
+        None => c.env_remove("PIXELNAV_DOMAIN"),
+    };
+    c
+}
+
+fn publisher_in(domain: Option<&str>, pipeline: &str, count: u32, rate: u32, camera: u32) -> Proc {
+    let mut c = pixelnav_in(domain);
     c.args(["bus", "publish-test", "--pipeline", pipeline])
         .args(["--count", &count.to_string(), "--rate", &rate.to_string()])
         .args(["--camera-id", &camera.to_string()]);
@@ -15,7 +29,11 @@ fn publisher(pipeline: &str, count: u32, rate: u32, camera: u32) -> Proc {
 }
 
 fn receiver(pipeline: &str, count: u32) -> Proc {
-    let mut c = pixelnav();
+    receiver_in(None, pipeline, count)
+}
+
+fn receiver_in(domain: Option<&str>, pipeline: &str, count: u32) -> Proc {
+    let mut c = pixelnav_in(domain);
     c.args(["bus", "receive-test", "--pipeline", pipeline])
         .args(["--count", &count.to_string(), "--idle-timeout-s", "5"]);
     let mut p = Proc::spawn(c);
@@ -87,6 +105,130 @@ fn two_pipelines_on_one_host_do_not_see_each_others_frames() {
     assert_eq!(sb["camera_ids"], serde_json::json!([22]), "{sb}");
     assert_eq!(sa["corrupt"], 0);
     assert_eq!(sb["corrupt"], 0);
+}
+
+#[test]
+fn one_pipeline_name_in_two_domains_is_two_pipelines() {
+    // Two "hosts" on one computer: the same pipeline name, each in its own iceoryx2 instance.
+    let name = unique_pipeline("domains");
+    let (a, b) = (
+        format!("a{}", std::process::id()),
+        format!("b{}", std::process::id()),
+    );
+    let mut rx_a = receiver_in(Some(&a), &name, 100);
+    let mut rx_b = receiver_in(Some(&b), &name, 100);
+    let mut tx_a = publisher_in(Some(&a), &name, 200, 100, 11);
+    let mut tx_b = publisher_in(Some(&b), &name, 200, 100, 22);
+    let sa = json(&rx_a.finish(Duration::from_secs(30)).0.expect("summary a"));
+    let sb = json(&rx_b.finish(Duration::from_secs(30)).0.expect("summary b"));
+    assert_eq!(sa["camera_ids"], serde_json::json!([11]), "{sa}");
+    assert_eq!(sb["camera_ids"], serde_json::json!([22]), "{sb}");
+    for tx in [&mut tx_a, &mut tx_b] {
+        assert!(tx.finish(Duration::from_secs(30)).1.success());
+    }
+    leave_domains(&[&a, &b]);
+    let bad = pixelnav_in(Some("no/slash"))
+        .args(["bus", "publish-test", "--pipeline", &name, "--count", "1"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        !bad.status.success() && err.contains("PIXELNAV_DOMAIN") && err.contains("invalid"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_supervisors_domain_is_its_services_and_its_tools_join_it() {
+    let name = unique_pipeline("domain-up");
+    let domain = format!("s{}", std::process::id());
+    let dir = common::scratch(&format!("pixelnav-{name}"));
+    let (session, cfg) = (dir.join("session"), dir.join("pipeline.toml"));
+    let text = format!(
+        r#"pipeline = "{name}"
+
+[supervisor]
+domain = "{domain}"
+
+[[service]]
+name = "recorder"
+command = "pixelnav"
+args = ["service", "recorder", "--pipeline", "{{pipeline}}", "--out", "{}", "--no-mcap"]
+"#,
+        session.display()
+    );
+    std::fs::write(&cfg, text).unwrap();
+    let mut up = pixelnav_in(None);
+    up.args(["up", "--config"]).arg(&cfg);
+    let mut supervisor = Proc::spawn(up);
+    let status = |domain: Option<&str>| {
+        let out = pixelnav_in(domain)
+            .args(["status", "--json", "--pipeline", &name])
+            .output()
+            .unwrap();
+        out.status
+            .success()
+            .then(|| json(String::from_utf8_lossy(&out.stdout).trim()))
+    };
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    while status(Some(&domain)).is_none_or(|s| s["services"][0]["state"] != "running") {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the recorder did not come up"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    assert!(
+        status(None).is_none(),
+        "outside the domain: no such pipeline"
+    );
+    // Frames published in the domain reach the supervised recorder; outside it, nothing does.
+    let (_, ok) = publisher_in(None, &name, 15, 50, 0).finish(Duration::from_secs(30));
+    assert!(ok.success());
+    let (_, ok) = publisher_in(Some(&domain), &name, 20, 50, 0).finish(Duration::from_secs(30));
+    assert!(ok.success());
+    std::thread::sleep(Duration::from_millis(1000));
+    let down = pixelnav_in(Some(&domain))
+        .args(["down", "--pipeline", &name])
+        .output()
+        .unwrap();
+    assert!(down.status.success());
+    let (_, exit) = supervisor.finish(Duration::from_secs(30));
+    assert!(exit.success());
+    let manifest = json(&std::fs::read_to_string(session.join("session.json")).unwrap());
+    assert_eq!(manifest["frames_recorded"], 20, "{manifest}");
+    let bad = std::fs::read_to_string(&cfg)
+        .unwrap()
+        .replace(&format!("\"{domain}\""), "\"a b\"");
+    std::fs::write(&cfg, bad).unwrap();
+    let err = run_err(&["up", "--config", cfg.to_str().unwrap()]);
+    assert!(
+        err.contains("supervisor.domain") && err.contains("invalid"),
+        "{err}"
+    );
+    leave_domains(&[&domain]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Removes what test domains leave once their processes ended: dead nodes' shared memory, and
+/// the domain's folder (a domain per test run would otherwise pile up in /tmp and /dev/shm).
+fn leave_domains(domains: &[&str]) {
+    for d in domains {
+        let out = pixelnav_in(Some(d))
+            .args(["bus", "cleanup"])
+            .output()
+            .unwrap();
+        assert!(out.status.success());
+        // SAFETY: getuid has no failure mode.
+        let uid = unsafe { libc::getuid() };
+        let _ = std::fs::remove_dir_all(format!("/tmp/iceoryx2-u{uid}-{d}"));
+        let prefix = format!("iox2_u{uid}_{d}_");
+        for f in std::fs::read_dir("/dev/shm").unwrap().flatten() {
+            if f.file_name().to_string_lossy().starts_with(&prefix) {
+                let _ = std::fs::remove_file(f.path());
+            }
+        }
+    }
 }
 
 #[test]

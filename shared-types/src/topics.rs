@@ -55,6 +55,16 @@ pub const HEARTBEAT: Topic<(), Heartbeat> = Topic {
 pub const ODOMETRY: Topic<(), Odometry> = Topic::new("odometry", 4);
 pub const SIM_TRUTH: Topic<(), SimTruth> = Topic::new("sim_truth", 16);
 
+/// Whether `name` is 1 to `max_len` characters of A-Z a-z 0-9 _ - (a name that goes into file and
+/// service names as it is).
+pub fn is_plain_name(name: &str, max_len: usize) -> bool {
+    !name.is_empty()
+        && name.len() <= max_len
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+}
+
 /// The name that keeps two pipelines on one host apart: every service name starts with it.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub struct PipelineName(String);
@@ -76,12 +86,7 @@ impl std::error::Error for PipelineNameError {}
 
 impl PipelineName {
     pub fn new(name: &str) -> Result<PipelineName, PipelineNameError> {
-        let ok = !name.is_empty()
-            && name.len() <= 32
-            && name
-                .bytes()
-                .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
-        if ok {
+        if is_plain_name(name, 32) {
             Ok(PipelineName(name.to_string()))
         } else {
             Err(PipelineNameError(name.to_string()))

@@ -21,6 +21,7 @@ use pixelnav_types::PipelineName;
 pub use error::BusError;
 pub use event_loop::{EventLoop, Exit, Flow, Source, WaitResult, Wake, wait_until};
 pub use heartbeat::HeartbeatPublisher;
+pub use namespace::{DOMAIN_ENV, check_domain, domain, set_domain};
 pub use node::{HEARTBEAT_PERIOD, Node, Task};
 pub use nodes::{cleanup_dead_nodes, pipeline_services};
 pub use port::{Publisher, Received, Subscriber};
@@ -49,6 +50,9 @@ impl Bus {
     /// Joins `pipeline` as `node_name`. Installs the SIGINT/SIGTERM handlers the event loops
     /// observe. Creating a node also removes resources of dead nodes left by crashed processes.
     pub fn open(pipeline: &PipelineName, node_name: &str) -> Result<Bus, BusError> {
+        if let Some(d) = domain() {
+            check_domain(d).map_err(|e| BusError::new(DOMAIN_ENV, e))?;
+        }
         shutdown::install();
         quiet_iceoryx2_logs();
         let name = NodeName::new(node_name)

@@ -6,6 +6,13 @@
 //! /tmp/iceoryx2-u<UID>/ and `iox2_u<UID>_`. An iceoryx2 config file that sets either (see
 //! iceoryx2's config search: ./config/iceoryx2.toml, ~/.config/iceoryx2/, /etc/iceoryx2/) is
 //! kept as it is.
+//!
+//! A domain splits one computer into several iceoryx2 instances, as if each were its own host: the
+//! same pipeline name in two domains is two pipelines that cannot see each other (the link
+//! between hosts joins them over the network). It is the `[supervisor] domain` of a pipeline file,
+//! which the supervisor hands its services in [`DOMAIN_ENV`]; any tool run with that variable
+//! set joins that domain. The domain is appended to the root folder and the prefix (whatever set
+//! them): /tmp/iceoryx2-u<UID>-<domain>/ and `iox2_u<UID>_<domain>_`.
 
 use std::os::unix::fs::MetadataExt;
 use std::sync::OnceLock;
@@ -13,6 +20,45 @@ use std::sync::OnceLock;
 use iceoryx2::prelude::{Config, FileName, Path as IoxPath, SemanticString};
 
 use crate::BusError;
+
+/// The environment variable that names the process's domain (unset or empty: none).
+pub const DOMAIN_ENV: &str = "PIXELNAV_DOMAIN";
+
+static DOMAIN: OnceLock<Option<String>> = OnceLock::new();
+
+/// Whether `name` can name a domain: 1 to 16 of A-Z a-z 0-9 _ - (it becomes part of file names).
+pub fn check_domain(name: &str) -> Result<(), String> {
+    match pixelnav_types::topics::is_plain_name(name, 16) {
+        true => Ok(()),
+        false => Err(format!(
+            "domain {name:?} is invalid: use 1 to 16 characters of A-Z a-z 0-9 _ -"
+        )),
+    }
+}
+
+/// Joins `domain` for the rest of the process (the supervisor, before it opens its bus). Refused
+/// once the bus has been opened in another domain, and for a name [`check_domain`] refuses.
+pub fn set_domain(domain: Option<&str>) -> Result<(), BusError> {
+    let want = domain.map(str::to_string);
+    if let Some(d) = &want {
+        check_domain(d).map_err(|e| BusError::new("domain", e))?;
+    }
+    let have = DOMAIN.get_or_init(|| want.clone());
+    match *have == want {
+        true => Ok(()),
+        false => Err(BusError::new(
+            "domain",
+            format!("this process is in domain {have:?} already, cannot join {want:?}"),
+        )),
+    }
+}
+
+/// The process's domain: the one set by [`set_domain`], else [`DOMAIN_ENV`]'s.
+pub fn domain() -> Option<&'static str> {
+    DOMAIN
+        .get_or_init(|| std::env::var(DOMAIN_ENV).ok().filter(|d| !d.is_empty()))
+        .as_deref()
+}
 
 fn uid() -> u32 {
     // SAFETY: getuid has no failure mode.
@@ -36,6 +82,18 @@ pub(crate) fn config() -> &'static Config {
         if cfg.global.prefix == defaults.global.prefix {
             let per_user = format!("{}u{uid}_", cfg.global.prefix);
             if let Ok(p) = FileName::new(per_user.as_bytes()) {
+                cfg.global.prefix = p;
+            }
+        }
+        // A name that fails the check (a bad environment variable) is refused when the bus opens.
+        if let Some(d) = domain().filter(|d| check_domain(d).is_ok()) {
+            let root = cfg.global.root_path().to_string();
+            let in_domain = format!("{}-{d}/", root.trim_end_matches('/'));
+            if let Ok(p) = IoxPath::new(in_domain.as_bytes()) {
+                cfg.global.set_root_path(&p);
+            }
+            let prefix = format!("{}{d}_", cfg.global.prefix);
+            if let Ok(p) = FileName::new(prefix.as_bytes()) {
                 cfg.global.prefix = p;
             }
         }

@@ -135,6 +135,10 @@ pub struct SupervisorSettings {
     /// pipeline runs: faster wake-ups of blocked services for more idle power (0 = idle CPUs
     /// poll). Needs write access to /dev/cpu_dma_latency. Unset: the host's setting.
     pub cpu_wakeup_latency_us: Option<u32>,
+    /// The iceoryx2 instance this pipeline runs in, as if on a host of its own (the supervisor
+    /// and every service it starts; tools join it with `PIXELNAV_DOMAIN`). Unset: the
+    /// supervisor's own `PIXELNAV_DOMAIN`, else the computer's one instance.
+    pub domain: Option<String>,
 }
 
 impl Default for SupervisorSettings {
@@ -143,6 +147,7 @@ impl Default for SupervisorSettings {
             stop_timeout_s: 3.0,
             stderr_lines: 20,
             cpu_wakeup_latency_us: None,
+            domain: None,
         }
     }
 }
@@ -182,6 +187,9 @@ impl PipelineConfig {
     pub fn resolve(&mut self) -> Result<(), FieldError> {
         pixelnav_types::PipelineName::new(&self.pipeline)
             .map_err(|e| FieldError::new("pipeline", e.to_string()))?;
+        if let Some(d) = &self.supervisor.domain {
+            pixelnav_bus::check_domain(d).map_err(|e| FieldError::new("supervisor.domain", e))?;
+        }
         let mut vars = self.vars.clone();
         vars.insert("pipeline".into(), self.pipeline.clone());
         let subst = |s: &str, field: &str| -> Result<String, FieldError> {

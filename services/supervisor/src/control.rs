@@ -41,15 +41,19 @@ pub struct Status {
     pub services: Vec<ServiceStatus>,
 }
 
-/// Where the socket of a pipeline lives: $XDG_RUNTIME_DIR or /tmp, per user.
+/// Where the socket of a pipeline lives: $XDG_RUNTIME_DIR or /tmp, per user and domain.
 pub fn socket_path(pipeline: &str) -> PathBuf {
     let base = std::env::var_os("XDG_RUNTIME_DIR")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from("/tmp"));
     // SAFETY: getuid has no failure mode.
     let uid = unsafe { libc::getuid() };
-    base.join(format!("pixelnav-{uid}"))
-        .join(format!("{pipeline}.sock"))
+    // Two domains may run the same pipeline name on one computer.
+    let folder = match pixelnav_bus::domain() {
+        Some(d) => format!("pixelnav-{uid}-{d}"),
+        None => format!("pixelnav-{uid}"),
+    };
+    base.join(folder).join(format!("{pipeline}.sock"))
 }
 
 /// Sends one request to the supervisor of `pipeline` and returns its JSON answer.

@@ -103,6 +103,11 @@ pub fn run(args: SupervisorArgs) -> Result<i32> {
 /// Runs the pipeline `cfg`, read from `config`, until it ends; returns the process exit code.
 pub fn run_config(config: &Path, cfg: PipelineConfig) -> Result<i32> {
     let pipeline = PipelineName::new(&cfg.pipeline)?;
+    // Before anything names a file: the domain is part of the socket's and the bus's paths.
+    if let Some(d) = &cfg.supervisor.domain {
+        pixelnav_bus::set_domain(Some(d))
+            .map_err(|e| anyhow!("{}: [supervisor] domain: {e}", config.display()))?;
+    }
     // Held until the supervisor exits; the kernel drops the request with the file.
     let _wakeup_latency = cfg
         .supervisor
