@@ -22,8 +22,10 @@ class DenseMaps(torch.nn.Module):
 
     def forward(self, image):
         heatmap, descriptors = self.disk.heatmap_and_dense_descriptors(image)
-        # Scores in 0..1 (monotonic in the heatmap, so NMS and ranking are unchanged).
-        return torch.sigmoid(heatmap), torch.nn.functional.normalize(descriptors, p=2, dim=1)
+        # Scores in 0..1 (monotonic in the heatmap, so NMS and ranking are unchanged). The
+        # descriptor map stays as it is: the extractor L2-normalises the few thousand pixels it
+        # reads, not all H x W of them (as for ALIKED, scripts/models/drop_descriptor_norm.py).
+        return torch.sigmoid(heatmap), descriptors
 
 
 def main():
