@@ -33,6 +33,11 @@ pub struct ControllerConfig {
     pub grid: GridConfig,
     pub behaviour: Behaviour,
     pub viewer: ViewerConfig,
+    /// Not in the paper (0 = off): a mask or subgoal pixel captured longer ago than this when it
+    /// reaches the controller is not planned on; a stale mask gets a stop command instead. For
+    /// inputs that cross a link from another host (a late network must not steer the robot on an
+    /// old view). Ages are read on this host's clock from the input's capture stamp.
+    pub max_input_age_ms: f64,
 }
 
 impl pixelnav_config::Section for ControllerConfig {
@@ -71,6 +76,7 @@ impl pixelnav_config::Section for ControllerConfig {
                 "controller.behaviour.obstacle_memory_m",
                 self.behaviour.obstacle_memory_m,
             ),
+            ("controller.max_input_age_ms", self.max_input_age_ms),
         ])?;
         Ok(())
     }

@@ -67,6 +67,12 @@ impl Task for Wiring<'_> {
 
     /// Leave the base stopped: a last zero command.
     fn stop(&mut self) -> Result<()> {
+        if self.stage.stale_masks() > 0 {
+            eprintln!(
+                "controller: {} masks older than max_input_age_ms got a stop",
+                self.stage.stale_masks()
+            );
+        }
         Ok(self.commands.send(self.stage.stop_command())?)
     }
 }

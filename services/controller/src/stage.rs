@@ -17,6 +17,10 @@ pub struct ControllerStage {
     previous: (f32, f32),
     timeout_ns: u64,
     max_age_ns: u64,
+    /// `[controller] max_input_age_ms` in ns (0 = off).
+    max_input_age_ns: u64,
+    /// Masks refused as stale so far.
+    stale_masks: u64,
     control_period_s: f64,
     /// Sampled rollouts kept per step for viewers.
     viewer_rollouts: usize,
@@ -34,6 +38,8 @@ impl ControllerStage {
             previous: (0.0, 0.0),
             timeout_ns: robot.command_timeout().as_nanos() as u64,
             max_age_ns: (cfg.behaviour.subgoal_max_age_s * 1e9) as u64,
+            max_input_age_ns: (cfg.max_input_age_ms * 1e6) as u64,
+            stale_masks: 0,
             control_period_s: robot.control_period_s,
             viewer_rollouts: cfg.viewer.rollouts,
             rollouts: Vec::new(),
@@ -58,10 +64,17 @@ impl ControllerStage {
     /// is valid for the robot's command timeout.
     pub fn on_mask(&mut self, header: &MaskHeader, mask: &[u8], received_ns: u64) -> Command {
         let capture_ns = header.trace.capture_ns;
+        let stale = |capture: u64| {
+            self.max_input_age_ns > 0 && received_ns.saturating_sub(capture) > self.max_input_age_ns
+        };
+        if stale(capture_ns) {
+            return self.stop_on_stale(header, received_ns);
+        }
         let fresh = self.last_subgoal.filter(|s| {
             s.valid
                 && !s.goal_reached
                 && capture_ns.saturating_sub(s.trace.capture_ns) <= self.max_age_ns
+                && !stale(s.trace.capture_ns)
         });
         let goal_reached = self.last_subgoal.is_some_and(|s| s.goal_reached);
         let (v0, w0) = self.previous;
@@ -95,6 +108,26 @@ impl ControllerStage {
             goal_reached,
             _reserved: [0; 6],
         }
+    }
+
+    /// A mask too old to plan on: stand still (the warm start with it), and no rollouts.
+    fn stop_on_stale(&mut self, header: &MaskHeader, received_ns: u64) -> Command {
+        self.stale_masks += 1;
+        self.rollouts.clear();
+        self.previous = (0.0, 0.0);
+        let now = monotonic_ns();
+        Command {
+            trace: header.trace.derive(Stage::Controller, received_ns, now),
+            issued_ns: now,
+            deadline_ns: now + self.timeout_ns,
+            idle: true,
+            ..Command::default()
+        }
+    }
+
+    /// Masks refused so far for being older than `[controller] max_input_age_ms`.
+    pub fn stale_masks(&self) -> u64 {
+        self.stale_masks
     }
 
     fn keep_rollouts(&mut self, trace: pixelnav_types::Trace) {
@@ -187,5 +220,37 @@ mod tests {
         let mut off = cfg;
         off.viewer.rollouts = 0;
         assert!(step(off).0.rollouts().is_none());
+    }
+
+    #[test]
+    fn a_mask_older_than_the_input_age_limit_gets_a_stop_and_no_plan() {
+        let mut cfg = ControllerConfig {
+            max_input_age_ms: 500.0,
+            ..ControllerConfig::default()
+        };
+        // Captured at 1 ms, received at 2 ms: fresh, the robot drives.
+        let (mut stage, moving) = step(cfg);
+        assert!(moving.v > 0.0 && !moving.idle);
+        let robot = RobotConfig::default();
+        let k = robot.camera.intrinsics;
+        let late = MaskHeader {
+            trace: Trace::new(6, 1_000_000),
+            width: k.width,
+            height: k.height,
+            ..MaskHeader::default()
+        };
+        let free = vec![1u8; (k.width * k.height) as usize];
+        // Received 0.6 s after capture: refused.
+        let stop = stage.on_mask(&late, &free, 601_000_000);
+        assert_eq!((stop.v, stop.w, stop.idle), (0.0, 0.0, true));
+        assert_eq!(stop.trace.frame_id, 6);
+        assert!(stop.deadline_ns > stop.issued_ns);
+        assert_eq!(stage.stale_masks(), 1);
+        assert!(stage.rollouts().is_none(), "no plan, no rollouts");
+        // Off (0): the same mask is planned on.
+        cfg.max_input_age_ms = 0.0;
+        let (mut stage, _) = step(cfg);
+        assert!(stage.on_mask(&late, &free, 601_000_000).v > 0.0);
+        assert_eq!(stage.stale_masks(), 0);
     }
 }
