@@ -210,8 +210,9 @@ args = ["service", "recorder", "--pipeline", "{{pipeline}}", "--out", "{}", "--n
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// Removes what test domains leave once their processes ended: dead nodes' shared memory, and
-/// the domain's folder (a domain per test run would otherwise pile up in /tmp and /dev/shm).
+/// Removes what test domains leave once their processes ended: dead nodes' shared memory, the
+/// domain's iceoryx2 folder and its supervisor socket folder (a domain per test run would
+/// otherwise pile up in /tmp and /dev/shm).
 fn leave_domains(domains: &[&str]) {
     for d in domains {
         let out = pixelnav_in(Some(d))
@@ -222,6 +223,8 @@ fn leave_domains(domains: &[&str]) {
         // SAFETY: getuid has no failure mode.
         let uid = unsafe { libc::getuid() };
         let _ = std::fs::remove_dir_all(format!("/tmp/iceoryx2-u{uid}-{d}"));
+        let runtime = std::env::var("XDG_RUNTIME_DIR").unwrap_or_else(|_| "/tmp".into());
+        let _ = std::fs::remove_dir_all(format!("{runtime}/pixelnav-{uid}-{d}"));
         let prefix = format!("iox2_u{uid}_{d}_");
         for f in std::fs::read_dir("/dev/shm").unwrap().flatten() {
             if f.file_name().to_string_lossy().starts_with(&prefix) {

@@ -21,7 +21,7 @@ use pixelnav_types::PipelineName;
 pub use error::BusError;
 pub use event_loop::{EventLoop, Exit, Flow, Source, WaitResult, Wake, wait_until};
 pub use heartbeat::HeartbeatPublisher;
-pub use namespace::{DOMAIN_ENV, check_domain, domain, set_domain};
+pub use namespace::{DOMAIN_ENV, check_domain, check_domain_env, domain, set_domain};
 pub use node::{HEARTBEAT_PERIOD, Node, Task};
 pub use nodes::{cleanup_dead_nodes, pipeline_services};
 pub use port::{Publisher, Received, Subscriber};
@@ -50,16 +50,13 @@ impl Bus {
     /// Joins `pipeline` as `node_name`. Installs the SIGINT/SIGTERM handlers the event loops
     /// observe. Creating a node also removes resources of dead nodes left by crashed processes.
     pub fn open(pipeline: &PipelineName, node_name: &str) -> Result<Bus, BusError> {
-        if let Some(d) = domain() {
-            check_domain(d).map_err(|e| BusError::new(DOMAIN_ENV, e))?;
-        }
         shutdown::install();
         quiet_iceoryx2_logs();
         let name = NodeName::new(node_name)
             .map_err(|e| BusError::new(node_name, format!("invalid node name: {e:?}")))?;
         let node = NodeBuilder::new()
             .name(&name)
-            .config(namespace::config())
+            .config(namespace::config()?)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|e| namespace::node_error(node_name, e))?;

@@ -24,14 +24,15 @@ use crate::BusError;
 /// The environment variable that names the process's domain (unset or empty: none).
 pub const DOMAIN_ENV: &str = "PIXELNAV_DOMAIN";
 
-static DOMAIN: OnceLock<Option<String>> = OnceLock::new();
+static DOMAIN: OnceLock<Result<Option<String>, String>> = OnceLock::new();
 
-/// Whether `name` can name a domain: 1 to 16 of A-Z a-z 0-9 _ - (it becomes part of file names).
+/// Whether `name` can name a domain: 1 to 16 of A-Z a-z 0-9 - (it becomes part of file names;
+/// no `_`, so that no domain's shared-memory prefix begins another's).
 pub fn check_domain(name: &str) -> Result<(), String> {
-    match pixelnav_types::topics::is_plain_name(name, 16) {
+    match pixelnav_types::topics::is_plain_name(name, 16) && !name.contains('_') {
         true => Ok(()),
         false => Err(format!(
-            "domain {name:?} is invalid: use 1 to 16 characters of A-Z a-z 0-9 _ -"
+            "domain {name:?} is invalid: use 1 to 16 characters of A-Z a-z 0-9 -"
         )),
     }
 }
@@ -43,8 +44,8 @@ pub fn set_domain(domain: Option<&str>) -> Result<(), BusError> {
     if let Some(d) = &want {
         check_domain(d).map_err(|e| BusError::new("domain", e))?;
     }
-    let have = DOMAIN.get_or_init(|| want.clone());
-    match *have == want {
+    let have = DOMAIN.get_or_init(|| Ok(want.clone()));
+    match *have == Ok(want.clone()) {
         true => Ok(()),
         false => Err(BusError::new(
             "domain",
@@ -53,11 +54,26 @@ pub fn set_domain(domain: Option<&str>) -> Result<(), BusError> {
     }
 }
 
-/// The process's domain: the one set by [`set_domain`], else [`DOMAIN_ENV`]'s.
-pub fn domain() -> Option<&'static str> {
-    DOMAIN
-        .get_or_init(|| std::env::var(DOMAIN_ENV).ok().filter(|d| !d.is_empty()))
-        .as_deref()
+/// Refuses an invalid [`DOMAIN_ENV`] without settling the process's domain (a supervisor may still
+/// join the one its pipeline file names).
+pub fn check_domain_env() -> Result<(), BusError> {
+    match std::env::var(DOMAIN_ENV) {
+        Ok(d) if !d.is_empty() => check_domain(&d).map_err(|e| BusError::new(DOMAIN_ENV, e)),
+        _ => Ok(()),
+    }
+}
+
+/// The process's domain: the one set by [`set_domain`], else [`DOMAIN_ENV`]'s; an invalid
+/// [`DOMAIN_ENV`] is an error (never silently the computer's one instance).
+pub fn domain() -> Result<Option<&'static str>, BusError> {
+    let d = DOMAIN.get_or_init(|| match std::env::var(DOMAIN_ENV) {
+        Ok(d) if !d.is_empty() => check_domain(&d).map(|()| Some(d)),
+        _ => Ok(None),
+    });
+    match d {
+        Ok(d) => Ok(d.as_deref()),
+        Err(e) => Err(BusError::new(DOMAIN_ENV, e.clone())),
+    }
 }
 
 fn uid() -> u32 {
@@ -65,46 +81,60 @@ fn uid() -> u32 {
     unsafe { libc::getuid() }
 }
 
-/// The iceoryx2 configuration every node, list and cleanup of the bus uses.
-pub(crate) fn config() -> &'static Config {
-    static CONFIG: OnceLock<Config> = OnceLock::new();
-    CONFIG.get_or_init(|| {
-        let mut cfg = Config::global_config().clone();
-        let defaults = Config::default();
-        let uid = uid();
-        if cfg.global.root_path() == defaults.global.root_path() {
-            let root = cfg.global.root_path().to_string();
-            let per_user = format!("{}-u{uid}/", root.trim_end_matches('/'));
-            if let Ok(p) = IoxPath::new(per_user.as_bytes()) {
-                cfg.global.set_root_path(&p);
-            }
+/// The iceoryx2 configuration every node, list and cleanup of the bus uses; an error when the
+/// domain is invalid or cannot be put into iceoryx2's paths.
+pub(crate) fn config() -> Result<&'static Config, BusError> {
+    static CONFIG: OnceLock<Result<Config, BusError>> = OnceLock::new();
+    CONFIG
+        .get_or_init(build_config)
+        .as_ref()
+        .map_err(Clone::clone)
+}
+
+fn build_config() -> Result<Config, BusError> {
+    let mut cfg = Config::global_config().clone();
+    let defaults = Config::default();
+    let uid = uid();
+    if cfg.global.root_path() == defaults.global.root_path() {
+        let root = cfg.global.root_path().to_string();
+        let per_user = format!("{}-u{uid}/", root.trim_end_matches('/'));
+        if let Ok(p) = IoxPath::new(per_user.as_bytes()) {
+            cfg.global.set_root_path(&p);
         }
-        if cfg.global.prefix == defaults.global.prefix {
-            let per_user = format!("{}u{uid}_", cfg.global.prefix);
-            if let Ok(p) = FileName::new(per_user.as_bytes()) {
-                cfg.global.prefix = p;
-            }
+    }
+    if cfg.global.prefix == defaults.global.prefix {
+        let per_user = format!("{}u{uid}_", cfg.global.prefix);
+        if let Ok(p) = FileName::new(per_user.as_bytes()) {
+            cfg.global.prefix = p;
         }
-        // A name that fails the check (a bad environment variable) is refused when the bus opens.
-        if let Some(d) = domain().filter(|d| check_domain(d).is_ok()) {
-            let root = cfg.global.root_path().to_string();
-            let in_domain = format!("{}-{d}/", root.trim_end_matches('/'));
-            if let Ok(p) = IoxPath::new(in_domain.as_bytes()) {
-                cfg.global.set_root_path(&p);
-            }
-            let prefix = format!("{}{d}_", cfg.global.prefix);
-            if let Ok(p) = FileName::new(prefix.as_bytes()) {
-                cfg.global.prefix = p;
-            }
-        }
-        cfg
-    })
+    }
+    if let Some(d) = domain()? {
+        // Both or neither: a domain with its own folder but the shared prefix (or the other way
+        // round) would not be a domain.
+        let root = format!(
+            "{}-{d}/",
+            cfg.global.root_path().to_string().trim_end_matches('/')
+        );
+        let prefix = format!("{}{d}_", cfg.global.prefix);
+        let too_long = |what: &str, e: &dyn std::fmt::Debug| {
+            BusError::new(DOMAIN_ENV, format!("domain {d:?}: {what} invalid: {e:?}"))
+        };
+        let root = IoxPath::new(root.as_bytes()).map_err(|e| too_long(&root, &e))?;
+        let prefix = FileName::new(prefix.as_bytes()).map_err(|e| too_long(&prefix, &e))?;
+        cfg.global.set_root_path(&root);
+        cfg.global.prefix = prefix;
+    }
+    Ok(cfg)
 }
 
 /// Why a node could not be created, as clearly as the files tell: the usual cause is a root
 /// folder that another user owns.
 pub(crate) fn node_error(node_name: &str, e: impl std::fmt::Debug) -> BusError {
-    let root = config().global.root_path().to_string();
+    let cfg = match config() {
+        Ok(cfg) => cfg,
+        Err(e) => return e,
+    };
+    let root = cfg.global.root_path().to_string();
     let reason = match std::fs::metadata(&root) {
         Ok(m) if m.uid() != uid() => format!(
             "iceoryx2's folder {root} belongs to user {}, not to this user ({}): another user's \
@@ -112,7 +142,7 @@ pub(crate) fn node_error(node_name: &str, e: impl std::fmt::Debug) -> BusError {
              /dev/shm/{}*) as that user, or as root",
             m.uid(),
             uid(),
-            config().global.prefix
+            cfg.global.prefix
         ),
         _ => format!("cannot create iceoryx2 node under {root}: {e:?}"),
     };

@@ -10,7 +10,7 @@ use crate::BusError;
 pub fn cleanup_dead_nodes() -> Result<usize, BusError> {
     crate::quiet_iceoryx2_logs();
     let mut cleaned = 0;
-    Node::<ipc::Service>::list(crate::namespace::config(), |state| {
+    Node::<ipc::Service>::list(crate::namespace::config()?, |state| {
         if let NodeState::Dead(view) = state
             && view.try_remove_stale_resources().is_ok()
         {
@@ -28,7 +28,7 @@ pub fn pipeline_services(pipeline: &PipelineName) -> Result<Vec<String>, BusErro
     crate::quiet_iceoryx2_logs();
     let prefix = pipeline.service_name("");
     let mut names = Vec::new();
-    ipc::Service::list(crate::namespace::config(), |details| {
+    ipc::Service::list(crate::namespace::config()?, |details| {
         let name = details.static_details.name().to_string();
         if name.starts_with(&prefix) {
             names.push(name);

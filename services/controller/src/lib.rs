@@ -34,9 +34,10 @@ pub struct ControllerConfig {
     pub behaviour: Behaviour,
     pub viewer: ViewerConfig,
     /// Not in the paper (0 = off): a mask or subgoal pixel captured longer ago than this when it
-    /// reaches the controller is not planned on; a stale mask gets a stop command instead. For
-    /// inputs that cross a link from another host (a late network must not steer the robot on an
-    /// old view). Ages are read on this host's clock from the input's capture stamp.
+    /// reaches the controller is not planned on; a stale mask gets a stop command instead (a late
+    /// input must not steer the robot on an old view). Ages are the input's capture stamp against
+    /// this host's CLOCK_MONOTONIC: right on one host; across hosts only once the stamps are
+    /// mapped into this host's clock (the link's clock offset, not built yet).
     pub max_input_age_ms: f64,
 }
 
@@ -304,6 +305,11 @@ impl Planner {
     /// no longer fit where it is.
     pub fn placed(&mut self) {
         self.memory.clear();
+        self.reset_warm_start();
+    }
+
+    /// The next solve starts from standing still (the robot was stopped without a plan).
+    pub fn reset_warm_start(&mut self) {
         self.mppi.reset();
     }
 

@@ -145,6 +145,9 @@ pub struct Mppi {
     /// here so a solve allocates nothing.
     update: Vec<[f32; 2]>,
     smoother: Option<Vec<Vec<f32>>>,
+    /// The nominal sequence the last iteration's samples were drawn around (before its update),
+    /// for [`Mppi::sampled_paths`].
+    drawn_around: Vec<[f32; 2]>,
 }
 
 /// 64 samples rolled out together, and their share of the update. Each block is reduced right
@@ -240,6 +243,7 @@ impl Mppi {
             blocks,
             update: vec![[0.0, 0.0]; c.horizon],
             smoother,
+            drawn_around: vec![[0.0, 0.0]; c.horizon],
         })
     }
 
@@ -388,6 +392,7 @@ impl Mppi {
             }
         }
         let ess = eta * eta / eta_sq;
+        self.drawn_around.clone_from(&self.nominal);
         for (u, d) in self.nominal.iter_mut().zip(&self.update) {
             u[0] += d[0] / eta;
             u[1] += d[1] / eta;
@@ -429,11 +434,12 @@ impl Mppi {
             .collect()
     }
 
-    /// Sampled rollouts of the last iteration (for pictures): `count` paths of (x, y).
+    /// Sampled rollouts of the last iteration (for pictures): `count` paths of (x, y), each the
+    /// sample's own controls (the sequence it was drawn around plus its noise).
     pub fn sampled_paths(&self, count: usize) -> Vec<Vec<(f32, f32)>> {
         let k = self.cfg.samples;
         (0..count.min(k))
-            .map(|n| self.path(&self.sample_controls(&self.nominal, n * k / count.max(1))))
+            .map(|n| self.path(&self.sample_controls(&self.drawn_around, n * k / count.max(1))))
             .collect()
     }
 

@@ -67,8 +67,9 @@ impl ControllerStage {
         let stale = |capture: u64| {
             self.max_input_age_ns > 0 && received_ns.saturating_sub(capture) > self.max_input_age_ns
         };
+        let goal_reached = self.last_subgoal.is_some_and(|s| s.goal_reached);
         if stale(capture_ns) {
-            return self.stop_on_stale(header, received_ns);
+            return self.stop_on_stale(header, received_ns, goal_reached);
         }
         let fresh = self.last_subgoal.filter(|s| {
             s.valid
@@ -76,7 +77,6 @@ impl ControllerStage {
                 && capture_ns.saturating_sub(s.trace.capture_ns) <= self.max_age_ns
                 && !stale(s.trace.capture_ns)
         });
-        let goal_reached = self.last_subgoal.is_some_and(|s| s.goal_reached);
         let (v0, w0) = self.previous;
         let plan = self.planner.plan(&PlanInput {
             mask,
@@ -94,8 +94,12 @@ impl ControllerStage {
         };
         let now = monotonic_ns();
         let trace = header.trace.derive(Stage::Controller, received_ns, now);
-        // Before the warm start is shifted: the rollouts this command was chosen from.
-        self.keep_rollouts(trace);
+        // Before the warm start is shifted: the rollouts this command was chosen from (none when
+        // the goal overrode the plan: they would show a motion the robot was not told to make).
+        match goal_reached {
+            true => self.rollouts.clear(),
+            false => self.keep_rollouts(trace),
+        }
         self.previous = (v, w);
         self.planner.advance(self.control_period_s, v, w);
         Command {
@@ -111,16 +115,18 @@ impl ControllerStage {
     }
 
     /// A mask too old to plan on: stand still (the warm start with it), and no rollouts.
-    fn stop_on_stale(&mut self, header: &MaskHeader, received_ns: u64) -> Command {
+    fn stop_on_stale(&mut self, header: &MaskHeader, received_ns: u64, goal: bool) -> Command {
         self.stale_masks += 1;
         self.rollouts.clear();
         self.previous = (0.0, 0.0);
+        self.planner.reset_warm_start();
         let now = monotonic_ns();
         Command {
             trace: header.trace.derive(Stage::Controller, received_ns, now),
             issued_ns: now,
             deadline_ns: now + self.timeout_ns,
             idle: true,
+            goal_reached: goal,
             ..Command::default()
         }
     }

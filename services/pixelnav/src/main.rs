@@ -104,6 +104,11 @@ fn setup() -> anyhow::Result<()> {
 
 fn main() {
     let cli = Cli::parse();
+    // Every command that touches a pipeline is in the caller's domain: a bad name stops all.
+    if let Err(e) = pixelnav_bus::check_domain_env() {
+        eprintln!("error: {e}");
+        std::process::exit(2);
+    }
     let result = match cli.command {
         Command::Bench(c) => bench::run(c),
         Command::Bus(c) => bus_tools::run(c),

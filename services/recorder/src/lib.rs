@@ -18,8 +18,9 @@
 //!   viewer, with the mask as a segmentation layer, the matches, the subgoal ray, the path from
 //!   odometry with the rollouts and per-stage latency (`--rerun-connect URL` streams it to a
 //!   running viewer instead);
-//! - `malformed` in `session.json` counts messages skipped because their payload is shorter than
-//!   their header says;
+//! - `malformed` in `session.json` counts messages skipped because their payload does not fit
+//!   their header (shorter than it says, a frame's stride under 3 x its width, an encoding other
+//!   than RGB8);
 //! - `session.json`: what was recorded and what was dropped, rewritten atomically as it goes.
 //!
 //! [`session::SessionWriter`] writes a session, [`read::read_session`] reads its messages back in

@@ -263,16 +263,7 @@ impl SessionSink for SessionRerun {
         self.at(&h.trace);
         self.image_size = Some((h.width, h.height));
         // Rows may be padded: the viewer wants them packed.
-        let row = h.width as usize * 3;
-        let packed: Vec<u8> = if h.stride as usize == row {
-            rgb[..row * h.height as usize].to_vec()
-        } else {
-            rgb.chunks(h.stride as usize)
-                .take(h.height as usize)
-                .flat_map(|r| &r[..row])
-                .copied()
-                .collect()
-        };
+        let packed = crate::sink::packed_rgb(h, rgb).into_owned();
         self.log(
             "camera/image",
             &rerun::Image::from_rgb24(packed, [h.width, h.height]),

@@ -446,7 +446,7 @@ impl SessionWriter {
         let t = self.rel(h.trace.capture_ns);
         let name = format!("{:06}.png", self.c.frames_recorded + self.c.frames_dropped);
         let path = self.dir.join("frames").join(&name);
-        let pixels = rgb[..h.payload_len()].to_vec();
+        let pixels = crate::sink::packed_rgb(h, rgb).into_owned();
         if self.queue(Image::Rgb(path, pixels, h.width, h.height))? {
             self.c.frames_recorded += 1;
             let id = h.trace.frame_id;
@@ -763,6 +763,9 @@ mod tests {
         w.on_frame(&h, &[7; 23]).unwrap();
         let padded_wrong = FrameHeader { stride: 11, ..h };
         w.on_frame(&padded_wrong, &[7; 24]).unwrap();
+        // Rows padded to 16 bytes: recorded, packed for the PNG.
+        let padded = FrameHeader { stride: 16, ..h };
+        w.on_frame(&padded, &[9; 32]).unwrap();
         let m = MaskHeader {
             trace: trace(0, Stage::Traversability),
             width: 4,
@@ -791,10 +794,14 @@ mod tests {
         let manifest: serde_json::Value =
             serde_json::from_slice(&std::fs::read(dir.join("session.json")).unwrap()).unwrap();
         assert_eq!(manifest["malformed"], 4, "{manifest}");
-        assert_eq!(manifest["frames_recorded"], 1, "{manifest}");
+        assert_eq!(manifest["frames_recorded"], 2, "{manifest}");
         assert_eq!(manifest["masks_recorded"], 1, "{manifest}");
         let counts = &manifest["mcap_messages"];
-        assert_eq!(counts["/pixelnav/frame"], 1, "{manifest}");
+        assert_eq!(counts["/pixelnav/frame"], 2, "{manifest}");
+        let png = image::open(dir.join("frames/000001.png"))
+            .unwrap()
+            .into_rgb8();
+        assert_eq!((png.width(), png.height(), png.as_raw()[0]), (4, 2, 9));
         assert_eq!(counts["/pixelnav/mask"], 1, "{manifest}");
         assert_eq!(counts["/pixelnav/rollouts"], 1, "{manifest}");
         assert_eq!(counts["/pixelnav/matches"], 1, "{manifest}");

@@ -10,6 +10,23 @@ use pixelnav_types::{
     RolloutsHeader, Subgoal, SubgoalPixel,
 };
 
+/// The frame's pixels with its rows packed (`width * 3` bytes each, as PNG and viewers want them),
+/// borrowed when they already are. `rgb` holds at least `stride * height` bytes with a stride of
+/// at least `width * 3` (the recorder checks this before).
+pub fn packed_rgb<'a>(h: &FrameHeader, rgb: &'a [u8]) -> std::borrow::Cow<'a, [u8]> {
+    let row = h.width as usize * 3;
+    if h.stride as usize == row {
+        return std::borrow::Cow::Borrowed(&rgb[..row * h.height as usize]);
+    }
+    let packed = rgb
+        .chunks(h.stride as usize)
+        .take(h.height as usize)
+        .flat_map(|r| &r[..row])
+        .copied()
+        .collect();
+    std::borrow::Cow::Owned(packed)
+}
+
 /// A sink that cannot take a message: where it writes and why.
 #[derive(Debug, thiserror::Error)]
 #[error("{}: {reason}", path.display())]

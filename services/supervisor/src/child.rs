@@ -60,7 +60,7 @@ impl ChildProcess {
     ) -> std::io::Result<ChildProcess> {
         let mut cmd = Command::new(resolve_command(&def.command));
         // The supervisor's domain is its services' (a service's own env may still say otherwise).
-        if let Some(d) = pixelnav_bus::domain() {
+        if let Ok(Some(d)) = pixelnav_bus::domain() {
             cmd.env(pixelnav_bus::DOMAIN_ENV, d);
         }
         cmd.args(&def.args)

@@ -49,9 +49,10 @@ pub fn socket_path(pipeline: &str) -> PathBuf {
     // SAFETY: getuid has no failure mode.
     let uid = unsafe { libc::getuid() };
     // Two domains may run the same pipeline name on one computer.
+    // An invalid domain never gets here: the supervisor and the tools refuse it first.
     let folder = match pixelnav_bus::domain() {
-        Some(d) => format!("pixelnav-{uid}-{d}"),
-        None => format!("pixelnav-{uid}"),
+        Ok(Some(d)) => format!("pixelnav-{uid}-{d}"),
+        _ => format!("pixelnav-{uid}"),
     };
     base.join(folder).join(format!("{pipeline}.sock"))
 }
@@ -62,6 +63,7 @@ pub fn request(
     req: &Request,
     timeout: Duration,
 ) -> anyhow::Result<serde_json::Value> {
+    pixelnav_bus::domain()?;
     let path = socket_path(pipeline);
     let mut s = UnixStream::connect(&path).map_err(|e| {
         anyhow::anyhow!(

@@ -108,6 +108,7 @@ pub fn run_config(config: &Path, cfg: PipelineConfig) -> Result<i32> {
         pixelnav_bus::set_domain(Some(d))
             .map_err(|e| anyhow!("{}: [supervisor] domain: {e}", config.display()))?;
     }
+    pixelnav_bus::domain()?;
     // Held until the supervisor exits; the kernel drops the request with the file.
     let _wakeup_latency = cfg
         .supervisor
