@@ -120,14 +120,13 @@ impl ControllerStage {
         self.rollouts.clear();
         self.previous = (0.0, 0.0);
         self.planner.reset_warm_start();
-        let now = monotonic_ns();
+        let stop = self.stop_command();
         Command {
-            trace: header.trace.derive(Stage::Controller, received_ns, now),
-            issued_ns: now,
-            deadline_ns: now + self.timeout_ns,
-            idle: true,
+            trace: header
+                .trace
+                .derive(Stage::Controller, received_ns, stop.issued_ns),
             goal_reached: goal,
-            ..Command::default()
+            ..stop
         }
     }
 
