@@ -55,6 +55,23 @@ pub const HEARTBEAT: Topic<(), Heartbeat> = Topic {
 pub const ODOMETRY: Topic<(), Odometry> = Topic::new("odometry", 4);
 pub const SIM_TRUTH: Topic<(), SimTruth> = Topic::new("sim_truth", 16);
 
+/// Every topic that carries the pipeline's data (all but the heartbeats, which belong to one host's
+/// supervisor): what a link between hosts may carry.
+pub const DATA_TOPICS: [&str; 12] = [
+    FRAME.name,
+    MASK.name,
+    MASK_TRUTH.name,
+    FEATURES.name,
+    GLOBAL_DESCRIPTOR.name,
+    SUBGOAL.name,
+    SUBGOAL_PIXEL.name,
+    COMMAND.name,
+    MATCHES.name,
+    ROLLOUTS.name,
+    ODOMETRY.name,
+    SIM_TRUTH.name,
+];
+
 /// Whether `name` is 1 to `max_len` characters of A-Z a-z 0-9 _ - (a name that goes into file and
 /// service names as it is).
 pub fn is_plain_name(name: &str, max_len: usize) -> bool {

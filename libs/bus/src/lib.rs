@@ -22,6 +22,12 @@ pub use error::BusError;
 pub use event_loop::{EventLoop, Exit, Flow, Source, WaitResult, Wake, wait_until};
 pub use heartbeat::HeartbeatPublisher;
 pub use namespace::{DOMAIN_ENV, check_domain, check_domain_env, domain, set_domain};
+
+/// The iceoryx2 configuration of this process's namespace and domain, for iceoryx2 nodes the bus
+/// does not make itself (the link between hosts).
+pub fn iceoryx2_config() -> Result<&'static Config, BusError> {
+    namespace::config()
+}
 pub use node::{HEARTBEAT_PERIOD, Node, Task};
 pub use nodes::{cleanup_dead_nodes, pipeline_services};
 pub use port::{Publisher, Received, Subscriber};

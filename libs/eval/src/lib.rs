@@ -27,6 +27,7 @@ pub mod run;
 pub mod run_files;
 pub mod sim_settings;
 pub mod space;
+pub mod split;
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -146,6 +147,8 @@ pub struct Demo {
     pub metrics: Metrics,
     pub latency: Option<pixelnav_monitor::Report>,
     pub picture: PathBuf,
+    /// The run's folder (its pipeline files, logs and, split, the links' reports).
+    pub run_dir: PathBuf,
     /// The recorded session, when the demo was recorded.
     pub session: Option<PathBuf>,
 }
@@ -201,6 +204,7 @@ pub fn demo(
         metrics,
         latency,
         picture: spec.dir.join("run.png"),
+        run_dir: spec.dir.clone(),
         session,
     })
 }

@@ -1,6 +1,7 @@
 //! One episode as a supervised multi-process pipeline: its files written, `pixelnav up` started
 //! on them, the simulator's ground truth followed for progress, the scored result read back.
 
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -35,6 +36,8 @@ pub struct RunContext {
     pub chaos: Option<ChaosSettings>,
     /// Record each run with the recorder service.
     pub record: Option<RecordTo>,
+    /// Run the pipeline as two hosts joined by the link ([`crate::split`]).
+    pub split: bool,
 }
 
 /// Where and how runs are recorded.
@@ -112,23 +115,35 @@ pub fn run_one(
     }
     write_toml(&pipe, &cfg)?;
     let _ = std::fs::remove_file(&episode);
-    let log_path = dir.join("supervisor.log");
-    let log = std::fs::File::create(&log_path).map_err(EvalError::io(&log_path))?;
-    let log_err = log.try_clone().map_err(EvalError::io(&log_path))?;
-    let mut child = Command::new(pixelnav_supervisor::child::own_executable())
-        .args(["up", "--config"])
-        .arg(&pipe)
-        .stdout(log)
-        .stderr(log_err)
-        .stdin(Stdio::null())
-        .spawn()
-        .map_err(EvalError::Supervisor)?;
+    // Split: the perception host's supervisor first, then the robot's, which the run follows.
+    let (robot_pipe, mut perception) = match ctx.split {
+        false => (pipe, None),
+        true => {
+            let (robot_pipe, perception_pipe) =
+                (dir.join("robot.toml"), dir.join("perception.toml"));
+            let halves = crate::split::split(&cfg, &dir, &robot_pipe, &perception_pipe)?;
+            write_toml(&robot_pipe, &halves.robot)?;
+            write_toml(&perception_pipe, &halves.perception)?;
+            // This process follows the robot's simulator: it joins the robot's domain.
+            pixelnav_bus::set_domain(halves.robot.supervisor.domain.as_deref())?;
+            let log = dir.join("supervisor-perception.log");
+            (robot_pipe, Some(spawn_supervisor(&perception_pipe, &log)?))
+        }
+    };
+    let mut child = spawn_supervisor(&robot_pipe, &dir.join("supervisor.log"))?;
     let world = World::load(&space.world)?;
     let mut monkey = ctx
         .chaos
         .map(|c| Monkey::new(c, &pipeline_name(), ctx.seed ^ spec.trial as u64));
     let followed = follow(&mut child, &world, monkey.as_mut(), progress);
     let faults = monkey.map(Monkey::finish);
+    if let Some(p) = &mut perception {
+        // The robot's half has ended (the simulator's exit ends it): the perception host's half
+        // goes too.
+        // SAFETY: a signal to our own child.
+        unsafe { libc::kill(p.id() as i32, libc::SIGINT) };
+        p.wait().map_err(EvalError::Supervisor)?;
+    }
     let status = followed?;
     if !episode.is_file() {
         return Err(EvalError::NoEpisode {
@@ -158,6 +173,20 @@ pub fn run_one(
         _ => None,
     };
     Ok((r, chaos))
+}
+
+/// `pixelnav up --config config`, its output into `log`.
+fn spawn_supervisor(config: &Path, log: &Path) -> Result<std::process::Child, EvalError> {
+    let out = std::fs::File::create(log).map_err(EvalError::io(log))?;
+    let err = out.try_clone().map_err(EvalError::io(log))?;
+    Command::new(pixelnav_supervisor::child::own_executable())
+        .args(["up", "--config"])
+        .arg(config)
+        .stdout(out)
+        .stderr(err)
+        .stdin(Stdio::null())
+        .spawn()
+        .map_err(EvalError::Supervisor)
 }
 
 /// Puts the recorder first in the pipeline, so that it hears every message from the first

@@ -111,6 +111,7 @@ pub(crate) fn demo_run(
     out: &Path,
     quiet: bool,
     record: Option<pixelnav_eval::RecordTo>,
+    split: bool,
     label: &'static str,
 ) -> Result<(pixelnav_eval::Demo, Terminal)> {
     let ctx = RunContext {
@@ -120,6 +121,7 @@ pub(crate) fn demo_run(
         config: ConfigDir::default(),
         chaos: None,
         record,
+        split,
     };
     let mut terminal = Terminal {
         teach_bars: !quiet,
@@ -270,6 +272,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
             config: ConfigDir::default(),
             chaos: chaos_settings(a.chaos, a.chaos_liveness_s)?,
             record,
+            split: false,
         },
     };
     let mut terminal = Terminal {
@@ -290,10 +293,60 @@ pub fn run(a: EvalArgs) -> Result<()> {
     Ok(())
 }
 
+/// The link's hop per topic and what crossed, from the two halves' link reports of a split run.
+fn link_table(run_dir: &Path) -> Result<String> {
+    let read = |name: &str| pixelnav_link::LinkReport::load(&run_dir.join(name));
+    let (robot, perception) = (read("link-robot.json")?, read("link-perception.json")?);
+    let mut out = String::from(
+        "link hops (publication on one host to arrival on the other; one clock on one computer):\n",
+    );
+    out += &format!(
+        "  {:<15} {:<20} {:>8} {:>9} {:>7} {:>11} {:>11}\n",
+        "topic", "from -> to", "sent", "arrived", "lost", "hop p50", "hop p99"
+    );
+    for (from, to, from_name, to_name) in [
+        (&robot, &perception, "robot", "perception"),
+        (&perception, &robot, "perception", "robot"),
+    ] {
+        for sent in from.topics.iter().filter(|t| t.direction == "out") {
+            let Some(got) = to.topic("in", &sent.topic) else {
+                continue;
+            };
+            let us = |v: Option<f64>| v.map(pixelnav_latency::fmt_us).unwrap_or("-".into());
+            out += &format!(
+                "  {:<15} {:<20} {:>8} {:>9} {:>7} {:>11} {:>11}\n",
+                sent.topic,
+                format!("{from_name} -> {to_name}"),
+                sent.samples,
+                got.samples,
+                sent.samples.saturating_sub(got.samples),
+                us(got.hop_p50_us),
+                us(got.hop_p99_us)
+            );
+        }
+    }
+    let drops = |r: &pixelnav_link::LinkReport| {
+        r.inbox_drops
+            .map(|n| n.to_string())
+            .unwrap_or_else(|| "not counted".into())
+    };
+    out += &format!(
+        "  carrier inbox drops: robot {}, perception {}\n",
+        drops(&robot),
+        drops(&perception)
+    );
+    Ok(out)
+}
+
 /// `pixelnav demo`: one run of the full pipeline, as processes, on Space 1 with a target obstacle.
-pub fn demo(out: &Path, quiet: bool, flags: &RecordFlags) -> Result<()> {
+pub fn demo(out: &Path, quiet: bool, flags: &RecordFlags, split: bool) -> Result<()> {
+    if split && !cfg!(feature = "link") {
+        anyhow::bail!(
+            "--split: this pixelnav was built without the link between hosts; build it with `cargo build --release --features link`"
+        );
+    }
     let record = flags.record_to(out, false)?;
-    let (d, mut terminal) = demo_run(out, quiet, record, "demo")?;
+    let (d, mut terminal) = demo_run(out, quiet, record, split, "demo")?;
     terminal.finish_bar();
     let (r, m) = (&d.result, &d.metrics);
     println!(
@@ -311,6 +364,9 @@ pub fn demo(out: &Path, quiet: bool, flags: &RecordFlags) -> Result<()> {
     );
     if let Some(rep) = &d.latency {
         print!("{}", pixelnav_monitor::table(rep));
+    }
+    if split {
+        print!("{}", link_table(&d.run_dir)?);
     }
     println!("trajectory: {}", d.picture.display());
     if let Some(session) = &d.session {

@@ -45,6 +45,11 @@ enum Command {
         quiet: bool,
         #[command(flatten)]
         record: eval_cmd::RecordFlags,
+        /// Run the pipeline as two hosts on this computer (robot: simulator and controller;
+        /// perception: traversability, features, localizer, subgoal), each a domain of its own,
+        /// joined by the link over zenoh on loopback (needs the `link` feature).
+        #[arg(long)]
+        split: bool,
     },
     /// Fetch and verify what runs need and a robot may lack: the pinned ONNX Runtime library
     /// (from PyPI, checksummed) and the shipped models. Run it where there is a network, then
@@ -120,7 +125,12 @@ fn main() {
         Command::Eval(a) => eval_cmd::run(a),
         Command::Fuzz(a) => fuzz::run(a),
         Command::Setup => setup(),
-        Command::Demo { out, quiet, record } => eval_cmd::demo(&out, quiet, &record),
+        Command::Demo {
+            out,
+            quiet,
+            record,
+            split,
+        } => eval_cmd::demo(&out, quiet, &record, split),
         Command::Latency(a) => pixelnav_monitor::service::run(a),
         Command::Record(c) => record_cmd::run(c),
         Command::Status(a) => pipeline_cmd::status(a),
@@ -142,7 +152,12 @@ mod tests {
     #[test]
     fn the_shipped_pipeline_files_start_valid_commands() {
         let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
-        for file in ["config/pipeline.toml", "config/robot-pipeline.toml"] {
+        for file in [
+            "config/pipeline.toml",
+            "config/robot-pipeline.toml",
+            "config/split-robot.toml",
+            "config/split-perception.toml",
+        ] {
             let cfg = pixelnav_supervisor::config::PipelineConfig::load(
                 &root.join(file),
                 &Default::default(),

@@ -28,6 +28,9 @@ pub enum ServiceCommand {
     Recorder(pixelnav_recorder::RecorderArgs),
     /// Latency, rates, drops and restarts from the traces of every topic.
     Monitor(pixelnav_monitor::service::MonitorArgs),
+    /// This host's end of a pipeline split across hosts: the topics of the file's [link] over
+    /// zenoh (needs the `link` feature).
+    Link(pixelnav_link::LinkArgs),
 }
 
 pub fn run(cmd: ServiceCommand) -> Result<()> {
@@ -43,5 +46,6 @@ pub fn run(cmd: ServiceCommand) -> Result<()> {
         ServiceCommand::Base(a) => pixelnav_base::service::run(a),
         ServiceCommand::Recorder(a) => pixelnav_recorder::run(a),
         ServiceCommand::Monitor(a) => pixelnav_monitor::service::run(a),
+        ServiceCommand::Link(a) => pixelnav_link::run(a),
     }
 }

@@ -162,9 +162,109 @@ pub struct PipelineConfig {
     pub vars: BTreeMap<String, String>,
     #[serde(default)]
     pub supervisor: SupervisorSettings,
+    /// The topics that leave and enter this host when the pipeline is split across hosts (read by
+    /// `pixelnav service link`; unset: a pipeline on one host).
+    #[serde(default)]
+    pub link: Option<LinkSettings>,
     /// Services in start order (stopped in reverse).
     #[serde(rename = "service")]
     pub services: Vec<ServiceDef>,
+}
+
+/// How this host joins the other hosts of its pipeline: which topics cross, over which zenoh
+/// endpoints. Zenoh runs with multicast scouting off: the hosts find each other only through
+/// these endpoints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinkSettings {
+    /// Topics published on this host that services on the peer read.
+    #[serde(default)]
+    pub out: Vec<String>,
+    /// Topics published on the peer that services on this host read.
+    #[serde(default, rename = "in")]
+    pub inbound: Vec<String>,
+    /// Zenoh endpoints this host listens on (e.g. "tcp/0.0.0.0:7447").
+    #[serde(default)]
+    pub listen: Vec<String>,
+    /// Zenoh endpoints of the peer this host connects to (e.g. "tcp/192.168.1.20:7447").
+    #[serde(default)]
+    pub connect: Vec<String>,
+    /// How often the link looks for services that appeared or went on either side.
+    #[serde(default = "default_discovery_ms")]
+    pub discovery_period_ms: u64,
+}
+
+fn default_discovery_ms() -> u64 {
+    100
+}
+
+/// The transports a zenoh endpoint may name.
+const ENDPOINT_SCHEMES: [&str; 7] = [
+    "tcp/",
+    "udp/",
+    "tls/",
+    "quic/",
+    "unixsock-stream/",
+    "ws/",
+    "vsock/",
+];
+
+impl LinkSettings {
+    /// Every topic the link carries, out first.
+    pub fn topics(&self) -> impl Iterator<Item = &str> {
+        self.out.iter().chain(&self.inbound).map(String::as_str)
+    }
+
+    fn check(&self) -> Result<(), FieldError> {
+        let mut seen = std::collections::HashSet::new();
+        for (field, topics) in [("link.out", &self.out), ("link.in", &self.inbound)] {
+            for t in topics {
+                check(
+                    pixelnav_types::topics::DATA_TOPICS.contains(&t.as_str()),
+                    field,
+                    format!(
+                        "{t:?} is not a topic a link carries (one of {})",
+                        pixelnav_types::topics::DATA_TOPICS.join(", ")
+                    ),
+                )?;
+                check(
+                    seen.insert(t.clone()),
+                    field,
+                    format!("{t:?} is named twice (a topic leaves or enters, not both)"),
+                )?;
+            }
+        }
+        check(
+            !self.out.is_empty() || !self.inbound.is_empty(),
+            "link",
+            "names no topic: set out = [...] and/or in = [...]",
+        )?;
+        check(
+            !self.listen.is_empty() || !self.connect.is_empty(),
+            "link",
+            "names no endpoint: set listen = [...] and/or connect = [...] (multicast scouting is off)",
+        )?;
+        for (field, endpoints) in [
+            ("link.listen", &self.listen),
+            ("link.connect", &self.connect),
+        ] {
+            for e in endpoints {
+                check(
+                    ENDPOINT_SCHEMES.iter().any(|s| e.starts_with(s)) && e.contains(':'),
+                    field,
+                    format!(
+                        "{e:?} is not a zenoh endpoint (like \"tcp/192.168.1.20:7447\"; transports: {})",
+                        ENDPOINT_SCHEMES.join(" ")
+                    ),
+                )?;
+            }
+        }
+        check(
+            (1..=10_000).contains(&self.discovery_period_ms),
+            "link.discovery_period_ms",
+            "must be 1 to 10000",
+        )
+    }
 }
 
 impl PipelineConfig {
@@ -173,6 +273,10 @@ impl PipelineConfig {
         overrides: &BTreeMap<String, String>,
     ) -> Result<PipelineConfig, ConfigError> {
         let mut cfg: PipelineConfig = pixelnav_config::load(path)?;
+        // The file itself, for services that read a section of it (the link reads [link]).
+        cfg.vars
+            .entry("pipeline_file".into())
+            .or_insert_with(|| path.display().to_string());
         cfg.vars
             .extend(overrides.iter().map(|(k, v)| (k.clone(), v.clone())));
         if let Some(p) = overrides.get("pipeline") {
@@ -210,6 +314,15 @@ impl PipelineConfig {
             out.push_str(rest);
             Ok(out)
         };
+        if let Some(link) = &mut self.link {
+            for e in link.listen.iter_mut() {
+                *e = subst(e, "link.listen")?;
+            }
+            for e in link.connect.iter_mut() {
+                *e = subst(e, "link.connect")?;
+            }
+            link.check()?;
+        }
         let mut names = std::collections::HashSet::new();
         for (i, s) in self.services.iter_mut().enumerate() {
             let f = format!("service[{i}] ({})", s.name);
@@ -285,6 +398,52 @@ args = ["service", "sim", "--pipeline", "{pipeline}", "--world", "{world}"]
             e.contains("service[0] (sim).args") && e.contains("{nope}"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn a_link_section_is_substituted_and_checked_by_field() {
+        let text = r#"
+pipeline = "p1"
+vars = { peer = "tcp/10.0.0.2:7447" }
+[link]
+out = ["frame"]
+in = ["mask"]
+connect = ["{peer}"]
+[[service]]
+name = "link"
+command = "pixelnav"
+"#;
+        let mut c: PipelineConfig = pixelnav_config::parse("p.toml", text).unwrap();
+        c.resolve().unwrap();
+        let link = c.link.as_ref().unwrap();
+        assert_eq!(link.connect, ["tcp/10.0.0.2:7447"]);
+        assert_eq!(link.topics().collect::<Vec<_>>(), ["frame", "mask"]);
+        assert_eq!(link.discovery_period_ms, 100);
+        for (bad, field, why) in [
+            (
+                r#"in = ["masks"]"#,
+                "link.in",
+                "\"masks\" is not a topic a link carries",
+            ),
+            (r#"in = ["frame"]"#, "link.in", "named twice"),
+            (
+                r#"in = ["heartbeat"]"#,
+                "link.in",
+                "not a topic a link carries",
+            ),
+        ] {
+            let e = refused(&text.replace(r#"in = ["mask"]"#, bad));
+            assert!(e.contains(field) && e.contains(why), "{bad}: {e}");
+        }
+        let e = refused(&text.replace(r#"connect = ["{peer}"]"#, ""));
+        assert!(e.contains("link") && e.contains("names no endpoint"), "{e}");
+        let e = refused(&text.replace("tcp/10.0.0.2:7447", "10.0.0.2:7447"));
+        assert!(
+            e.contains("link.connect") && e.contains("not a zenoh endpoint"),
+            "{e}"
+        );
+        let e = refused(&text.replace("[link]", "[link]\ndiscovery_period_ms = 0"));
+        assert!(e.contains("link.discovery_period_ms"), "{e}");
     }
 
     #[test]

@@ -1,0 +1,243 @@
+//! The link's event loop: discovery on a tick, propagation on every wake (a local sample, a
+//! carrier signal), counts and hops of every carried topic.
+
+use std::io::Write as _;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, anyhow};
+use iceoryx2::prelude::*;
+use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
+use iceoryx2_link::Link;
+use iceoryx2_link_tunnel::Tunnel;
+use pixelnav_bus::{BusError, EventLoop, Flow, Node, Source, Task, Wake};
+use pixelnav_supervisor::config::{LinkSettings, PipelineConfig};
+use pixelnav_types::monotonic_ns;
+
+use crate::watch::{self, TopicCounts, Watch};
+use crate::{LinkArgs, LinkReport, TopicReport, drops, zenoh_config};
+
+type ZenohLink = Link<ipc::Service, Tunnel<ZenohCarrier>>;
+
+struct LinkTask<'w> {
+    link: ZenohLink,
+    watches: &'w [Watch],
+    counts: Vec<TopicCounts>,
+    outbound: usize,
+    discovery_period: Duration,
+    last_discovery: Option<Instant>,
+    failed_propagations: u64,
+    arrived: u64,
+}
+
+impl LinkTask<'_> {
+    fn cycle(&mut self) -> Result<(), BusError> {
+        let due = self
+            .last_discovery
+            .is_none_or(|t| t.elapsed() >= self.discovery_period);
+        if due {
+            self.last_discovery = Some(Instant::now());
+            self.link
+                .discover()
+                .map_err(|e| BusError::new("link", format!("discovery failed: {e}")))?;
+        }
+        if self.link.propagate().is_err() {
+            // iceoryx2 names the bridge once per failure; counted here, the next cycle retries.
+            self.failed_propagations += 1;
+        }
+        let now = monotonic_ns();
+        for (i, (w, c)) in self.watches.iter().zip(&mut self.counts).enumerate() {
+            let before = c.samples;
+            w.drain(c, now, i >= self.outbound)?;
+            if i >= self.outbound {
+                self.arrived += c.samples - before;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Task for LinkTask<'_> {
+    type Error = anyhow::Error;
+
+    fn process(&mut self, _wake: Wake) -> Result<Flow> {
+        self.cycle()?;
+        Ok(Flow::Continue)
+    }
+
+    fn published(&self) -> u64 {
+        self.arrived
+    }
+}
+
+/// A pipe whose read end wakes the event loop whenever the carrier signals the link (data or an
+/// offer arrived from the peer): the link's wake listener is process-local, not a descriptor.
+fn forward_wakes(
+    mut listener: iceoryx2::port::listener::Listener<iceoryx2_link_backend::WakeService>,
+    stop: Arc<AtomicBool>,
+) -> Result<i32> {
+    let mut fds = [0i32; 2];
+    // SAFETY: pipe2 fills the two descriptors it is given.
+    if unsafe { libc::pipe2(fds.as_mut_ptr(), libc::O_NONBLOCK | libc::O_CLOEXEC) } != 0 {
+        return Err(anyhow!(
+            "cannot create the link's wake pipe: {}",
+            std::io::Error::last_os_error()
+        ));
+    }
+    let [read_fd, write_fd] = fds;
+    std::thread::Builder::new()
+        .name("link-wake".into())
+        .spawn(move || {
+            // SAFETY: this thread owns the write end from here on.
+            let mut pipe =
+                unsafe { <std::fs::File as std::os::fd::FromRawFd>::from_raw_fd(write_fd) };
+            while !stop.load(Ordering::Relaxed) {
+                let mut woke = false;
+                if listener
+                    .timed_wait(|_| woke = true, Duration::from_millis(200))
+                    .is_err()
+                {
+                    break;
+                }
+                if woke {
+                    // A full pipe already holds a wake: nothing is lost by a failed write.
+                    let _ = pipe.write(&[1]);
+                }
+            }
+            let _ = &mut listener;
+        })
+        .context("cannot start the link's wake thread")?;
+    Ok(read_fd)
+}
+
+pub fn run(a: LinkArgs) -> Result<()> {
+    let vars = pixelnav_supervisor::parse_vars(&a.set)?;
+    let cfg = PipelineConfig::load(&a.config, &vars)?;
+    let settings: LinkSettings = cfg.link.clone().ok_or_else(|| {
+        anyhow!(
+            "{}: no [link] section: a link needs out = [...] and/or in = [...] topics and its endpoints",
+            a.config.display()
+        )
+    })?;
+    let counted = drops::install();
+    let node = Node::open(&cfg.pipeline, "link")?;
+    drops::hear_warnings();
+
+    // Out first, then in: `LinkTask::outbound` splits them.
+    let watches = (settings.out.iter().chain(&settings.inbound))
+        .map(|t| watch::open(node.bus(), t))
+        .collect::<Result<Vec<_>, _>>()?;
+    let carried: Vec<String> = settings
+        .topics()
+        .map(|t| node.bus().pipeline().service_name(t))
+        .collect();
+
+    let iox = pixelnav_bus::iceoryx2_config()?;
+    let link_node = NodeBuilder::new()
+        .name(&NodeName::new("link-bridge").map_err(|e| anyhow!("{e:?}"))?)
+        .config(iox)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| anyhow!("cannot create the link's iceoryx2 node: {e:?}"))?;
+    let carrier = ZenohCarrier::create(zenoh_config::build(&settings)?).map_err(|e| {
+        anyhow!(
+            "{}: [link] cannot open zenoh on listen {:?} / connect {:?}: {e}",
+            a.config.display(),
+            settings.listen,
+            settings.connect
+        )
+    })?;
+    let mut link: ZenohLink = Link::new(link_node, Tunnel::new(carrier, iox))
+        .with_filter(move |name| carried.iter().any(|c| c.as_str() == name.as_str()));
+    let stop = Arc::new(AtomicBool::new(false));
+    let wake_fd = forward_wakes(
+        link.listener()
+            .map_err(|e| anyhow!("cannot listen to the link: {e:?}"))?,
+        stop.clone(),
+    )?;
+
+    eprintln!(
+        "link: pipeline {} (domain {}): out [{}], in [{}]; listen {:?}, connect {:?}",
+        cfg.pipeline,
+        pixelnav_bus::domain()?.unwrap_or("-"),
+        settings.out.join(", "),
+        settings.inbound.join(", "),
+        settings.listen,
+        settings.connect
+    );
+    let mut task = LinkTask {
+        link,
+        counts: watches.iter().map(|_| TopicCounts::default()).collect(),
+        watches: &watches,
+        outbound: settings.out.len(),
+        discovery_period: Duration::from_millis(settings.discovery_period_ms),
+        last_discovery: None,
+        failed_propagations: 0,
+        arrived: 0,
+    };
+    let sources: Vec<&dyn Source> = watches.iter().map(|w| w.source()).collect();
+    let event_loop = EventLoop::new()
+        .tick(Duration::from_millis(settings.discovery_period_ms))
+        .fd(wake_fd);
+    let result = node.run(event_loop, &sources, &mut task);
+    stop.store(true, Ordering::Relaxed);
+
+    let report = report(&cfg.pipeline, &settings, &task, counted)?;
+    for t in &report.topics {
+        let hop = match (t.hop_p50_us, t.hop_p99_us) {
+            (Some(p50), Some(p99)) => format!(", hop p50 {p50:.0} us p99 {p99:.0} us"),
+            _ => String::new(),
+        };
+        eprintln!(
+            "link: {} {} {} samples, {} frame ids skipped{hop}",
+            t.direction, t.topic, t.samples, t.frame_gaps
+        );
+    }
+    eprintln!(
+        "link: carrier inbox drops {}",
+        report
+            .inbox_drops
+            .map(|n| n.to_string())
+            .unwrap_or_else(|| "not counted".into())
+    );
+    if let Some(path) = &a.report_out {
+        let json = serde_json::to_vec_pretty(&report)?;
+        pixelnav_files::write_atomically(path, &json)?;
+    }
+    result?;
+    Ok(())
+}
+
+fn report(
+    pipeline: &str,
+    settings: &LinkSettings,
+    task: &LinkTask,
+    counted: bool,
+) -> Result<LinkReport> {
+    let us = |ns: u64| ns as f64 / 1e3;
+    let topics = (task.watches.iter().zip(&task.counts).enumerate())
+        .map(|(i, (w, c))| {
+            let arrivals = i >= task.outbound && !c.hop.is_empty();
+            TopicReport {
+                topic: w.topic().to_string(),
+                direction: if i < task.outbound { "out" } else { "in" }.into(),
+                samples: c.samples,
+                frame_gaps: c.frame_gaps,
+                out_of_order: c.out_of_order,
+                hop_p50_us: arrivals.then(|| us(c.hop.percentile_ns(50.0))),
+                hop_p99_us: arrivals.then(|| us(c.hop.percentile_ns(99.0))),
+                hop_max_us: arrivals.then(|| us(c.hop.percentile_ns(100.0))),
+            }
+        })
+        .collect();
+    Ok(LinkReport {
+        pipeline: pipeline.to_string(),
+        domain: pixelnav_bus::domain()?.map(str::to_string),
+        listen: settings.listen.clone(),
+        connect: settings.connect.clone(),
+        inbox_drops: counted.then(drops::inbox_drops),
+        failed_propagations: task.failed_propagations,
+        topics,
+    })
+}

@@ -1,0 +1,169 @@
+//! The link's own view of every topic it carries: a subscriber per topic, opened through the bus
+//! before the link bridges anything, so that each service exists with the message contract's
+//! limits (the link's mirrors would otherwise take iceoryx2's defaults). It counts what was
+//! published here (out) and what arrived from the peer (in), and times each arrival's hop: from the
+//! peer's publication (the trace's last stamp) to this host.
+
+use std::fmt::Debug;
+use std::rc::Rc;
+
+use iceoryx2::prelude::ZeroCopySend;
+use pixelnav_bus::{Bus, BusError, Source};
+use pixelnav_latency::LatencyRecorder;
+use pixelnav_types::{Trace, topics};
+
+/// Counts and hop latencies of one topic.
+#[derive(Default)]
+pub struct TopicCounts {
+    pub samples: u64,
+    /// Samples whose trace arrived in a frame id older than the one before (reordered).
+    pub out_of_order: u64,
+    /// Frame ids skipped between consecutive samples (a latest-wins producer skips too, so this is
+    /// an upper bound on what the link lost).
+    pub frame_gaps: u64,
+    pub last_frame: Option<u64>,
+    /// Arrival here minus the publication stamp of the sample's last stage (in topics only).
+    pub hop: LatencyRecorder,
+}
+
+impl TopicCounts {
+    fn saw(&mut self, trace: &Trace, now_ns: u64, time_hop: bool) {
+        self.samples += 1;
+        if let Some(last) = self.last_frame {
+            if trace.frame_id < last {
+                self.out_of_order += 1;
+            } else if trace.frame_id > last + 1 {
+                self.frame_gaps += trace.frame_id - last - 1;
+            }
+        }
+        self.last_frame = Some(trace.frame_id);
+        if time_hop && let Some(stamp) = trace.last() {
+            self.hop
+                .record_ns(now_ns.saturating_sub(stamp.published_ns));
+        }
+    }
+}
+
+/// One topic's subscriber, whatever its message type: its wake-up source and the traces of what
+/// it queued.
+pub struct Watch {
+    topic: &'static str,
+    source: Rc<dyn Source>,
+    next_trace: Box<dyn Fn() -> Result<Option<Trace>, BusError>>,
+}
+
+impl Watch {
+    pub fn topic(&self) -> &'static str {
+        self.topic
+    }
+
+    pub fn source(&self) -> &dyn Source {
+        self.source.as_ref()
+    }
+
+    /// Takes every queued sample into `counts`.
+    pub fn drain(
+        &self,
+        counts: &mut TopicCounts,
+        now_ns: u64,
+        time_hop: bool,
+    ) -> Result<(), BusError> {
+        while let Some(trace) = (self.next_trace)()? {
+            counts.saw(&trace, now_ns, time_hop);
+        }
+        Ok(())
+    }
+}
+
+fn slice<H: Debug + ZeroCopySend + 'static, T: Debug + ZeroCopySend + 'static>(
+    bus: &Bus,
+    topic: &topics::Topic<H, [T]>,
+    trace: fn(&H) -> &Trace,
+) -> Result<Watch, BusError> {
+    let sub = Rc::new(bus.slice_subscriber(topic)?);
+    let reader = sub.clone();
+    Ok(Watch {
+        topic: topic.name,
+        source: sub,
+        next_trace: Box::new(move || Ok(reader.receive()?.map(|s| *trace(s.user_header())))),
+    })
+}
+
+fn fixed<P: Debug + ZeroCopySend + 'static>(
+    bus: &Bus,
+    topic: &topics::Topic<(), P>,
+    trace: fn(&P) -> &Trace,
+) -> Result<Watch, BusError> {
+    let sub = Rc::new(bus.subscriber(topic)?);
+    let reader = sub.clone();
+    Ok(Watch {
+        topic: topic.name,
+        source: sub,
+        next_trace: Box::new(move || Ok(reader.receive()?.map(|s| *trace(s.payload())))),
+    })
+}
+
+/// Opens the topic named `name` (one of [`topics::DATA_TOPICS`]) with its contract's limits.
+pub fn open(bus: &Bus, name: &str) -> Result<Watch, BusError> {
+    match name {
+        "frame" => slice(bus, &topics::FRAME, |h| &h.trace),
+        "mask" => slice(bus, &topics::MASK, |h| &h.trace),
+        "mask_truth" => slice(bus, &topics::MASK_TRUTH, |h| &h.trace),
+        "features" => slice(bus, &topics::FEATURES, |h| &h.trace),
+        "global_descriptor" => slice(bus, &topics::GLOBAL_DESCRIPTOR, |h| &h.trace),
+        "matches" => slice(bus, &topics::MATCHES, |h| &h.trace),
+        "rollouts" => slice(bus, &topics::ROLLOUTS, |h| &h.trace),
+        "subgoal" => fixed(bus, &topics::SUBGOAL, |p| &p.trace),
+        "subgoal_pixel" => fixed(bus, &topics::SUBGOAL_PIXEL, |p| &p.trace),
+        "command" => fixed(bus, &topics::COMMAND, |p| &p.trace),
+        "odometry" => fixed(bus, &topics::ODOMETRY, |p| &p.trace),
+        "sim_truth" => fixed(bus, &topics::SIM_TRUTH, |p| &p.trace),
+        other => Err(BusError::new(
+            other,
+            "not a topic a link carries".to_string(),
+        )),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn counts_gaps_reordering_and_hops_of_arrivals() {
+        let trace = |frame: u64, published_ns: u64| {
+            let mut t = Trace::new(frame, 0);
+            t.push(pixelnav_types::Stage::Camera, 0, published_ns);
+            t
+        };
+        let mut c = TopicCounts::default();
+        c.saw(&trace(1, 100), 1_100, true);
+        c.saw(&trace(2, 200), 2_200, true);
+        c.saw(&trace(5, 300), 3_300, true); // 3 and 4 skipped
+        c.saw(&trace(4, 400), 4_400, true); // reordered
+        assert_eq!(c.samples, 4);
+        assert_eq!(c.frame_gaps, 2);
+        assert_eq!(c.out_of_order, 1);
+        assert_eq!(c.hop.len(), 4);
+        assert!((c.hop.percentile_ns(100.0) as i64 - 4_000).abs() <= 40);
+        let mut out = TopicCounts::default();
+        out.saw(&trace(1, 100), 1_100, false);
+        assert!(out.hop.is_empty(), "samples sent from here have no hop");
+    }
+
+    #[test]
+    fn every_topic_a_link_may_carry_can_be_watched() {
+        let domain = format!("watch-{}", std::process::id() % 100_000);
+        pixelnav_bus::set_domain(Some(&domain)).unwrap();
+        let pipeline = pixelnav_types::PipelineName::new("watch-test").unwrap();
+        let bus = Bus::open(&pipeline, "watch-test").unwrap();
+        for name in topics::DATA_TOPICS {
+            let w = open(&bus, name).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert_eq!(w.topic(), name);
+        }
+        assert!(open(&bus, "heartbeat").is_err());
+        let root = pixelnav_bus::iceoryx2_config().unwrap().global.root_path();
+        drop(bus);
+        let _ = std::fs::remove_dir_all(root.to_string());
+    }
+}
