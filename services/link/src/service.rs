@@ -113,15 +113,15 @@ fn forward_wakes(
 
 pub fn run(a: LinkArgs) -> Result<()> {
     let vars = pixelnav_supervisor::parse_vars(&a.set)?;
-    let cfg = PipelineConfig::load(&a.config, &vars)?;
-    let settings: LinkSettings = cfg.link.clone().ok_or_else(|| {
+    let (pipeline, link) = PipelineConfig::load_link(&a.config, &vars)?;
+    let settings: LinkSettings = link.ok_or_else(|| {
         anyhow!(
             "{}: no [link] section: a link needs out = [...] and/or in = [...] topics and its endpoints",
             a.config.display()
         )
     })?;
     let counted = drops::install();
-    let node = Node::open(&cfg.pipeline, "link")?;
+    let node = Node::open(&pipeline, "link")?;
     drops::hear_warnings();
 
     // Out first, then in: `LinkTask::outbound` splits them.
@@ -159,7 +159,7 @@ pub fn run(a: LinkArgs) -> Result<()> {
 
     eprintln!(
         "link: pipeline {} (domain {}): out [{}], in [{}]; listen {:?}, connect {:?}",
-        cfg.pipeline,
+        pipeline,
         pixelnav_bus::domain()?.unwrap_or("-"),
         settings.out.join(", "),
         settings.inbound.join(", "),
@@ -183,7 +183,7 @@ pub fn run(a: LinkArgs) -> Result<()> {
     let result = node.run(event_loop, &sources, &mut task);
     stop.store(true, Ordering::Relaxed);
 
-    let report = report(&cfg.pipeline, &settings, &task, counted)?;
+    let report = report(&pipeline, &settings, &task, counted)?;
     for t in &report.topics {
         let hop = match (t.hop_p50_us, t.hop_p99_us) {
             (Some(p50), Some(p99)) => format!(", hop p50 {p50:.0} us p99 {p99:.0} us"),

@@ -215,6 +215,17 @@ impl LinkSettings {
         self.out.iter().chain(&self.inbound).map(String::as_str)
     }
 
+    /// Substitutes the endpoints' variables and checks the section.
+    fn resolve(&mut self, vars: &BTreeMap<String, String>) -> Result<(), FieldError> {
+        for e in self.listen.iter_mut() {
+            *e = substitute(e, vars, "link.listen")?;
+        }
+        for e in self.connect.iter_mut() {
+            *e = substitute(e, vars, "link.connect")?;
+        }
+        self.check()
+    }
+
     fn check(&self) -> Result<(), FieldError> {
         let mut seen = std::collections::HashSet::new();
         for (field, topics) in [("link.out", &self.out), ("link.in", &self.inbound)] {
@@ -267,7 +278,51 @@ impl LinkSettings {
     }
 }
 
+/// `s` with every `{name}` replaced by the variable `name`; an unknown or unclosed one is an
+/// error of `field`.
+fn substitute(s: &str, vars: &BTreeMap<String, String>, field: &str) -> Result<String, FieldError> {
+    let mut out = String::new();
+    let mut rest = s;
+    while let Some(i) = rest.find('{') {
+        out.push_str(&rest[..i]);
+        let end = rest[i..]
+            .find('}')
+            .ok_or_else(|| FieldError::new(field, format!("unclosed '{{' in {s:?}")))?;
+        let key = &rest[i + 1..i + end];
+        let val = vars.get(key).ok_or_else(|| {
+            FieldError::new(field, format!("unknown variable {{{key}}} in {s:?}"))
+        })?;
+        out.push_str(val);
+        rest = &rest[i + end + 1..];
+    }
+    out.push_str(rest);
+    Ok(out)
+}
+
 impl PipelineConfig {
+    /// The pipeline name and the `[link]` section of the file at `path`, its variables
+    /// substituted, with nothing else of the file resolved: the link reads its own section, and
+    /// variables only the services use (given to the supervisor with `--set`) are not its own.
+    pub fn load_link(
+        path: &Path,
+        overrides: &BTreeMap<String, String>,
+    ) -> Result<(String, Option<LinkSettings>), ConfigError> {
+        let mut cfg: PipelineConfig = pixelnav_config::load(path)?;
+        cfg.vars
+            .extend(overrides.iter().map(|(k, v)| (k.clone(), v.clone())));
+        if let Some(p) = overrides.get("pipeline") {
+            cfg.pipeline = p.clone();
+        }
+        let bad = |e: FieldError| ConfigError::new(path, e.to_string());
+        pixelnav_types::PipelineName::new(&cfg.pipeline)
+            .map_err(|e| bad(FieldError::new("pipeline", e.to_string())))?;
+        cfg.vars.insert("pipeline".into(), cfg.pipeline.clone());
+        if let Some(link) = &mut cfg.link {
+            link.resolve(&cfg.vars).map_err(bad)?;
+        }
+        Ok((cfg.pipeline, cfg.link))
+    }
+
     pub fn load(
         path: &Path,
         overrides: &BTreeMap<String, String>,
@@ -296,32 +351,9 @@ impl PipelineConfig {
         }
         let mut vars = self.vars.clone();
         vars.insert("pipeline".into(), self.pipeline.clone());
-        let subst = |s: &str, field: &str| -> Result<String, FieldError> {
-            let mut out = String::new();
-            let mut rest = s;
-            while let Some(i) = rest.find('{') {
-                out.push_str(&rest[..i]);
-                let end = rest[i..]
-                    .find('}')
-                    .ok_or_else(|| FieldError::new(field, format!("unclosed '{{' in {s:?}")))?;
-                let key = &rest[i + 1..i + end];
-                let val = vars.get(key).ok_or_else(|| {
-                    FieldError::new(field, format!("unknown variable {{{key}}} in {s:?}"))
-                })?;
-                out.push_str(val);
-                rest = &rest[i + end + 1..];
-            }
-            out.push_str(rest);
-            Ok(out)
-        };
+        let subst = |s: &str, field: &str| substitute(s, &vars, field);
         if let Some(link) = &mut self.link {
-            for e in link.listen.iter_mut() {
-                *e = subst(e, "link.listen")?;
-            }
-            for e in link.connect.iter_mut() {
-                *e = subst(e, "link.connect")?;
-            }
-            link.check()?;
+            link.resolve(&vars)?;
         }
         let mut names = std::collections::HashSet::new();
         for (i, s) in self.services.iter_mut().enumerate() {
