@@ -30,7 +30,7 @@ pub fn iceoryx2_config() -> Result<&'static Config, BusError> {
 }
 pub use node::{HEARTBEAT_PERIOD, Node, Task};
 pub use nodes::{cleanup_dead_nodes, pipeline_services};
-pub use port::{Publisher, Received, Subscriber};
+pub use port::{Publisher, Received, Subscriber, Waker};
 pub use shutdown::{request_shutdown, shutdown_requested};
 pub use window::SampleWindow;
 

@@ -336,6 +336,35 @@ impl Bus {
     }
 }
 
+/// Wakes a topic's subscribers without sending anything: for a process that puts samples into a
+/// topic by a way of its own (the link between hosts, whose ingested samples and bridged
+/// notifications can arrive in either order).
+pub struct Waker {
+    notifier: Notifier<ipc::Service>,
+    service: String,
+}
+
+impl Waker {
+    pub fn wake(&self) -> Result<(), BusError> {
+        self.notifier
+            .notify()
+            .map(|_| ())
+            .map_err(|e| BusError::new(&self.service, format!("cannot notify: {e:?}")))
+    }
+}
+
+impl Bus {
+    /// A [`Waker`] of `topic`'s subscribers.
+    pub fn waker(&self, topic: &str) -> Result<Waker, BusError> {
+        let service = self.service_name(topic);
+        let notifier = event_service(self, &service)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| BusError::new(&service, format!("cannot create notifier: {e:?}")))?;
+        Ok(Waker { notifier, service })
+    }
+}
+
 fn listener(bus: &Bus, service: &str) -> Result<Listener<ipc::Service>, BusError> {
     event_service(bus, service)?
         .listener_builder()

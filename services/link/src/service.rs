@@ -25,6 +25,8 @@ struct LinkTask<'w> {
     watches: &'w [Watch],
     counts: Vec<TopicCounts>,
     outbound: usize,
+    /// One per in topic, in order.
+    wakers: Vec<pixelnav_bus::Waker>,
     discovery_period: Duration,
     last_discovery: Option<Instant>,
     failed_propagations: u64,
@@ -50,8 +52,11 @@ impl LinkTask<'_> {
         for (i, (w, c)) in self.watches.iter().zip(&mut self.counts).enumerate() {
             let before = c.samples;
             w.drain(c, now, i >= self.outbound)?;
-            if i >= self.outbound {
+            if i >= self.outbound && c.samples > before {
                 self.arrived += c.samples - before;
+                // The bridged notification may have been delivered before its sample: a reader
+                // woken then found nothing and would sleep until the next one. Wake it again.
+                self.wakers[i - self.outbound].wake()?;
             }
         }
         Ok(())
@@ -171,6 +176,9 @@ pub fn run(a: LinkArgs) -> Result<()> {
         counts: watches.iter().map(|_| TopicCounts::default()).collect(),
         watches: &watches,
         outbound: settings.out.len(),
+        wakers: (settings.inbound.iter())
+            .map(|t| node.bus().waker(t))
+            .collect::<Result<_, _>>()?,
         discovery_period: Duration::from_millis(settings.discovery_period_ms),
         last_discovery: None,
         failed_propagations: 0,

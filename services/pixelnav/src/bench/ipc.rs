@@ -45,6 +45,11 @@ pub struct IpcArgs {
     /// service's `cpus` in the pipeline config does.
     #[arg(long)]
     cpus: Option<String>,
+    /// Across the link between hosts instead (needs the `link` feature): a frame and a 1 KiB
+    /// message at 30 Hz from one domain to another over iceoryx2's link and zenoh on loopback,
+    /// beside the same two in shared memory, in one run.
+    #[arg(long)]
+    link: bool,
 }
 
 #[derive(clap::Args)]
@@ -72,12 +77,12 @@ pub struct PeerArgs {
 
 /// What a receiving peer reports on its last stdout line.
 #[derive(Serialize, Deserialize, Debug)]
-struct PeerReport {
-    received: u64,
+pub(super) struct PeerReport {
+    pub(super) received: u64,
     /// Messages whose payload did not start with their frame id, or whose frame (by reference)
     /// was gone or another.
-    corrupt: u64,
-    latency: LatencySummary,
+    pub(super) corrupt: u64,
+    pub(super) latency: LatencySummary,
 }
 
 impl PeerReport {
@@ -94,11 +99,23 @@ impl PeerReport {
 }
 
 #[derive(Serialize, Debug)]
-struct CaseResult {
-    sent: u64,
-    received: u64,
-    corrupt: u64,
-    latency: LatencySummary,
+pub(super) struct CaseResult {
+    pub(super) sent: u64,
+    pub(super) received: u64,
+    pub(super) corrupt: u64,
+    pub(super) latency: LatencySummary,
+}
+
+impl CaseResult {
+    /// `sent` messages and what the receiving peer reported of them.
+    pub(super) fn of(sent: u64, peer: PeerReport) -> CaseResult {
+        CaseResult {
+            sent,
+            received: peer.received,
+            corrupt: peer.corrupt,
+            latency: peer.latency,
+        }
+    }
 }
 
 #[derive(Serialize, Debug)]
@@ -137,7 +154,7 @@ struct CappedCases {
 }
 
 #[derive(Clone, Copy)]
-enum Pace {
+pub(super) enum Pace {
     Max,
     Hz(f64),
 }
@@ -163,11 +180,18 @@ enum Forward {
 }
 
 fn topic(name: &str) -> Topic<FrameHeader, [u8]> {
+    // The camera's own topic keeps the contract's limits (a link opens it so).
+    if name == pixelnav_types::topics::FRAME.name {
+        return pixelnav_types::topics::FRAME;
+    }
     // Benchmark topics are made at run time; a leaked name per topic is fine for one process.
     Topic::new(Box::leak(name.to_string().into_boxed_str()), 8)
 }
 
 pub fn run(args: IpcArgs) -> Result<()> {
+    if args.link {
+        return super::link::run(args.json, args.width, args.height, args.frames_30hz);
+    }
     if args.hops == 0 {
         bail!("--hops must be at least 1");
     }
@@ -339,15 +363,26 @@ fn print_table(r: &Report, w: u32, h: u32) {
 }
 
 /// A spawned peer whose stdout we read line by line.
-struct Peer {
+pub(super) struct Peer {
     child: Child,
     out: BufReader<ChildStdout>,
 }
 
 impl Peer {
+    /// A peer in this process's domain.
     fn spawn(args: &[String]) -> Result<Peer> {
+        Peer::spawn_in(pixelnav_bus::domain()?, args)
+    }
+
+    /// A peer in `domain` (None: the computer's one instance).
+    pub(super) fn spawn_in(domain: Option<&str>, args: &[String]) -> Result<Peer> {
         let exe = pixelnav_supervisor::child::own_executable();
-        let mut child = Command::new(exe)
+        let mut cmd = Command::new(exe);
+        match domain {
+            Some(d) => cmd.env(pixelnav_bus::DOMAIN_ENV, d),
+            None => cmd.env_remove(pixelnav_bus::DOMAIN_ENV),
+        };
+        let mut child = cmd
             .args(["bench", "ipc-peer"])
             .args(args)
             .stdout(Stdio::piped())
@@ -366,7 +401,7 @@ impl Peer {
         Ok(s.trim().to_string())
     }
 
-    fn expect_ready(&mut self) -> Result<()> {
+    pub(super) fn expect_ready(&mut self) -> Result<()> {
         let l = self.line()?;
         if l != "ready" {
             bail!("benchmark peer said {l:?} instead of ready");
@@ -374,7 +409,7 @@ impl Peer {
         Ok(())
     }
 
-    fn report(mut self) -> Result<PeerReport> {
+    pub(super) fn report(mut self) -> Result<PeerReport> {
         let l = self.line()?;
         let _ = self.child.wait();
         serde_json::from_str(&l).with_context(|| format!("bad peer report {l:?}"))
@@ -390,7 +425,7 @@ impl Drop for Peer {
     }
 }
 
-fn pace_wait(pace: Pace, start: Instant, i: u64) {
+pub(super) fn pace_wait(pace: Pace, start: Instant, i: u64) {
     if let Pace::Hz(hz) = pace {
         let due = start + Duration::from_secs_f64(i as f64 / hz);
         if let Some(d) = due.checked_duration_since(Instant::now()) {
@@ -475,12 +510,7 @@ fn iceoryx2_case(
     }
     let report = sink.report()?;
     drop(relays);
-    Ok(CaseResult {
-        sent: frames,
-        received: report.received,
-        corrupt: report.corrupt,
-        latency: report.latency,
-    })
+    Ok(CaseResult::of(frames, report))
 }
 
 fn uds_case(args: &IpcArgs, frames: u64, pace: Pace) -> Result<CaseResult> {
@@ -513,13 +543,7 @@ fn uds_case(args: &IpcArgs, frames: u64, pace: Pace) -> Result<CaseResult> {
         stream.write_all(&payload)?;
     }
     drop(stream);
-    let report = sink.report()?;
-    Ok(CaseResult {
-        sent: frames,
-        received: report.received,
-        corrupt: report.corrupt,
-        latency: report.latency,
-    })
+    Ok(CaseResult::of(frames, sink.report()?))
 }
 
 pub fn peer(args: PeerArgs) -> Result<()> {

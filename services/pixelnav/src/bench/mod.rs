@@ -3,6 +3,7 @@
 
 mod graph;
 mod ipc;
+mod link;
 mod mppi;
 mod perception;
 mod record;
