@@ -49,6 +49,7 @@ pub struct TopicReport {
     pub frame_gaps: u64,
     pub out_of_order: u64,
     /// Arrivals only: publication on the peer to arrival here.
+    pub hop_min_us: Option<f64>,
     pub hop_p50_us: Option<f64>,
     pub hop_p99_us: Option<f64>,
     pub hop_max_us: Option<f64>,
@@ -84,6 +85,22 @@ impl LinkReport {
     }
 }
 
+/// The peer's clock minus this host's, estimated from two links' reports as NTP does from one
+/// exchange: the fastest arrival each way is the transport plus or minus the offset, and the
+/// transport is taken to be the same both ways. `None` without arrivals both ways. On one
+/// computer (one clock) it shows the estimate's own error; across computers, what their clock
+/// sync (PTP, chrony) left, which every hop and every cross-host stage latency includes.
+pub fn clock_offset_us(here: &LinkReport, peer: &LinkReport) -> Option<f64> {
+    let fastest = |r: &LinkReport| {
+        (r.topics.iter())
+            .filter(|t| t.direction == "in")
+            .filter_map(|t| t.hop_min_us)
+            .reduce(f64::min)
+    };
+    // Into here: true + (here - peer); into the peer: true + (peer - here).
+    Some((fastest(peer)? - fastest(here)?) / 2.0)
+}
+
 /// Runs this host's end of the link until SIGTERM.
 pub fn run(a: LinkArgs) -> anyhow::Result<()> {
     #[cfg(feature = "zenoh")]
@@ -95,5 +112,43 @@ pub fn run(a: LinkArgs) -> anyhow::Result<()> {
             "this pixelnav was built without the link between hosts: build it with \
              `cargo build --release --features link`"
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(direction: &str, hop_min_us: f64) -> LinkReport {
+        LinkReport {
+            pipeline: "p".into(),
+            domain: None,
+            listen: vec![],
+            connect: vec![],
+            inbox_drops: Some(0),
+            failed_propagations: 0,
+            topics: vec![TopicReport {
+                topic: "mask".into(),
+                direction: direction.into(),
+                samples: 10,
+                frame_gaps: 0,
+                out_of_order: 0,
+                hop_min_us: Some(hop_min_us),
+                hop_p50_us: Some(hop_min_us * 2.0),
+                hop_p99_us: Some(hop_min_us * 3.0),
+                hop_max_us: Some(hop_min_us * 4.0),
+            }],
+        }
+    }
+
+    #[test]
+    fn the_clock_offset_is_half_the_difference_of_the_fastest_hops() {
+        // The peer's clock 300 us ahead of this host's, 500 us of transport each way: stamped by
+        // the peer and read here, 500 - 300; stamped here and read by the peer, 500 + 300.
+        let here = report("in", 200.0);
+        let peer = report("in", 800.0);
+        assert_eq!(clock_offset_us(&here, &peer), Some(300.0));
+        assert_eq!(clock_offset_us(&peer, &here), Some(-300.0));
+        assert_eq!(clock_offset_us(&report("out", 1.0), &peer), None);
     }
 }

@@ -233,6 +233,7 @@ fn report(
                 samples: c.samples,
                 frame_gaps: c.frame_gaps,
                 out_of_order: c.out_of_order,
+                hop_min_us: arrivals.then(|| us(c.hop.percentile_ns(0.0))),
                 hop_p50_us: arrivals.then(|| us(c.hop.percentile_ns(50.0))),
                 hop_p99_us: arrivals.then(|| us(c.hop.percentile_ns(99.0))),
                 hop_max_us: arrivals.then(|| us(c.hop.percentile_ns(100.0))),

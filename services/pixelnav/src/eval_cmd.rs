@@ -335,6 +335,11 @@ fn link_table(run_dir: &Path) -> Result<String> {
         drops(&robot),
         drops(&perception)
     );
+    if let Some(offset) = pixelnav_link::clock_offset_us(&robot, &perception) {
+        out += &format!(
+            "  clock offset perception - robot, from the fastest hop each way: {offset:+.0} us (one clock here: the estimate's own error)\n"
+        );
+    }
     Ok(out)
 }
 
