@@ -278,6 +278,9 @@ impl LinkSettings {
     }
 }
 
+/// The variable that names the pipeline file itself (`{pipeline_file}`).
+const PIPELINE_FILE_VAR: &str = "pipeline_file";
+
 /// `s` with every `{name}` replaced by the variable `name`; an unknown or unclosed one is an
 /// error of `field`.
 fn substitute(s: &str, vars: &BTreeMap<String, String>, field: &str) -> Result<String, FieldError> {
@@ -328,10 +331,13 @@ impl PipelineConfig {
         overrides: &BTreeMap<String, String>,
     ) -> Result<PipelineConfig, ConfigError> {
         let mut cfg: PipelineConfig = pixelnav_config::load(path)?;
-        // The file itself, for services that read a section of it (the link reads [link]).
-        cfg.vars
-            .entry("pipeline_file".into())
-            .or_insert_with(|| path.display().to_string());
+        // The file itself, for services that read a section of it (the link reads [link]); only
+        // while substituting, so that the pipeline written out again reads back the same.
+        let implied = !cfg.vars.contains_key(PIPELINE_FILE_VAR);
+        if implied {
+            cfg.vars
+                .insert(PIPELINE_FILE_VAR.into(), path.display().to_string());
+        }
         cfg.vars
             .extend(overrides.iter().map(|(k, v)| (k.clone(), v.clone())));
         if let Some(p) = overrides.get("pipeline") {
@@ -339,6 +345,9 @@ impl PipelineConfig {
         }
         cfg.resolve()
             .map_err(|e| ConfigError::new(path, e.to_string()))?;
+        if implied && !overrides.contains_key(PIPELINE_FILE_VAR) {
+            cfg.vars.remove(PIPELINE_FILE_VAR);
+        }
         Ok(cfg)
     }
 
