@@ -12,14 +12,15 @@ use common::{Proc, pixelnav};
 
 /// Both halves of the story in one test, so that Space 1 is taught once: the demo split over
 /// the link reaches the goal; then, on the shipped split files with the demo's graph, killing the
-/// robot's link stops the robot in time and the restarted link resumes it.
+/// robot's link stops the robot in time and the restarted link resumes it, and a link slower
+/// than the controller's input age keeps the robot standing.
 #[test]
-fn the_split_pipeline_reaches_the_goal_and_survives_its_link_being_killed() {
+fn the_split_pipeline_reaches_the_goal_and_stops_safely_when_its_link_dies_or_lags() {
     let out = std::env::temp_dir().join(format!("pixelnav-demo-split-{}", std::process::id()));
     demo_split_reaches_the_goal(&out);
-    killing_the_robots_link_stops_the_robot_in_time_and_the_restarted_link_resumes_it(
-        &out.join("space1/graph.pnvg"),
-    );
+    let graph = out.join("space1/graph.pnvg");
+    killing_the_robots_link_stops_the_robot_in_time_and_the_restarted_link_resumes_it(&graph);
+    a_link_slower_than_the_input_age_stops_the_robot(&graph);
     let _ = std::fs::remove_dir_all(&out);
 }
 
@@ -173,29 +174,58 @@ fn split_files(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
     (robot_file, perception_file, sim_file)
 }
 
-fn killing_the_robots_link_stops_the_robot_in_time_and_the_restarted_link_resumes_it(graph: &Path) {
-    let dir = std::env::temp_dir().join(format!("pixelnav-link-kill-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let (robot_file, perception_file, sim_file) = split_files(&dir);
+/// Both halves of the shipped split running on the demo's graph, the robot's half from
+/// `robot_file` (see [`split_files`]); the base's record goes to `executed`.
+fn start_split(
+    graph: &Path,
+    robot_file: &Path,
+    perception_file: &Path,
+    sim_file: &Path,
+    executed: &Path,
+) -> (Proc, Proc) {
     let pipeline = common::unique_pipeline("split");
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let executed = dir.join("executed.csv");
     let set = |c: &mut std::process::Command, kv: String| {
         c.args(["--set", &kv]);
     };
     let mut perception = pixelnav();
-    perception.args(["up", "--config"]).arg(&perception_file);
+    perception.args(["up", "--config"]).arg(perception_file);
     set(&mut perception, format!("pipeline={pipeline}"));
     set(&mut perception, format!("robot={endpoint}"));
     set(&mut perception, format!("graph={}", graph.display()));
-    let mut perception = Proc::spawn(perception);
+    let perception = Proc::spawn(perception);
     let mut robot = pixelnav();
-    robot.args(["up", "--config"]).arg(&robot_file);
+    robot.args(["up", "--config"]).arg(robot_file);
     set(&mut robot, format!("pipeline={pipeline}"));
     set(&mut robot, format!("listen={endpoint}"));
     set(&mut robot, format!("sim_settings={}", sim_file.display()));
     set(&mut robot, format!("executed_out={}", executed.display()));
-    let mut robot = Proc::spawn(robot);
+    (Proc::spawn(robot), perception)
+}
+
+/// Stops both halves with SIGINT and checks that each supervisor ended cleanly.
+fn stop_split(robot: &mut Proc, perception: &mut Proc) {
+    robot.signal(libc::SIGINT);
+    perception.signal(libc::SIGINT);
+    assert!(
+        robot.finish(Duration::from_secs(30)).1.success(),
+        "{:?}",
+        robot.seen
+    );
+    assert!(
+        perception.finish(Duration::from_secs(30)).1.success(),
+        "{:?}",
+        perception.seen
+    );
+}
+
+fn killing_the_robots_link_stops_the_robot_in_time_and_the_restarted_link_resumes_it(graph: &Path) {
+    let dir = std::env::temp_dir().join(format!("pixelnav-link-kill-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (robot_file, perception_file, sim_file) = split_files(&dir);
+    let executed = dir.join("executed.csv");
+    let (mut robot, mut perception) =
+        start_split(graph, &robot_file, &perception_file, &sim_file, &executed);
 
     // Driving on the perception host's masks and subgoal pixels, which only the link brings.
     assert!(
@@ -228,18 +258,7 @@ fn killing_the_robots_link_stops_the_robot_in_time_and_the_restarted_link_resume
         }),
         "the robot did not drive again after the link came back"
     );
-    robot.signal(libc::SIGINT);
-    perception.signal(libc::SIGINT);
-    assert!(
-        robot.finish(Duration::from_secs(30)).1.success(),
-        "{:?}",
-        robot.seen
-    );
-    assert!(
-        perception.finish(Duration::from_secs(30)).1.success(),
-        "{:?}",
-        perception.seen
-    );
+    stop_split(&mut robot, &mut perception);
 
     let steps = steps(&executed);
     // The base never moved on a command past its deadline ...
@@ -255,7 +274,7 @@ fn killing_the_robots_link_stops_the_robot_in_time_and_the_restarted_link_resume
     let stop_by = killed_ns + 300_000_000;
     let fresh = steps
         .iter()
-        .find(|s| s.moving() && s.issued_ns > killed_ns)
+        .find(|s| s.moving() && s.issued_ns > killed_ns + 200_000_000)
         .expect("no fresh command after the kill")
         .executed_ns;
     let down: Vec<&Step> = (steps.iter())
@@ -274,6 +293,64 @@ fn killing_the_robots_link_stops_the_robot_in_time_and_the_restarted_link_resume
         "link killed: the robot stood still {} steps; fresh commands {} ms after the kill",
         down.len(),
         (fresh - killed_ns) / 1_000_000
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The robot's link holds everything from the perception host 800 ms (`[link] inject_delay_ms`),
+/// longer than the controller's `max_input_age_ms` of the shipped robot file (500 ms): masks and
+/// subgoal pixels keep arriving, every one too old, and the robot stands still on stop commands.
+fn a_link_slower_than_the_input_age_stops_the_robot(graph: &Path) {
+    let dir = std::env::temp_dir().join(format!("pixelnav-link-delay-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (robot_file, perception_file, sim_file) = split_files(&dir);
+    let text = std::fs::read_to_string(&robot_file).unwrap();
+    assert!(text.contains(r#"max_input_age_ms = "500""#), "{text}");
+    let listen = r#"listen = ["{listen}"]"#;
+    assert!(
+        text.contains(listen),
+        "the robot's [link] changed: update this test"
+    );
+    let report = dir.join("link-robot.json");
+    let link_args = r#""--set", "listen={listen}"]"#;
+    assert!(
+        text.contains(link_args),
+        "the robot's link args changed: update this test"
+    );
+    let slow = text
+        .replacen(listen, &format!("{listen}\ninject_delay_ms = 800"), 1)
+        .replacen(
+            link_args,
+            &format!(
+                r#""--set", "listen={{listen}}", "--report-out", "{}"]"#,
+                report.display()
+            ),
+            1,
+        );
+    std::fs::write(&robot_file, slow).unwrap();
+    let executed = dir.join("executed.csv");
+    let (mut robot, mut perception) =
+        start_split(graph, &robot_file, &perception_file, &sim_file, &executed);
+
+    // The controller answers every late mask with a stop: commands keep coming, none moves.
+    let answered = eventually(Duration::from_secs(180), || {
+        steps(&executed).iter().filter(|s| s.issued_ns > 0).count() >= 40
+    });
+    stop_split(&mut robot, &mut perception);
+    assert!(answered, "no commands came while the link was slow");
+    let steps = steps(&executed);
+    let moving: Vec<&Step> = steps.iter().filter(|s| s.moving()).collect();
+    assert!(moving.is_empty(), "moved on late inputs: {moving:?}");
+    // Masks did cross, each held the injected 800 ms.
+    let link = pixelnav_link::LinkReport::load(&report).unwrap();
+    let masks = link.topic("in", "mask").unwrap();
+    let hop_ms = masks.hop_min_us.unwrap() / 1e3;
+    assert!(masks.samples >= 20, "{masks:?}");
+    assert!(hop_ms >= 800.0, "masks crossed in {hop_ms} ms: {masks:?}");
+    eprintln!(
+        "link delayed 800 ms: {} masks crossed (fastest {hop_ms:.0} ms), {} steps on commands, none moving",
+        masks.samples,
+        steps.iter().filter(|s| s.issued_ns > 0).count()
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

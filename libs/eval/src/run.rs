@@ -115,8 +115,9 @@ pub fn run_one(
     }
     write_toml(&pipe, &cfg)?;
     let _ = std::fs::remove_file(&episode);
+    let world = World::load(&space.world)?;
     // Split: the perception host's supervisor first, then the robot's, which the run follows.
-    let (robot_pipe, mut perception) = match ctx.split {
+    let (robot_pipe, perception) = match ctx.split {
         false => (pipe, None),
         true => {
             let (robot_pipe, perception_pipe) =
@@ -127,23 +128,19 @@ pub fn run_one(
             // This process follows the robot's simulator: it joins the robot's domain.
             pixelnav_bus::set_domain(halves.robot.supervisor.domain.as_deref())?;
             let log = dir.join("supervisor-perception.log");
-            (robot_pipe, Some(spawn_supervisor(&perception_pipe, &log)?))
+            let perception = spawn_supervisor(&perception_pipe, &log)?;
+            (robot_pipe, Some(StopOnDrop(perception)))
         }
     };
     let mut child = spawn_supervisor(&robot_pipe, &dir.join("supervisor.log"))?;
-    let world = World::load(&space.world)?;
     let mut monkey = ctx
         .chaos
         .map(|c| Monkey::new(c, &pipeline_name(), ctx.seed ^ spec.trial as u64));
     let followed = follow(&mut child, &world, monkey.as_mut(), progress);
     let faults = monkey.map(Monkey::finish);
-    if let Some(p) = &mut perception {
-        // The robot's half has ended (the simulator's exit ends it): the perception host's half
-        // goes too.
-        // SAFETY: a signal to our own child.
-        unsafe { libc::kill(p.id() as i32, libc::SIGINT) };
-        p.wait().map_err(EvalError::Supervisor)?;
-    }
+    // The robot's half has ended (the simulator's exit ends it): the perception host's half goes
+    // too (on every path out of here).
+    drop(perception);
     let status = followed?;
     if !episode.is_file() {
         return Err(EvalError::NoEpisode {
@@ -173,6 +170,26 @@ pub fn run_one(
         _ => None,
     };
     Ok((r, chaos))
+}
+
+/// A supervisor this run started, stopped when the run lets go of it: SIGINT, then SIGKILL if it
+/// has not ended within its services' stop timeouts.
+struct StopOnDrop(std::process::Child);
+
+impl Drop for StopOnDrop {
+    fn drop(&mut self) {
+        // SAFETY: signals to our own child.
+        unsafe { libc::kill(self.0.id() as i32, libc::SIGINT) };
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while let Ok(None) = self.0.try_wait() {
+            if Instant::now() > deadline {
+                let _ = self.0.kill();
+                let _ = self.0.wait();
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
 }
 
 /// `pixelnav up --config config`, its output into `log`.

@@ -52,6 +52,7 @@ fn link_service(config: &Path, report: &Path, template: &ServiceDef) -> ServiceD
         restart: RestartPolicy::OnFailure,
         critical: true,
         on_exit: Default::default(),
+        cpus: vec![],
         ..template.clone()
     }
 }
@@ -69,7 +70,7 @@ pub fn split(
     let strings = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
     let Some(template) = cfg.services.iter().find(|s| s.name == "sim") else {
         return Err(EvalError::Data {
-            path: robot_file.to_path_buf(),
+            path: dir.to_path_buf(),
             reason: "the run's pipeline has no sim service to split around".into(),
         });
     };
@@ -87,6 +88,7 @@ pub fn split(
         listen: vec![endpoint.clone()],
         connect: vec![],
         discovery_period_ms: 100,
+        inject_delay_ms: 0.0,
     });
     let mut link = link_service(robot_file, &robot_report, template);
     link.liveness_timeout_s = 5.0;
@@ -103,6 +105,7 @@ pub fn split(
         listen: vec![],
         connect: vec![endpoint],
         discovery_period_ms: 100,
+        inject_delay_ms: 0.0,
     });
     let mut link = link_service(perception_file, &perception_report, template);
     link.liveness_timeout_s = 5.0;

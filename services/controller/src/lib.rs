@@ -36,8 +36,8 @@ pub struct ControllerConfig {
     /// Not in the paper (0 = off): a mask or subgoal pixel captured longer ago than this when it
     /// reaches the controller is not planned on; a stale mask gets a stop command instead (a late
     /// input must not steer the robot on an old view). Ages are the input's capture stamp against
-    /// this host's CLOCK_MONOTONIC: right on one host; across hosts only once the stamps are
-    /// mapped into this host's clock (the link's clock offset, not built yet).
+    /// this host's CLOCK_MONOTONIC: exact while the camera runs on the controller's host (the
+    /// split pipeline keeps them together; the masks' host may be anywhere).
     pub max_input_age_ms: f64,
 }
 

@@ -22,6 +22,10 @@ pub struct ControllerArgs {
     /// Method parameters (the [controller] section is read).
     #[arg(long, default_value = "config/method.toml")]
     pub method: PathBuf,
+    /// Overrides `[controller] max_input_age_ms` of the method file: the robot's half of a split
+    /// pipeline sets it (config/split-robot.toml), where masks cross a network.
+    #[arg(long)]
+    pub max_input_age_ms: Option<f64>,
     /// Name reported in heartbeats (so that a second controller can be told apart).
     #[arg(long, default_value = "controller")]
     pub name: String,
@@ -79,7 +83,12 @@ impl Task for Wiring<'_> {
 
 pub fn run(args: ControllerArgs) -> Result<()> {
     let robot = RobotConfig::load(&args.robot)?;
-    let cfg = pixelnav_config::load_validated::<ControllerConfig>(&args.method)?;
+    let mut cfg = pixelnav_config::load_validated::<ControllerConfig>(&args.method)?;
+    if let Some(ms) = args.max_input_age_ms {
+        cfg.max_input_age_ms = ms;
+        pixelnav_config::Section::validate(&cfg)
+            .map_err(|e| anyhow::anyhow!("--max-input-age-ms {ms}: {e}"))?;
+    }
     let stage = ControllerStage::new(cfg, &robot)?;
     let rollout_points = (cfg.viewer.rollouts + 1) * (cfg.mppi.horizon + 1);
     let node = Node::open(&args.pipeline, &args.name)?;

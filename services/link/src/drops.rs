@@ -1,8 +1,10 @@
 //! What the carrier drops, counted. Zenoh's publishers here block instead of dropping (see
-//! [`crate::zenoh_config`]), so the one place left where an arrival can be lost is the carrier's
-//! inbox of a service (64 samples, fixed upstream): when it is full, the carrier drops the arrival
-//! and says so only as an iceoryx2 warning. This logger counts those warnings and passes the
-//! link's other warnings and every error on to stderr.
+//! [`crate::zenoh_config`]); the carrier's inbox of a service (64 samples, fixed upstream) drops an
+//! arrival when it is full and says so only as an iceoryx2 warning. This logger counts those
+//! warnings and passes the link's other warnings and every error on to stderr. Not counted here:
+//! the carried topics are latest-wins, so a link that falls behind (a blocked send of a frame
+//! holds up everything else of its loop) loses the oldest samples at its own subscriber, as any
+//! slow reader does; the sent / arrived counts of the two ends' reports show those.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -45,6 +47,12 @@ impl Log for LinkLogger {
 pub fn install() -> bool {
     static LOGGER: LinkLogger = LinkLogger;
     iceoryx2_log::set_logger(&LOGGER)
+}
+
+/// Whether iceoryx2 passes warnings to the logger (an `IOX2_LOG_LEVEL` above warn filters them
+/// before, and then drops are not counted).
+pub fn warnings_heard() -> bool {
+    iceoryx2_log::get_log_level() <= LogLevel::Warn as u8
 }
 
 /// Lets the carrier's warnings through to the logger (the bus sets iceoryx2 to errors only);

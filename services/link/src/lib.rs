@@ -14,6 +14,8 @@
 //! carrier's dropped arrivals counted ([`drops`]), a report at exit.
 
 #[cfg(feature = "zenoh")]
+mod delay;
+#[cfg(feature = "zenoh")]
 mod drops;
 #[cfg(feature = "zenoh")]
 mod service;

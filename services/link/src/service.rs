@@ -15,10 +15,11 @@ use pixelnav_bus::{BusError, EventLoop, Flow, Node, Source, Task, Wake};
 use pixelnav_supervisor::config::{LinkSettings, PipelineConfig};
 use pixelnav_types::monotonic_ns;
 
+use crate::delay::Delayed;
 use crate::watch::{self, TopicCounts, Watch};
 use crate::{LinkArgs, LinkReport, TopicReport, drops, zenoh_config};
 
-type ZenohLink = Link<ipc::Service, Tunnel<ZenohCarrier>>;
+type ZenohLink = Link<ipc::Service, Tunnel<Delayed<ZenohCarrier>>>;
 
 struct LinkTask<'w> {
     link: ZenohLink,
@@ -56,6 +57,8 @@ impl LinkTask<'_> {
                 self.arrived += c.samples - before;
                 // The bridged notification may have been delivered before its sample: a reader
                 // woken then found nothing and would sleep until the next one. Wake it again.
+                // (The link bridges this notification back to the peer too, whose readers of
+                // the topic then wake once for nothing: cheap next to the sample.)
                 self.wakers[i - self.outbound].wake()?;
             }
         }
@@ -78,9 +81,12 @@ impl Task for LinkTask<'_> {
 
 /// A pipe whose read end wakes the event loop whenever the carrier signals the link (data or an
 /// offer arrived from the peer): the link's wake listener is process-local, not a descriptor.
+/// If waiting fails, the thread says why in `failed` and asks the service to stop (a closed pipe
+/// would otherwise wake the loop forever).
 fn forward_wakes(
     mut listener: iceoryx2::port::listener::Listener<iceoryx2_link_backend::WakeService>,
     stop: Arc<AtomicBool>,
+    failed: Arc<std::sync::Mutex<Option<String>>>,
 ) -> Result<i32> {
     let mut fds = [0i32; 2];
     // SAFETY: pipe2 fills the two descriptors it is given.
@@ -99,10 +105,10 @@ fn forward_wakes(
                 unsafe { <std::fs::File as std::os::fd::FromRawFd>::from_raw_fd(write_fd) };
             while !stop.load(Ordering::Relaxed) {
                 let mut woke = false;
-                if listener
-                    .timed_wait(|_| woke = true, Duration::from_millis(200))
-                    .is_err()
-                {
+                if let Err(e) = listener.timed_wait(|_| woke = true, Duration::from_millis(200)) {
+                    *failed.lock().unwrap_or_else(|p| p.into_inner()) =
+                        Some(format!("waiting for the carrier failed: {e:?}"));
+                    pixelnav_bus::request_shutdown();
                     break;
                 }
                 if woke {
@@ -153,13 +159,17 @@ pub fn run(a: LinkArgs) -> Result<()> {
             settings.connect
         )
     })?;
+    let delay = Duration::from_secs_f64(settings.inject_delay_ms / 1e3);
+    let carrier = Delayed::new(carrier, delay);
     let mut link: ZenohLink = Link::new(link_node, Tunnel::new(carrier, iox))
         .with_filter(move |name| carried.iter().any(|c| c.as_str() == name.as_str()));
     let stop = Arc::new(AtomicBool::new(false));
+    let failed = Arc::new(std::sync::Mutex::new(None));
     let wake_fd = forward_wakes(
         link.listener()
             .map_err(|e| anyhow!("cannot listen to the link: {e:?}"))?,
         stop.clone(),
+        failed.clone(),
     )?;
 
     eprintln!(
@@ -171,6 +181,12 @@ pub fn run(a: LinkArgs) -> Result<()> {
         settings.listen,
         settings.connect
     );
+    if !delay.is_zero() {
+        eprintln!(
+            "link: fault injection: everything from the peer is held {} ms ([link] inject_delay_ms)",
+            settings.inject_delay_ms
+        );
+    }
     let mut task = LinkTask {
         link,
         counts: watches.iter().map(|_| TopicCounts::default()).collect(),
@@ -185,11 +201,19 @@ pub fn run(a: LinkArgs) -> Result<()> {
         arrived: 0,
     };
     let sources: Vec<&dyn Source> = watches.iter().map(|w| w.source()).collect();
-    let event_loop = EventLoop::new()
-        .tick(Duration::from_millis(settings.discovery_period_ms))
-        .fd(wake_fd);
+    // A held frame falls due without a wake-up: with a delay injected the loop looks often.
+    let tick = match delay.is_zero() {
+        true => Duration::from_millis(settings.discovery_period_ms),
+        false => Duration::from_millis(settings.discovery_period_ms.min(5)),
+    };
+    let event_loop = EventLoop::new().tick(tick).fd(wake_fd);
     let result = node.run(event_loop, &sources, &mut task);
     stop.store(true, Ordering::Relaxed);
+    // The loop's own error first: a report that cannot be made must not hide it.
+    result?;
+    if let Some(why) = failed.lock().unwrap_or_else(|p| p.into_inner()).take() {
+        return Err(anyhow!("link: {why}"));
+    }
 
     let report = report(&pipeline, &settings, &task, counted)?;
     for t in &report.topics {
@@ -213,7 +237,6 @@ pub fn run(a: LinkArgs) -> Result<()> {
         let json = serde_json::to_vec_pretty(&report)?;
         pixelnav_files::write_atomically(path, &json)?;
     }
-    result?;
     Ok(())
 }
 
@@ -233,7 +256,7 @@ fn report(
                 samples: c.samples,
                 frame_gaps: c.frame_gaps,
                 out_of_order: c.out_of_order,
-                hop_min_us: arrivals.then(|| us(c.hop.percentile_ns(0.0))),
+                hop_min_us: arrivals.then(|| c.hop_min_ns as f64 / 1e3),
                 hop_p50_us: arrivals.then(|| us(c.hop.percentile_ns(50.0))),
                 hop_p99_us: arrivals.then(|| us(c.hop.percentile_ns(99.0))),
                 hop_max_us: arrivals.then(|| us(c.hop.percentile_ns(100.0))),
@@ -245,7 +268,7 @@ fn report(
         domain: pixelnav_bus::domain()?.map(str::to_string),
         listen: settings.listen.clone(),
         connect: settings.connect.clone(),
-        inbox_drops: counted.then(drops::inbox_drops),
+        inbox_drops: (counted && drops::warnings_heard()).then(drops::inbox_drops),
         failed_propagations: task.failed_propagations,
         topics,
     })

@@ -2,7 +2,8 @@
 //! before the link bridges anything, so that each service exists with the message contract's
 //! limits (the link's mirrors would otherwise take iceoryx2's defaults). It counts what was
 //! published here (out) and what arrived from the peer (in), and times each arrival's hop: from the
-//! peer's publication (the trace's last stamp) to this host.
+//! trace's last stamp (the peer's publication; for odometry, which carries its frame's trace,
+//! the frame's) to this host.
 
 use std::fmt::Debug;
 use std::rc::Rc;
@@ -22,24 +23,33 @@ pub struct TopicCounts {
     /// an upper bound on what the link lost).
     pub frame_gaps: u64,
     pub last_frame: Option<u64>,
-    /// Arrival here minus the publication stamp of the sample's last stage (in topics only).
+    /// Arrival here minus the publication stamp of the sample's last stage (in topics only;
+    /// clamped at 0: across computers a peer's clock ahead of this one makes hops look negative).
     pub hop: LatencyRecorder,
+    /// The smallest hop, signed (what the clock offset is estimated from).
+    pub hop_min_ns: i64,
 }
 
 impl TopicCounts {
     fn saw(&mut self, trace: &Trace, now_ns: u64, time_hop: bool) {
         self.samples += 1;
-        if let Some(last) = self.last_frame {
-            if trace.frame_id < last {
-                self.out_of_order += 1;
-            } else if trace.frame_id > last + 1 {
-                self.frame_gaps += trace.frame_id - last - 1;
-            }
+        match self.last_frame {
+            Some(last) if trace.frame_id < last => self.out_of_order += 1,
+            Some(last) if trace.frame_id > last + 1 => self.frame_gaps += trace.frame_id - last - 1,
+            _ => {}
         }
-        self.last_frame = Some(trace.frame_id);
+        // The newest frame id seen: a late sample does not reopen the gap it left.
+        self.last_frame = Some(
+            self.last_frame
+                .map_or(trace.frame_id, |l| l.max(trace.frame_id)),
+        );
         if time_hop && let Some(stamp) = trace.last() {
-            self.hop
-                .record_ns(now_ns.saturating_sub(stamp.published_ns));
+            let hop = now_ns as i64 - stamp.published_ns as i64;
+            self.hop_min_ns = match self.hop.is_empty() {
+                true => hop,
+                false => self.hop_min_ns.min(hop),
+            };
+            self.hop.record_ns(hop.max(0) as u64);
         }
     }
 }
@@ -141,11 +151,16 @@ mod tests {
         c.saw(&trace(2, 200), 2_200, true);
         c.saw(&trace(5, 300), 3_300, true); // 3 and 4 skipped
         c.saw(&trace(4, 400), 4_400, true); // reordered
-        assert_eq!(c.samples, 4);
+        c.saw(&trace(6, 500), 5_500, true); // after the late 4: no new gap
+        assert_eq!(c.samples, 5);
         assert_eq!(c.frame_gaps, 2);
         assert_eq!(c.out_of_order, 1);
-        assert_eq!(c.hop.len(), 4);
-        assert!((c.hop.percentile_ns(100.0) as i64 - 4_000).abs() <= 40);
+        assert_eq!(c.hop_min_ns, 1_000);
+        assert_eq!(c.hop.len(), 5);
+        assert!((c.hop.percentile_ns(100.0) as i64 - 5_000).abs() <= 50);
+        // A peer clock ahead of this one: a negative hop, kept signed for the minimum.
+        c.saw(&trace(7, 9_000), 6_000, true);
+        assert_eq!(c.hop_min_ns, -3_000);
         let mut out = TopicCounts::default();
         out.saw(&trace(1, 100), 1_100, false);
         assert!(out.hop.is_empty(), "samples sent from here have no hop");

@@ -192,6 +192,10 @@ pub struct LinkSettings {
     /// How often the link looks for services that appeared or went on either side.
     #[serde(default = "default_discovery_ms")]
     pub discovery_period_ms: u64,
+    /// Fault injection for tests (0 = off): every frame from the peer is held this long before
+    /// it enters this host, as on a slow network.
+    #[serde(default)]
+    pub inject_delay_ms: f64,
 }
 
 fn default_discovery_ms() -> u64 {
@@ -260,8 +264,10 @@ impl LinkSettings {
             ("link.connect", &self.connect),
         ] {
             for e in endpoints {
+                // A socket path names no port.
+                let addressed = e.contains(':') || e.starts_with("unixsock-stream/");
                 check(
-                    ENDPOINT_SCHEMES.iter().any(|s| e.starts_with(s)) && e.contains(':'),
+                    ENDPOINT_SCHEMES.iter().any(|s| e.starts_with(s)) && addressed,
                     field,
                     format!(
                         "{e:?} is not a zenoh endpoint (like \"tcp/192.168.1.20:7447\"; transports: {})",
@@ -274,6 +280,11 @@ impl LinkSettings {
             (1..=10_000).contains(&self.discovery_period_ms),
             "link.discovery_period_ms",
             "must be 1 to 10000",
+        )?;
+        check(
+            self.inject_delay_ms.is_finite() && (0.0..=60_000.0).contains(&self.inject_delay_ms),
+            "link.inject_delay_ms",
+            "must be 0 (off) to 60000",
         )
     }
 }
@@ -316,6 +327,9 @@ impl PipelineConfig {
         if let Some(p) = overrides.get("pipeline") {
             cfg.pipeline = p.clone();
         }
+        cfg.vars
+            .entry(PIPELINE_FILE_VAR.into())
+            .or_insert_with(|| path.display().to_string());
         let bad = |e: FieldError| ConfigError::new(path, e.to_string());
         pixelnav_types::PipelineName::new(&cfg.pipeline)
             .map_err(|e| bad(FieldError::new("pipeline", e.to_string())))?;
@@ -483,8 +497,17 @@ command = "pixelnav"
             e.contains("link.connect") && e.contains("not a zenoh endpoint"),
             "{e}"
         );
+        let mut unix: PipelineConfig = pixelnav_config::parse(
+            "p.toml",
+            &text.replace("tcp/10.0.0.2:7447", "unixsock-stream//tmp/peer.sock"),
+        )
+        .unwrap();
+        unix.resolve().unwrap();
         let e = refused(&text.replace("[link]", "[link]\ndiscovery_period_ms = 0"));
         assert!(e.contains("link.discovery_period_ms"), "{e}");
+        assert_eq!(link.inject_delay_ms, 0.0);
+        let e = refused(&text.replace("[link]", "[link]\ninject_delay_ms = -5.0"));
+        assert!(e.contains("link.inject_delay_ms"), "{e}");
     }
 
     #[test]

@@ -46,7 +46,10 @@ impl Hosts {
     fn start(dir: &Path, pipeline: &str, domains: [&str; 2], endpoint: &str) -> Result<Hosts> {
         std::fs::create_dir_all(dir).with_context(|| format!("create {}", dir.display()))?;
         let exe = pixelnav_supervisor::child::own_executable();
-        let mut supervisors = Vec::new();
+        // Held from the first start on: a failure starting the second stops the first.
+        let mut hosts = Hosts {
+            supervisors: Vec::new(),
+        };
         for (i, domain) in domains.iter().enumerate() {
             let file = dir.join(format!("{pipeline}-{domain}.toml"));
             let link = match i {
@@ -72,9 +75,9 @@ impl Hosts {
                 .stdin(Stdio::null())
                 .spawn()
                 .context("cannot start a supervisor for the link")?;
-            supervisors.push(child);
+            hosts.supervisors.push(child);
         }
-        Ok(Hosts { supervisors })
+        Ok(hosts)
     }
 }
 
