@@ -182,7 +182,7 @@ fn start_split(
     perception_file: &Path,
     sim_file: &Path,
     executed: &Path,
-) -> (Proc, Proc) {
+) -> (Proc, Proc, String) {
     let pipeline = common::unique_pipeline("split");
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let set = |c: &mut std::process::Command, kv: String| {
@@ -200,7 +200,23 @@ fn start_split(
     set(&mut robot, format!("listen={endpoint}"));
     set(&mut robot, format!("sim_settings={}", sim_file.display()));
     set(&mut robot, format!("executed_out={}", executed.display()));
-    (Proc::spawn(robot), perception)
+    (Proc::spawn(robot), perception, pipeline)
+}
+
+/// `pixelnav ARGS` run as a tool on the robot's host (its domain); its stdout.
+fn on_the_robot(args: &[&str]) -> String {
+    let out = pixelnav()
+        .env("PIXELNAV_DOMAIN", "robot")
+        .args(args)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        out.status.success(),
+        "pixelnav {args:?}: {stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    stdout
 }
 
 /// Stops both halves with SIGINT and checks that each supervisor ended cleanly.
@@ -224,7 +240,7 @@ fn killing_the_robots_link_stops_the_robot_in_time_and_the_restarted_link_resume
     std::fs::create_dir_all(&dir).unwrap();
     let (robot_file, perception_file, sim_file) = split_files(&dir);
     let executed = dir.join("executed.csv");
-    let (mut robot, mut perception) =
+    let (mut robot, mut perception, pipeline) =
         start_split(graph, &robot_file, &perception_file, &sim_file, &executed);
 
     // Driving on the perception host's masks and subgoal pixels, which only the link brings.
@@ -236,6 +252,26 @@ fn killing_the_robots_link_stops_the_robot_in_time_and_the_restarted_link_resume
         robot.seen,
         perception.seen
     );
+    // The robot's tools see the perception host through the links' host reports: its services in
+    // `status`, the hops both ways in `latency`.
+    let status = on_the_robot(&["status", "--pipeline", &pipeline]);
+    let peer = status.split("peer host").nth(1).unwrap_or_default();
+    assert!(
+        peer.contains("(domain perception)") && peer.contains("traversability"),
+        "{status}"
+    );
+    let latency = on_the_robot(&["latency", "--pipeline", &pipeline, "--duration-s", "2"]);
+    let hops = latency.split("link hops").nth(1).unwrap_or_default();
+    for topic in ["frame", "mask", "subgoal_pixel"] {
+        assert!(
+            hops.lines()
+                .any(|l| l.trim_start().starts_with(topic) && l.contains("->")),
+            "{topic}: {latency}"
+        );
+    }
+    assert!(hops.contains("clock offset"), "{latency}");
+    eprintln!("{status}{latency}");
+
     let before = link_pids(&robot_file);
     assert_eq!(before.len(), 1, "{before:?}");
     let killed_ns = monotonic_ns();
@@ -329,7 +365,7 @@ fn a_link_slower_than_the_input_age_stops_the_robot(graph: &Path) {
         );
     std::fs::write(&robot_file, slow).unwrap();
     let executed = dir.join("executed.csv");
-    let (mut robot, mut perception) =
+    let (mut robot, mut perception, _) =
         start_split(graph, &robot_file, &perception_file, &sim_file, &executed);
 
     // The controller answers every late mask with a stop: commands keep coming, none moves.

@@ -52,6 +52,10 @@ pub const HEARTBEAT: Topic<(), Heartbeat> = Topic {
     max_publishers: 32,
     ..Topic::new("heartbeat", 64)
 };
+/// What each host's link tells the other hosts (JSON of `pixelnav_link::HostReport`: the host,
+/// its supervisor's services, the link's counts and hops), twice a second. Every link carries it
+/// both ways, unasked.
+pub const HOST: Topic<(), [u8]> = Topic::new("host", 8);
 pub const ODOMETRY: Topic<(), Odometry> = Topic::new("odometry", 4);
 pub const SIM_TRUTH: Topic<(), SimTruth> = Topic::new("sim_truth", 16);
 

@@ -17,11 +17,14 @@
 mod delay;
 #[cfg(feature = "zenoh")]
 mod drops;
+pub mod host;
 #[cfg(feature = "zenoh")]
 mod service;
 pub mod watch;
 #[cfg(feature = "zenoh")]
 mod zenoh_config;
+
+pub use host::{HostId, HostReport, HostReports, hop_table};
 
 use std::path::PathBuf;
 

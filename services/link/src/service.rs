@@ -2,8 +2,8 @@
 //! carrier signal), counts and hops of every carried topic.
 
 use std::io::Write as _;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow};
@@ -13,11 +13,12 @@ use iceoryx2_link::Link;
 use iceoryx2_link_tunnel::Tunnel;
 use pixelnav_bus::{BusError, EventLoop, Flow, Node, Source, Task, Wake};
 use pixelnav_supervisor::config::{LinkSettings, PipelineConfig};
-use pixelnav_types::monotonic_ns;
+use pixelnav_supervisor::control::{self, Request, Status};
+use pixelnav_types::{monotonic_ns, topics};
 
 use crate::delay::Delayed;
 use crate::watch::{self, TopicCounts, Watch};
-use crate::{LinkArgs, LinkReport, TopicReport, drops, zenoh_config};
+use crate::{HostReport, LinkArgs, LinkReport, TopicReport, drops, host, zenoh_config};
 
 type ZenohLink = Link<ipc::Service, Tunnel<Delayed<ZenohCarrier>>>;
 
@@ -32,6 +33,21 @@ struct LinkTask<'w> {
     last_discovery: Option<Instant>,
     failed_propagations: u64,
     arrived: u64,
+    pipeline: String,
+    settings: &'w LinkSettings,
+    /// Whether the carrier's drops are counted (see [`drops`]).
+    counted: bool,
+    host: HostSender,
+}
+
+/// This host's report to the others ([`crate::host`]), every [`host::PERIOD`].
+struct HostSender {
+    publisher: pixelnav_bus::Publisher<(), [u8]>,
+    hostname: String,
+    /// The supervisor's latest answer (see [`watch_supervisor`]).
+    status: Arc<Mutex<Option<Status>>>,
+    last: Option<Instant>,
+    too_large_told: bool,
 }
 
 impl LinkTask<'_> {
@@ -66,11 +82,89 @@ impl LinkTask<'_> {
     }
 }
 
+impl LinkTask<'_> {
+    fn send_host_report(&mut self) -> Result<()> {
+        let report = HostReport {
+            hostname: self.host.hostname.clone(),
+            status: (self.host.status.lock())
+                .unwrap_or_else(|p| p.into_inner())
+                .clone(),
+            link: self.report()?,
+        };
+        let json = serde_json::to_vec(&report)?;
+        if json.len() <= host::MAX_BYTES {
+            self.host.publisher.send_copy((), &json)?;
+        } else if !self.host.too_large_told {
+            self.host.too_large_told = true;
+            eprintln!(
+                "link: this host's report is {} bytes, over the {} the host topic holds: the peer will not see it",
+                json.len(),
+                host::MAX_BYTES
+            );
+        }
+        Ok(())
+    }
+
+    /// What the link saw so far, per topic.
+    fn report(&self) -> Result<LinkReport> {
+        let us = |ns: u64| ns as f64 / 1e3;
+        let topics = (self.watches.iter().zip(&self.counts).enumerate())
+            .map(|(i, (w, c))| {
+                let arrivals = i >= self.outbound && !c.hop.is_empty();
+                TopicReport {
+                    topic: w.topic().to_string(),
+                    direction: if i < self.outbound { "out" } else { "in" }.into(),
+                    samples: c.samples,
+                    frame_gaps: c.frame_gaps,
+                    out_of_order: c.out_of_order,
+                    hop_min_us: arrivals.then(|| c.hop_min_ns as f64 / 1e3),
+                    hop_p50_us: arrivals.then(|| us(c.hop.percentile_ns(50.0))),
+                    hop_p99_us: arrivals.then(|| us(c.hop.percentile_ns(99.0))),
+                    hop_max_us: arrivals.then(|| us(c.hop.percentile_ns(100.0))),
+                }
+            })
+            .collect();
+        Ok(LinkReport {
+            pipeline: self.pipeline.clone(),
+            domain: pixelnav_bus::domain()?.map(str::to_string),
+            listen: self.settings.listen.clone(),
+            connect: self.settings.connect.clone(),
+            inbox_drops: (self.counted && drops::warnings_heard()).then(drops::inbox_drops),
+            failed_propagations: self.failed_propagations,
+            topics,
+        })
+    }
+}
+
+/// This host's supervisor's status, asked for on a thread of its own every [`host::PERIOD`] (a
+/// slow answer must not hold up the link's loop); `None` while it does not answer.
+fn watch_supervisor(pipeline: String, stop: Arc<AtomicBool>) -> Result<Arc<Mutex<Option<Status>>>> {
+    let latest = Arc::new(Mutex::new(None));
+    let out = latest.clone();
+    std::thread::Builder::new()
+        .name("link-status".into())
+        .spawn(move || {
+            while !stop.load(Ordering::Relaxed) {
+                let status = control::request(&pipeline, &Request::Status, Duration::from_secs(1))
+                    .ok()
+                    .and_then(|v| serde_json::from_value::<Status>(v).ok());
+                *out.lock().unwrap_or_else(|p| p.into_inner()) = status;
+                std::thread::sleep(host::PERIOD);
+            }
+        })
+        .context("cannot start the link's status thread")?;
+    Ok(latest)
+}
+
 impl Task for LinkTask<'_> {
     type Error = anyhow::Error;
 
     fn process(&mut self, _wake: Wake) -> Result<Flow> {
         self.cycle()?;
+        if self.host.last.is_none_or(|t| t.elapsed() >= host::PERIOD) {
+            self.host.last = Some(Instant::now());
+            self.send_host_report()?;
+        }
         Ok(Flow::Continue)
     }
 
@@ -86,7 +180,7 @@ impl Task for LinkTask<'_> {
 fn forward_wakes(
     mut listener: iceoryx2::port::listener::Listener<iceoryx2_link_backend::WakeService>,
     stop: Arc<AtomicBool>,
-    failed: Arc<std::sync::Mutex<Option<String>>>,
+    failed: Arc<Mutex<Option<String>>>,
 ) -> Result<i32> {
     let mut fds = [0i32; 2];
     // SAFETY: pipe2 fills the two descriptors it is given.
@@ -139,8 +233,9 @@ pub fn run(a: LinkArgs) -> Result<()> {
     let watches = (settings.out.iter().chain(&settings.inbound))
         .map(|t| watch::open(node.bus(), t))
         .collect::<Result<Vec<_>, _>>()?;
-    let carried: Vec<String> = settings
-        .topics()
+    // The host reports go both ways on every link, unasked.
+    let host_publisher = node.bus().slice_publisher(&topics::HOST, host::MAX_BYTES)?;
+    let carried: Vec<String> = (settings.topics().chain([topics::HOST.name]))
         .map(|t| node.bus().pipeline().service_name(t))
         .collect();
 
@@ -164,7 +259,7 @@ pub fn run(a: LinkArgs) -> Result<()> {
     let mut link: ZenohLink = Link::new(link_node, Tunnel::new(carrier, iox))
         .with_filter(move |name| carried.iter().any(|c| c.as_str() == name.as_str()));
     let stop = Arc::new(AtomicBool::new(false));
-    let failed = Arc::new(std::sync::Mutex::new(None));
+    let failed = Arc::new(Mutex::new(None));
     let wake_fd = forward_wakes(
         link.listener()
             .map_err(|e| anyhow!("cannot listen to the link: {e:?}"))?,
@@ -199,6 +294,16 @@ pub fn run(a: LinkArgs) -> Result<()> {
         last_discovery: None,
         failed_propagations: 0,
         arrived: 0,
+        pipeline: pipeline.to_string(),
+        settings: &settings,
+        counted,
+        host: HostSender {
+            publisher: host_publisher,
+            hostname: host::hostname(),
+            status: watch_supervisor(pipeline.to_string(), stop.clone())?,
+            last: None,
+            too_large_told: false,
+        },
     };
     let sources: Vec<&dyn Source> = watches.iter().map(|w| w.source()).collect();
     // A held frame falls due without a wake-up: with a delay injected the loop looks often.
@@ -215,7 +320,7 @@ pub fn run(a: LinkArgs) -> Result<()> {
         return Err(anyhow!("link: {why}"));
     }
 
-    let report = report(&pipeline, &settings, &task, counted)?;
+    let report = task.report()?;
     for t in &report.topics {
         let hop = match (t.hop_p50_us, t.hop_p99_us) {
             (Some(p50), Some(p99)) => format!(", hop p50 {p50:.0} us p99 {p99:.0} us"),
@@ -238,38 +343,4 @@ pub fn run(a: LinkArgs) -> Result<()> {
         pixelnav_files::write_atomically(path, &json)?;
     }
     Ok(())
-}
-
-fn report(
-    pipeline: &str,
-    settings: &LinkSettings,
-    task: &LinkTask,
-    counted: bool,
-) -> Result<LinkReport> {
-    let us = |ns: u64| ns as f64 / 1e3;
-    let topics = (task.watches.iter().zip(&task.counts).enumerate())
-        .map(|(i, (w, c))| {
-            let arrivals = i >= task.outbound && !c.hop.is_empty();
-            TopicReport {
-                topic: w.topic().to_string(),
-                direction: if i < task.outbound { "out" } else { "in" }.into(),
-                samples: c.samples,
-                frame_gaps: c.frame_gaps,
-                out_of_order: c.out_of_order,
-                hop_min_us: arrivals.then(|| c.hop_min_ns as f64 / 1e3),
-                hop_p50_us: arrivals.then(|| us(c.hop.percentile_ns(50.0))),
-                hop_p99_us: arrivals.then(|| us(c.hop.percentile_ns(99.0))),
-                hop_max_us: arrivals.then(|| us(c.hop.percentile_ns(100.0))),
-            }
-        })
-        .collect();
-    Ok(LinkReport {
-        pipeline: pipeline.to_string(),
-        domain: pixelnav_bus::domain()?.map(str::to_string),
-        listen: settings.listen.clone(),
-        connect: settings.connect.clone(),
-        inbox_drops: (counted && drops::warnings_heard()).then(drops::inbox_drops),
-        failed_propagations: task.failed_propagations,
-        topics,
-    })
 }

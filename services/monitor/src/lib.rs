@@ -38,6 +38,14 @@ pub struct Monitor {
     subgoal_status: BTreeMap<String, u64>,
     idle_commands: u64,
     csv: Option<std::io::BufWriter<std::fs::File>>,
+    links: Vec<HostLink>,
+}
+
+/// What one host's link reported last (a pipeline split across hosts).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct HostLink {
+    pub host: String,
+    pub link: pixelnav_link::LinkReport,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -67,6 +75,9 @@ pub struct Report {
     pub subgoal_pixels: BTreeMap<String, u64>,
     /// Commands flagged idle (standing still by choice or for want of a subgoal).
     pub idle_commands: u64,
+    /// The links between hosts, as each reported last (empty on one host).
+    #[serde(default)]
+    pub links: Vec<HostLink>,
 }
 
 impl Monitor {
@@ -195,7 +206,18 @@ impl Monitor {
             restarts: self.restarts.clone(),
             subgoal_pixels: self.subgoal_status.clone(),
             idle_commands: self.idle_commands,
+            links: self.links.clone(),
         }
+    }
+
+    /// The latest report of every host's link (see `pixelnav_link::host`).
+    pub fn host_reports(&mut self, reports: &pixelnav_link::HostReports) {
+        self.links = (reports.latest())
+            .map(|r| HostLink {
+                host: r.id().short(),
+                link: r.link.clone(),
+            })
+            .collect();
     }
 
     /// Cumulative distributions of every recorder, for the PNG.
@@ -246,6 +268,13 @@ pub fn table(r: &Report) -> String {
     }
     if !r.restarts.is_empty() {
         s += &format!("restarts: {:?}\n", r.restarts);
+    }
+    if !r.links.is_empty() {
+        let links: Vec<(&str, &pixelnav_link::LinkReport)> = (r.links.iter())
+            .map(|l| (l.host.as_str(), &l.link))
+            .collect();
+        s += "\n";
+        s += &pixelnav_link::hop_table(&links);
     }
     s
 }

@@ -37,6 +37,9 @@ pub struct MonitorArgs {
 
 struct Wiring<'a> {
     t: &'a Topics,
+    /// The host reports of a split pipeline's links: read on the loop's tick, nothing waits on
+    /// them.
+    hosts: pixelnav_link::HostReports,
     monitor: Monitor,
     args: &'a MonitorArgs,
     started: Instant,
@@ -49,6 +52,8 @@ impl Task for Wiring<'_> {
     fn process(&mut self, _: Wake) -> Result<Flow> {
         let m = &mut self.monitor;
         self.t.observe(m, monotonic_ns())?;
+        self.hosts.poll()?;
+        m.host_reports(&self.hosts);
         if self.last_write.elapsed() >= Duration::from_secs(1) {
             self.last_write = Instant::now();
             if self.args.live {
@@ -78,6 +83,7 @@ pub fn run(a: MonitorArgs) -> Result<()> {
     let (started, last_write) = (Instant::now(), Instant::now());
     let mut w = Wiring {
         t: &t,
+        hosts: pixelnav_link::HostReports::open(node.bus())?,
         monitor,
         args: &a,
         started,

@@ -297,50 +297,10 @@ pub fn run(a: EvalArgs) -> Result<()> {
 fn link_table(run_dir: &Path) -> Result<String> {
     let read = |name: &str| pixelnav_link::LinkReport::load(&run_dir.join(name));
     let (robot, perception) = (read("link-robot.json")?, read("link-perception.json")?);
-    let mut out = String::from(
-        "link hops (publication on one host to arrival on the other; one clock on one computer):\n",
-    );
-    out += &format!(
-        "  {:<15} {:<20} {:>8} {:>9} {:>7} {:>11} {:>11}\n",
-        "topic", "from -> to", "sent", "arrived", "lost", "hop p50", "hop p99"
-    );
-    for (from, to, from_name, to_name) in [
-        (&robot, &perception, "robot", "perception"),
-        (&perception, &robot, "perception", "robot"),
-    ] {
-        for sent in from.topics.iter().filter(|t| t.direction == "out") {
-            let Some(got) = to.topic("in", &sent.topic) else {
-                continue;
-            };
-            let us = |v: Option<f64>| v.map(pixelnav_latency::fmt_us).unwrap_or("-".into());
-            out += &format!(
-                "  {:<15} {:<20} {:>8} {:>9} {:>7} {:>11} {:>11}\n",
-                sent.topic,
-                format!("{from_name} -> {to_name}"),
-                sent.samples,
-                got.samples,
-                sent.samples.saturating_sub(got.samples),
-                us(got.hop_p50_us),
-                us(got.hop_p99_us)
-            );
-        }
-    }
-    let drops = |r: &pixelnav_link::LinkReport| {
-        r.inbox_drops
-            .map(|n| n.to_string())
-            .unwrap_or_else(|| "not counted".into())
-    };
-    out += &format!(
-        "  carrier inbox drops: robot {}, perception {}\n",
-        drops(&robot),
-        drops(&perception)
-    );
-    if let Some(offset) = pixelnav_link::clock_offset_us(&robot, &perception) {
-        out += &format!(
-            "  clock offset perception - robot, from the fastest hop each way: {offset:+.0} us (one clock here: the estimate's own error)\n"
-        );
-    }
-    Ok(out)
+    Ok(pixelnav_link::hop_table(&[
+        ("robot", &robot),
+        ("perception", &perception),
+    ]))
 }
 
 /// `pixelnav demo`: one run of the full pipeline, as processes, on Space 1 with a target obstacle.

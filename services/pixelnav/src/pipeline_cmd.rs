@@ -45,22 +45,59 @@ pub fn up(args: pixelnav_supervisor::SupervisorArgs) -> Result<()> {
     Ok(())
 }
 
+/// How long `status` listens for the other hosts' reports (their links send one every 0.5 s).
+const PEER_WAIT: Duration = Duration::from_millis(1500);
+
 pub fn status(a: StatusArgs) -> Result<()> {
-    let v = control::request(&a.pipeline, &Request::Status, Duration::from_secs(5))?;
+    let mut v = control::request(&a.pipeline, &Request::Status, Duration::from_secs(5))?;
+    let s: Status = serde_json::from_value(v.clone())?;
+    // A split pipeline: the other hosts' services, from the reports their links send.
+    let linked = (s.services.iter()).any(|x| x.args.iter().take(2).eq(["service", "link"].iter()));
+    let peers = match linked {
+        true => Some(peer_reports(&a.pipeline)?),
+        false => None,
+    };
     if a.json {
+        if let Some(peers) = &peers {
+            v["peers"] = serde_json::to_value(peers)?;
+        }
         println!("{v}");
         return Ok(());
     }
-    let s: Status = serde_json::from_value(v)?;
     println!(
         "pipeline {} (supervisor pid {})",
         s.pipeline, s.supervisor_pid
     );
+    print_services(&s);
+    for p in peers.iter().flatten() {
+        println!("\npeer host {}, as its link reported it:", p.id());
+        match &p.status {
+            Some(s) => print_services(s),
+            None => println!("  (its supervisor did not answer its link)"),
+        }
+    }
+    if peers.as_ref().is_some_and(Vec::is_empty) {
+        println!(
+            "\nno report from another host within {:.1} s: is the peer's link up and connected?",
+            PEER_WAIT.as_secs_f64()
+        );
+    }
+    Ok(())
+}
+
+fn peer_reports(pipeline: &str) -> Result<Vec<pixelnav_link::HostReport>> {
+    let name = pixelnav_types::PipelineName::new(pipeline)?;
+    let bus = pixelnav_bus::Bus::open(&name, "status")?;
+    let mut reports = pixelnav_link::HostReports::open(&bus)?;
+    Ok(reports.others(&pixelnav_link::HostId::here()?, PEER_WAIT)?)
+}
+
+fn print_services(s: &Status) {
     println!(
         "{:<16} {:<16} {:<10} {:>8} {:>9} {:>10}  last exit",
         "service", "stage", "state", "pid", "restarts", "uptime"
     );
-    for x in s.services {
+    for x in &s.services {
         println!(
             "{:<16} {:<16} {:<10} {:>8} {:>9} {:>9.1}s  {}",
             x.name,
@@ -69,10 +106,9 @@ pub fn status(a: StatusArgs) -> Result<()> {
             x.pid.map(|p| p.to_string()).unwrap_or("-".into()),
             x.restarts,
             x.uptime_s,
-            x.last_exit.unwrap_or_default()
+            x.last_exit.as_deref().unwrap_or_default()
         );
     }
-    Ok(())
 }
 
 pub fn down(a: DownArgs) -> Result<()> {
