@@ -4,10 +4,12 @@
 //! carries this topic both ways without being told (it is not one of `[link] out` / `in`).
 
 use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use pixelnav_bus::{Bus, BusError, Source, Subscriber};
-use pixelnav_supervisor::control::Status;
+use pixelnav_bus::{Bus, BusError, Publisher, Source, Subscriber};
+use pixelnav_supervisor::control::{self, Request, Status};
 use pixelnav_types::topics;
 use serde::{Deserialize, Serialize};
 
@@ -81,6 +83,81 @@ pub fn hostname() -> String {
         .unwrap_or_else(|_| "unknown".into())
 }
 
+/// This host's report to the others, every [`PERIOD`].
+pub struct HostSender {
+    publisher: Publisher<(), [u8]>,
+    hostname: String,
+    /// The supervisor's latest answer (see [`watch_supervisor`]).
+    status: Arc<Mutex<Option<Status>>>,
+    last: Option<Instant>,
+    too_large_told: bool,
+}
+
+impl HostSender {
+    /// Opens the `host` topic (before the link bridges it: contract limits) and starts asking the
+    /// supervisor of the bus's pipeline for its status until `stop`.
+    pub fn open(bus: &Bus, stop: Arc<AtomicBool>) -> anyhow::Result<HostSender> {
+        Ok(HostSender {
+            publisher: bus.slice_publisher(&topics::HOST, MAX_BYTES)?,
+            hostname: hostname(),
+            status: watch_supervisor(bus.pipeline().as_str().to_string(), stop)?,
+            last: None,
+            too_large_told: false,
+        })
+    }
+
+    /// Whether a period has passed since the last report.
+    pub fn due(&self) -> bool {
+        self.last.is_none_or(|t| t.elapsed() >= PERIOD)
+    }
+
+    /// Sends this host's report with what the link saw.
+    pub fn send(&mut self, link: LinkReport) -> anyhow::Result<()> {
+        self.last = Some(Instant::now());
+        let report = HostReport {
+            hostname: self.hostname.clone(),
+            status: (self.status.lock())
+                .unwrap_or_else(|p| p.into_inner())
+                .clone(),
+            link,
+        };
+        let json = serde_json::to_vec(&report)?;
+        if json.len() <= MAX_BYTES {
+            self.publisher.send_copy((), &json)?;
+        } else if !self.too_large_told {
+            self.too_large_told = true;
+            eprintln!(
+                "link: this host's report is {} bytes, over the {MAX_BYTES} the host topic holds: the peer will not see it",
+                json.len()
+            );
+        }
+        Ok(())
+    }
+}
+
+/// This host's supervisor's status, asked for on a thread of its own every [`PERIOD`] (a slow
+/// answer must not hold up the link's loop); `None` while it does not answer.
+fn watch_supervisor(
+    pipeline: String,
+    stop: Arc<AtomicBool>,
+) -> anyhow::Result<Arc<Mutex<Option<Status>>>> {
+    let latest = Arc::new(Mutex::new(None));
+    let out = latest.clone();
+    std::thread::Builder::new()
+        .name("link-status".into())
+        .spawn(move || {
+            while !stop.load(Ordering::Relaxed) {
+                let status = control::request(&pipeline, &Request::Status, Duration::from_secs(1))
+                    .ok()
+                    .and_then(|v| serde_json::from_value::<Status>(v).ok());
+                *out.lock().unwrap_or_else(|p| p.into_inner()) = status;
+                std::thread::sleep(PERIOD);
+            }
+        })
+        .map_err(|e| anyhow::anyhow!("cannot start the link's status thread: {e}"))?;
+    Ok(latest)
+}
+
 /// The latest report of every host heard on the `host` topic.
 pub struct HostReports {
     subscriber: Subscriber<(), [u8]>,
@@ -103,9 +180,11 @@ impl HostReports {
         &self.subscriber
     }
 
-    /// Takes in every report that arrived since the last call.
-    pub fn poll(&mut self) -> Result<(), BusError> {
+    /// Takes in every report that arrived since the last call; whether any did.
+    pub fn poll(&mut self) -> Result<bool, BusError> {
+        let mut news = false;
         while let Some(s) = self.subscriber.receive()? {
+            news = true;
             match serde_json::from_slice::<HostReport>(s.payload()) {
                 Ok(r) => {
                     self.latest.insert(r.id(), r);
@@ -113,7 +192,7 @@ impl HostReports {
                 Err(_) => self.unreadable += 1,
             }
         }
-        Ok(())
+        Ok(news)
     }
 
     /// The latest report of each host, in host order.

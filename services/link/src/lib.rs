@@ -20,6 +20,8 @@ mod drops;
 pub mod host;
 #[cfg(feature = "zenoh")]
 mod service;
+#[cfg(feature = "zenoh")]
+mod wake;
 pub mod watch;
 #[cfg(feature = "zenoh")]
 mod zenoh_config;
@@ -80,6 +82,28 @@ impl LinkReport {
         let text = std::fs::read_to_string(path)
             .map_err(|e| anyhow::anyhow!("{}: {e} (did the link stop cleanly?)", path.display()))?;
         serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+    }
+
+    /// One line per topic and the carrier's drops, as the link prints them at exit.
+    pub fn summary_lines(&self) -> Vec<String> {
+        let mut lines: Vec<String> = (self.topics.iter())
+            .map(|t| {
+                let hop = match (t.hop_p50_us, t.hop_p99_us) {
+                    (Some(p50), Some(p99)) => format!(", hop p50 {p50:.0} us p99 {p99:.0} us"),
+                    _ => String::new(),
+                };
+                format!(
+                    "{} {} {} samples, {} frame ids skipped{hop}",
+                    t.direction, t.topic, t.samples, t.frame_gaps
+                )
+            })
+            .collect();
+        let drops = self.inbox_drops.map(|n| n.to_string());
+        lines.push(format!(
+            "carrier inbox drops {}",
+            drops.unwrap_or_else(|| "not counted".into())
+        ));
+        lines
     }
 
     /// What the link saw of `topic` in `direction` ("out" or "in").

@@ -1,24 +1,24 @@
 //! The link's event loop: discovery on a tick, propagation on every wake (a local sample, a
 //! carrier signal), counts and hops of every carried topic.
 
-use std::io::Write as _;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, anyhow};
+use anyhow::{Result, anyhow};
 use iceoryx2::prelude::*;
 use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
 use iceoryx2_link::Link;
 use iceoryx2_link_tunnel::Tunnel;
 use pixelnav_bus::{BusError, EventLoop, Flow, Node, Source, Task, Wake};
 use pixelnav_supervisor::config::{LinkSettings, PipelineConfig};
-use pixelnav_supervisor::control::{self, Request, Status};
 use pixelnav_types::{monotonic_ns, topics};
 
 use crate::delay::Delayed;
+use crate::host::HostSender;
+use crate::wake::forward_wakes;
 use crate::watch::{self, TopicCounts, Watch};
-use crate::{HostReport, LinkArgs, LinkReport, TopicReport, drops, host, zenoh_config};
+use crate::{LinkArgs, LinkReport, drops, zenoh_config};
 
 type ZenohLink = Link<ipc::Service, Tunnel<Delayed<ZenohCarrier>>>;
 
@@ -38,16 +38,6 @@ struct LinkTask<'w> {
     /// Whether the carrier's drops are counted (see [`drops`]).
     counted: bool,
     host: HostSender,
-}
-
-/// This host's report to the others ([`crate::host`]), every [`host::PERIOD`].
-struct HostSender {
-    publisher: pixelnav_bus::Publisher<(), [u8]>,
-    hostname: String,
-    /// The supervisor's latest answer (see [`watch_supervisor`]).
-    status: Arc<Mutex<Option<Status>>>,
-    last: Option<Instant>,
-    too_large_told: bool,
 }
 
 impl LinkTask<'_> {
@@ -83,46 +73,10 @@ impl LinkTask<'_> {
 }
 
 impl LinkTask<'_> {
-    fn send_host_report(&mut self) -> Result<()> {
-        let report = HostReport {
-            hostname: self.host.hostname.clone(),
-            status: (self.host.status.lock())
-                .unwrap_or_else(|p| p.into_inner())
-                .clone(),
-            link: self.report()?,
-        };
-        let json = serde_json::to_vec(&report)?;
-        if json.len() <= host::MAX_BYTES {
-            self.host.publisher.send_copy((), &json)?;
-        } else if !self.host.too_large_told {
-            self.host.too_large_told = true;
-            eprintln!(
-                "link: this host's report is {} bytes, over the {} the host topic holds: the peer will not see it",
-                json.len(),
-                host::MAX_BYTES
-            );
-        }
-        Ok(())
-    }
-
     /// What the link saw so far, per topic.
     fn report(&self) -> Result<LinkReport> {
-        let us = |ns: u64| ns as f64 / 1e3;
         let topics = (self.watches.iter().zip(&self.counts).enumerate())
-            .map(|(i, (w, c))| {
-                let arrivals = i >= self.outbound && !c.hop.is_empty();
-                TopicReport {
-                    topic: w.topic().to_string(),
-                    direction: if i < self.outbound { "out" } else { "in" }.into(),
-                    samples: c.samples,
-                    frame_gaps: c.frame_gaps,
-                    out_of_order: c.out_of_order,
-                    hop_min_us: arrivals.then(|| c.hop_min_ns as f64 / 1e3),
-                    hop_p50_us: arrivals.then(|| us(c.hop.percentile_ns(50.0))),
-                    hop_p99_us: arrivals.then(|| us(c.hop.percentile_ns(99.0))),
-                    hop_max_us: arrivals.then(|| us(c.hop.percentile_ns(100.0))),
-                }
-            })
+            .map(|(i, (w, c))| w.report(c, i >= self.outbound))
             .collect();
         Ok(LinkReport {
             pipeline: self.pipeline.clone(),
@@ -136,34 +90,14 @@ impl LinkTask<'_> {
     }
 }
 
-/// This host's supervisor's status, asked for on a thread of its own every [`host::PERIOD`] (a
-/// slow answer must not hold up the link's loop); `None` while it does not answer.
-fn watch_supervisor(pipeline: String, stop: Arc<AtomicBool>) -> Result<Arc<Mutex<Option<Status>>>> {
-    let latest = Arc::new(Mutex::new(None));
-    let out = latest.clone();
-    std::thread::Builder::new()
-        .name("link-status".into())
-        .spawn(move || {
-            while !stop.load(Ordering::Relaxed) {
-                let status = control::request(&pipeline, &Request::Status, Duration::from_secs(1))
-                    .ok()
-                    .and_then(|v| serde_json::from_value::<Status>(v).ok());
-                *out.lock().unwrap_or_else(|p| p.into_inner()) = status;
-                std::thread::sleep(host::PERIOD);
-            }
-        })
-        .context("cannot start the link's status thread")?;
-    Ok(latest)
-}
-
 impl Task for LinkTask<'_> {
     type Error = anyhow::Error;
 
     fn process(&mut self, _wake: Wake) -> Result<Flow> {
         self.cycle()?;
-        if self.host.last.is_none_or(|t| t.elapsed() >= host::PERIOD) {
-            self.host.last = Some(Instant::now());
-            self.send_host_report()?;
+        if self.host.due() {
+            let link = self.report()?;
+            self.host.send(link)?;
         }
         Ok(Flow::Continue)
     }
@@ -171,49 +105,6 @@ impl Task for LinkTask<'_> {
     fn published(&self) -> u64 {
         self.arrived
     }
-}
-
-/// A pipe whose read end wakes the event loop whenever the carrier signals the link (data or an
-/// offer arrived from the peer): the link's wake listener is process-local, not a descriptor.
-/// If waiting fails, the thread says why in `failed` and asks the service to stop (a closed pipe
-/// would otherwise wake the loop forever).
-fn forward_wakes(
-    mut listener: iceoryx2::port::listener::Listener<iceoryx2_link_backend::WakeService>,
-    stop: Arc<AtomicBool>,
-    failed: Arc<Mutex<Option<String>>>,
-) -> Result<i32> {
-    let mut fds = [0i32; 2];
-    // SAFETY: pipe2 fills the two descriptors it is given.
-    if unsafe { libc::pipe2(fds.as_mut_ptr(), libc::O_NONBLOCK | libc::O_CLOEXEC) } != 0 {
-        return Err(anyhow!(
-            "cannot create the link's wake pipe: {}",
-            std::io::Error::last_os_error()
-        ));
-    }
-    let [read_fd, write_fd] = fds;
-    std::thread::Builder::new()
-        .name("link-wake".into())
-        .spawn(move || {
-            // SAFETY: this thread owns the write end from here on.
-            let mut pipe =
-                unsafe { <std::fs::File as std::os::fd::FromRawFd>::from_raw_fd(write_fd) };
-            while !stop.load(Ordering::Relaxed) {
-                let mut woke = false;
-                if let Err(e) = listener.timed_wait(|_| woke = true, Duration::from_millis(200)) {
-                    *failed.lock().unwrap_or_else(|p| p.into_inner()) =
-                        Some(format!("waiting for the carrier failed: {e:?}"));
-                    pixelnav_bus::request_shutdown();
-                    break;
-                }
-                if woke {
-                    // A full pipe already holds a wake: nothing is lost by a failed write.
-                    let _ = pipe.write(&[1]);
-                }
-            }
-            let _ = &mut listener;
-        })
-        .context("cannot start the link's wake thread")?;
-    Ok(read_fd)
 }
 
 pub fn run(a: LinkArgs) -> Result<()> {
@@ -233,8 +124,9 @@ pub fn run(a: LinkArgs) -> Result<()> {
     let watches = (settings.out.iter().chain(&settings.inbound))
         .map(|t| watch::open(node.bus(), t))
         .collect::<Result<Vec<_>, _>>()?;
+    let stop = Arc::new(AtomicBool::new(false));
     // The host reports go both ways on every link, unasked.
-    let host_publisher = node.bus().slice_publisher(&topics::HOST, host::MAX_BYTES)?;
+    let host = HostSender::open(node.bus(), stop.clone())?;
     let carried: Vec<String> = (settings.topics().chain([topics::HOST.name]))
         .map(|t| node.bus().pipeline().service_name(t))
         .collect();
@@ -258,7 +150,6 @@ pub fn run(a: LinkArgs) -> Result<()> {
     let carrier = Delayed::new(carrier, delay);
     let mut link: ZenohLink = Link::new(link_node, Tunnel::new(carrier, iox))
         .with_filter(move |name| carried.iter().any(|c| c.as_str() == name.as_str()));
-    let stop = Arc::new(AtomicBool::new(false));
     let failed = Arc::new(Mutex::new(None));
     let wake_fd = forward_wakes(
         link.listener()
@@ -297,13 +188,7 @@ pub fn run(a: LinkArgs) -> Result<()> {
         pipeline: pipeline.to_string(),
         settings: &settings,
         counted,
-        host: HostSender {
-            publisher: host_publisher,
-            hostname: host::hostname(),
-            status: watch_supervisor(pipeline.to_string(), stop.clone())?,
-            last: None,
-            too_large_told: false,
-        },
+        host,
     };
     let sources: Vec<&dyn Source> = watches.iter().map(|w| w.source()).collect();
     // A held frame falls due without a wake-up: with a delay injected the loop looks often.
@@ -321,23 +206,9 @@ pub fn run(a: LinkArgs) -> Result<()> {
     }
 
     let report = task.report()?;
-    for t in &report.topics {
-        let hop = match (t.hop_p50_us, t.hop_p99_us) {
-            (Some(p50), Some(p99)) => format!(", hop p50 {p50:.0} us p99 {p99:.0} us"),
-            _ => String::new(),
-        };
-        eprintln!(
-            "link: {} {} {} samples, {} frame ids skipped{hop}",
-            t.direction, t.topic, t.samples, t.frame_gaps
-        );
+    for line in report.summary_lines() {
+        eprintln!("link: {line}");
     }
-    eprintln!(
-        "link: carrier inbox drops {}",
-        report
-            .inbox_drops
-            .map(|n| n.to_string())
-            .unwrap_or_else(|| "not counted".into())
-    );
     if let Some(path) = &a.report_out {
         let json = serde_json::to_vec_pretty(&report)?;
         pixelnav_files::write_atomically(path, &json)?;

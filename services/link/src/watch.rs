@@ -71,6 +71,23 @@ impl Watch {
         self.source.as_ref()
     }
 
+    /// What the link saw of this topic so far; `arrivals`: an in topic (only those are timed).
+    pub fn report(&self, counts: &TopicCounts, arrivals: bool) -> crate::TopicReport {
+        let us = |ns: u64| ns as f64 / 1e3;
+        let timed = arrivals && !counts.hop.is_empty();
+        crate::TopicReport {
+            topic: self.topic.to_string(),
+            direction: if arrivals { "in" } else { "out" }.into(),
+            samples: counts.samples,
+            frame_gaps: counts.frame_gaps,
+            out_of_order: counts.out_of_order,
+            hop_min_us: timed.then(|| counts.hop_min_ns as f64 / 1e3),
+            hop_p50_us: timed.then(|| us(counts.hop.percentile_ns(50.0))),
+            hop_p99_us: timed.then(|| us(counts.hop.percentile_ns(99.0))),
+            hop_max_us: timed.then(|| us(counts.hop.percentile_ns(100.0))),
+        }
+    }
+
     /// Takes every queued sample into `counts`.
     pub fn drain(
         &self,
@@ -85,18 +102,30 @@ impl Watch {
     }
 }
 
+/// A watch of `topic` through `sub`, whose next trace `next` reads.
+fn watching<S: Source + 'static>(
+    topic: &'static str,
+    sub: S,
+    next: impl Fn(&S) -> Result<Option<Trace>, BusError> + 'static,
+) -> Watch {
+    let sub = Rc::new(sub);
+    let reader = sub.clone();
+    Watch {
+        topic,
+        source: sub,
+        next_trace: Box::new(move || next(&reader)),
+    }
+}
+
 fn slice<H: Debug + ZeroCopySend + 'static, T: Debug + ZeroCopySend + 'static>(
     bus: &Bus,
     topic: &topics::Topic<H, [T]>,
     trace: fn(&H) -> &Trace,
 ) -> Result<Watch, BusError> {
-    let sub = Rc::new(bus.slice_subscriber(topic)?);
-    let reader = sub.clone();
-    Ok(Watch {
-        topic: topic.name,
-        source: sub,
-        next_trace: Box::new(move || Ok(reader.receive()?.map(|s| *trace(s.user_header())))),
-    })
+    let sub = bus.slice_subscriber(topic)?;
+    Ok(watching(topic.name, sub, move |s| {
+        Ok(s.receive()?.map(|x| *trace(x.user_header())))
+    }))
 }
 
 fn fixed<P: Debug + ZeroCopySend + 'static>(
@@ -104,13 +133,10 @@ fn fixed<P: Debug + ZeroCopySend + 'static>(
     topic: &topics::Topic<(), P>,
     trace: fn(&P) -> &Trace,
 ) -> Result<Watch, BusError> {
-    let sub = Rc::new(bus.subscriber(topic)?);
-    let reader = sub.clone();
-    Ok(Watch {
-        topic: topic.name,
-        source: sub,
-        next_trace: Box::new(move || Ok(reader.receive()?.map(|s| *trace(s.payload())))),
-    })
+    let sub = bus.subscriber(topic)?;
+    Ok(watching(topic.name, sub, move |s| {
+        Ok(s.receive()?.map(|x| *trace(x.payload())))
+    }))
 }
 
 /// Opens the topic named `name` (one of [`topics::DATA_TOPICS`]) with its contract's limits.

@@ -52,8 +52,9 @@ impl Task for Wiring<'_> {
     fn process(&mut self, _: Wake) -> Result<Flow> {
         let m = &mut self.monitor;
         self.t.observe(m, monotonic_ns())?;
-        self.hosts.poll()?;
-        m.host_reports(&self.hosts);
+        if self.hosts.poll()? {
+            m.host_reports(&self.hosts);
+        }
         if self.last_write.elapsed() >= Duration::from_secs(1) {
             self.last_write = Instant::now();
             if self.args.live {
