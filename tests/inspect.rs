@@ -49,7 +49,12 @@ fn render(dir: &Dir, name: &str, world: &str, pose: &str, extra: &[&str]) -> (St
 }
 
 fn inspect(args: &[&str]) -> serde_json::Value {
-    let (robot, method) = (repo("config/robot.toml"), repo("config/method.toml"));
+    inspect_with("config/method.toml", args)
+}
+
+/// `pixelnav inspect ARGS --json` with the method file `method` (relative to the repository).
+fn inspect_with(method: &str, args: &[&str]) -> serde_json::Value {
+    let (robot, method) = (repo("config/robot.toml"), repo(method));
     let mut all = vec!["inspect"];
     all.extend_from_slice(args);
     all.extend(["--json", "--robot", &robot, "--method", &method]);
@@ -323,49 +328,61 @@ fn match_recovers_the_yaw_of_real_near_pure_rotations() {
         .split_whitespace()
         .map(String::from)
         .collect();
-    let mut errors = Vec::new();
-    for line in read("pairs.csv").lines().skip(1) {
-        let (a, b) = line.split_once(',').unwrap();
-        let ((ra, ta), (rb, tb)) = (&poses[a], &poses[b]);
-        let baseline = (0..3).map(|i| (ta[i] - tb[i]).powi(2)).sum::<f64>().sqrt();
-        if baseline > 0.02 {
-            continue;
+    // The default and the method with the rotation-only model and guided matching, which must
+    // be at least as good where the camera turns on the spot.
+    for method in ["config/method.toml", "config/method-robust-matching.toml"] {
+        let mut errors = Vec::new();
+        for line in read("pairs.csv").lines().skip(1) {
+            let (a, b) = line.split_once(',').unwrap();
+            let ((ra, ta), (rb, tb)) = (&poses[a], &poses[b]);
+            let baseline = (0..3).map(|i| (ta[i] - tb[i]).powi(2)).sum::<f64>().sqrt();
+            if baseline > 0.02 {
+                continue;
+            }
+            // R[0][j] = sum_k rb[k][0] ra[k][j].
+            let r0 = |j: usize| (0..3).map(|k| rb[k][0] * ra[k][j]).sum::<f64>();
+            let truth = r0(2).atan2(r0(0)).to_degrees();
+            let (pa, pb) = (dir.join("images").join(a), dir.join("images").join(b));
+            let r = inspect_with(
+                method,
+                &[
+                    "match",
+                    &pa.display().to_string(),
+                    &pb.display().to_string(),
+                    "--fx",
+                    &cam[0],
+                    "--fy",
+                    &cam[1],
+                    "--cx",
+                    &cam[2],
+                    "--cy",
+                    &cam[3],
+                ],
+            );
+            let err = r["yaw_deg"]
+                .as_f64()
+                .map_or(f64::INFINITY, |y| (y - truth).abs());
+            errors.push((
+                err,
+                format!(
+                    "{a} -> {b}: truth {truth:+.2}, {} ({})",
+                    r["yaw_deg"], r["model"]
+                ),
+            ));
         }
-        // R[0][j] = sum_k rb[k][0] ra[k][j].
-        let r0 = |j: usize| (0..3).map(|k| rb[k][0] * ra[k][j]).sum::<f64>();
-        let truth = r0(2).atan2(r0(0)).to_degrees();
-        let (pa, pb) = (dir.join("images").join(a), dir.join("images").join(b));
-        let r = inspect(&[
-            "match",
-            &pa.display().to_string(),
-            &pb.display().to_string(),
-            "--fx",
-            &cam[0],
-            "--fy",
-            &cam[1],
-            "--cx",
-            &cam[2],
-            "--cy",
-            &cam[3],
-        ]);
-        let err = r["yaw_deg"]
-            .as_f64()
-            .map_or(f64::INFINITY, |y| (y - truth).abs());
-        errors.push((
-            err,
-            format!("{a} -> {b}: truth {truth:+.2}, {}", r["yaw_deg"]),
-        ));
+        errors.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let solved = errors.iter().filter(|(e, _)| *e <= 2.0).count();
+        // When written: 19 of 21 within 2 deg, median 0.61 deg (OpenCV's SIFT at full
+        // resolution: 20, 0.85 deg; XFeat's config: 16, which this bar refuses).
+        assert!(
+            errors.len() >= 10
+                && solved * 5 >= errors.len() * 4
+                && errors[errors.len() / 2].0 < 1.0,
+            "{method}: {solved} of {} solved within 2 deg: {:#?}",
+            errors.len(),
+            errors
+        );
     }
-    errors.sort_by(|x, y| x.0.total_cmp(&y.0));
-    let solved = errors.iter().filter(|(e, _)| *e <= 2.0).count();
-    // When written: 19 of 21 within 2 deg, median 0.61 deg (OpenCV's SIFT at full resolution:
-    // 20, 0.85 deg; XFeat's config: 16, which this bar refuses).
-    assert!(
-        errors.len() >= 10 && solved * 5 >= errors.len() * 4 && errors[errors.len() / 2].0 < 1.0,
-        "{solved} of {} solved within 2 deg: {:#?}",
-        errors.len(),
-        errors
-    );
 }
 
 #[test]

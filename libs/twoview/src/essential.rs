@@ -13,6 +13,8 @@ use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use pixelnav_camera::Intrinsics;
 use serde::{Deserialize, Serialize};
 
+use crate::sampling::{Sampler, iterations_needed};
+
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TwoViewConfig {
@@ -58,6 +60,17 @@ pub struct RelativePose {
     pub inlier_count: usize,
     /// Relative yaw, radians, positive = camera 2 turned left of camera 1.
     pub yaw: f64,
+    /// Which model the pose comes from.
+    pub model: Model,
+}
+
+/// The two-view model a pose was estimated with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Model {
+    /// The essential matrix (the paper): rotation and the direction of travel.
+    Essential,
+    /// The rotation alone ([`crate::rotation`]): no translation, no bearing.
+    Rotation,
 }
 
 impl RelativePose {
@@ -78,9 +91,20 @@ pub fn yaw_from_rotation(r: &Matrix3<f64>) -> f64 {
     r[(0, 2)].atan2(r[(0, 0)])
 }
 
-fn normalized(k: &Intrinsics, p: (f64, f64)) -> Vector3<f64> {
+pub(crate) fn normalized(k: &Intrinsics, p: (f64, f64)) -> Vector3<f64> {
     let (x, y) = k.undistort_to_normalized(p.0, p.1);
     Vector3::new(x, y, 1.0)
+}
+
+/// Matched pixels as rays on the normalised image plane, and the mean focal length (pixels per
+/// normalised unit) that turns pixel thresholds into normalised ones.
+pub(crate) fn normalized_pairs(
+    k: &Intrinsics,
+    p1: &[(f64, f64)],
+    p2: &[(f64, f64)],
+) -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>, f64) {
+    let rays = |p: &[(f64, f64)]| p.iter().map(|p| normalized(k, *p)).collect();
+    (rays(p1), rays(p2), (k.fx + k.fy) / 2.0)
 }
 
 /// Estimates the relative pose from matched pixels `p1[i] <-> p2[i]` of two images taken with
@@ -96,19 +120,11 @@ pub fn estimate_relative_pose(
     if n < 8 {
         return None;
     }
-    let x1: Vec<Vector3<f64>> = p1.iter().map(|p| normalized(k, *p)).collect();
-    let x2: Vec<Vector3<f64>> = p2.iter().map(|p| normalized(k, *p)).collect();
+    let (x1, x2, f) = normalized_pairs(k, p1, p2);
     // A pixel threshold in normalised coordinates; Sampson distance is squared.
-    let f = (k.fx + k.fy) / 2.0;
     let thr2 = (cfg.threshold_px / f).powi(2);
 
-    let mut rng = cfg.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    let mut next = move |m: usize| {
-        rng ^= rng << 13;
-        rng ^= rng >> 7;
-        rng ^= rng << 17;
-        (rng % m as u64) as usize
-    };
+    let mut sampler = Sampler::new(cfg.seed);
     // MSAC: models are ranked by the truncated sum of squared errors, not only the inlier count,
     // so that of the many near-equivalent models at small baselines the tightest one wins.
     let mut best: Option<(Matrix3<f64>, f64)> = None;
@@ -117,15 +133,7 @@ pub fn estimate_relative_pose(
     let mut sample = [0usize; 8];
     while it < iterations {
         it += 1;
-        // Eight distinct indices.
-        let mut filled = 0;
-        while filled < 8 {
-            let c = next(n);
-            if !sample[..filled].contains(&c) {
-                sample[filled] = c;
-                filled += 1;
-            }
-        }
+        sampler.distinct(n, &mut sample);
         // Odd iterations hypothesise planar motion (yaw and a ground-plane translation, what a
         // wheeled robot does) from two matches; even ones the general 8-point model. Planar
         // hypotheses survive near-planar scenes, where the 8-point system degenerates.
@@ -171,9 +179,8 @@ pub fn estimate_relative_pose(
                     (true, true) => (2, 2.0),
                     (true, false) => (8, 2.0),
                 };
-                let denom = (1.0 - w.powi(sample)).max(1e-12).ln();
-                if denom < 0.0 {
-                    let need = draws * ((1.0 - cfg.confidence).ln() / denom).ceil();
+                if let Some(need) = iterations_needed(w, sample, cfg.confidence) {
+                    let need = draws * need;
                     iterations = iterations.min((need as usize).max(it).max(cfg.min_iterations));
                 }
             }
@@ -230,10 +237,11 @@ pub fn estimate_relative_pose(
         translation: t,
         inliers: front,
         inlier_count,
+        model: Model::Essential,
     })
 }
 
-fn skew(t: &Vector3<f64>) -> Matrix3<f64> {
+pub(crate) fn skew(t: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -t.z, t.y, t.z, 0.0, -t.x, -t.y, t.x, 0.0)
 }
 
@@ -400,7 +408,7 @@ fn planar_two_point(
 }
 
 /// Squared Sampson distance of a correspondence to the epipolar constraint.
-fn sampson2(e: &Matrix3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+pub(crate) fn sampson2(e: &Matrix3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
     let ea = e * a;
     let etb = e.transpose() * b;
     let num = b.dot(&ea);
@@ -529,22 +537,26 @@ fn recover_pose(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     fn rot_y(a: f64) -> Matrix3<f64> {
         Matrix3::new(a.cos(), 0.0, a.sin(), 0.0, 1.0, 0.0, -a.sin(), 0.0, a.cos())
     }
 
-    /// Points in front of camera 1, seen from a camera 2 that moved forward and turned left by
-    /// `yaw` (counter-clockwise from above).
     /// The camera and the matched pixels in image 1 and image 2.
-    type Scene = (Intrinsics, Vec<(f64, f64)>, Vec<(f64, f64)>);
+    pub(crate) type Scene = (Intrinsics, Vec<(f64, f64)>, Vec<(f64, f64)>);
 
+    /// Points in front of camera 1, seen from a camera 2 that moved forward (0.5 m) and right
+    /// (0.2 m) and turned left by `yaw` (counter-clockwise from above).
     fn scene(yaw: f64, noise_px: f64, outliers: usize) -> Scene {
+        scene_with(yaw, Vector3::new(0.2, 0.0, 0.5), noise_px, outliers)
+    }
+
+    /// 200 points 3-11 m in front of camera 1, seen from a camera 2 whose centre is `c2` in
+    /// camera-1 coordinates, turned left by `yaw`; `outliers` of them matched to random pixels.
+    pub(crate) fn scene_with(yaw: f64, c2: Vector3<f64>, noise_px: f64, outliers: usize) -> Scene {
         let k = Intrinsics::from_hfov(320, 240, 90.0);
-        // Camera 2's centre in camera-1 coordinates: 0.5 m forward, 0.2 m right.
-        let c2 = Vector3::new(0.2, 0.0, 0.5);
         // Turning left about the up axis (-y) by yaw: camera 2's axes in camera 1 are Rot_y(-yaw).
         let q = rot_y(-yaw);
         let r = q.transpose();

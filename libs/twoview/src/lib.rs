@@ -1,7 +1,15 @@
-//! Two-view geometry: which keypoints of two images show the same thing ([`matching`]), and how
-//! the camera turned between them ([`essential`]).
+//! Two-view geometry: which keypoints of two images show the same thing ([`matching`], and
+//! [`guided`] once a first pose is known), and how the camera turned between them
+//! ([`essential`], the paper's model, and [`rotation`], the rotation alone where the views share
+//! a place).
 
 pub mod essential;
+pub mod guided;
 pub mod matching;
+pub mod rotation;
+mod sampling;
 
-pub use essential::{RelativePose, TwoViewConfig, estimate_relative_pose, yaw_from_rotation};
+pub use essential::{
+    Model, RelativePose, TwoViewConfig, estimate_relative_pose, yaw_from_rotation,
+};
+pub use rotation::{RotationOnlyConfig, estimate_motion};

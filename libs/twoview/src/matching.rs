@@ -79,7 +79,7 @@ pub fn mutual_nearest(a: &[f32], b: &[f32], dim: usize, cfg: &MatchConfig) -> Ve
 
 /// A dot product in eight independent sums, which the compiler turns into vector instructions
 /// (one running sum must be added in order, and stays scalar).
-fn dot(a: &[f32], b: &[f32]) -> f32 {
+pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
     let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
     let tail: f32 = ca
         .remainder()

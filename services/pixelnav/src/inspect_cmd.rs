@@ -366,8 +366,8 @@ fn points_of(f: &pixelnav_features::FrameFeatures) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// Matches and pose between two feature sets: the subgoal stage's own (the paper's) two-view
-/// step, with the method's `[subgoal]` settings.
+/// Matches and pose between two feature sets: the subgoal stage's own two-view step (the
+/// paper's with the method's additions), with the method's `[subgoal]` settings.
 pub fn two_view(
     k: &pixelnav_camera::Intrinsics,
     fa: &pixelnav_features::FrameFeatures,
@@ -376,7 +376,7 @@ pub fn two_view(
 ) -> Result<pixelnav_subgoal::paper::TwoView> {
     let cfg = pixelnav_subgoal::load_config(method)?;
     let (pa, pb) = (points_of(fa), points_of(fb));
-    Ok(pixelnav_subgoal::paper::two_view(
+    Ok(pixelnav_subgoal::geometry::two_view(
         k,
         &pixelnav_subgoal::Features {
             points: &pa,
@@ -388,8 +388,16 @@ pub fn two_view(
             descriptors: &fb.descriptors,
             dim: fb.dim,
         },
-        &cfg.paper,
+        &cfg,
     ))
+}
+
+/// How `inspect match` names the model a pose came from.
+fn model_name(model: pixelnav_twoview::Model) -> &'static str {
+    match model {
+        pixelnav_twoview::Model::Essential => "essential",
+        pixelnav_twoview::Model::Rotation => "rotation",
+    }
 }
 
 /// Two images of one camera (so of one size), for the commands that match them.
@@ -456,10 +464,11 @@ fn match_cmd(a: MatchArgs) -> Result<()> {
         4,
         &match &pose {
             Some(p) => format!(
-                "yaw {:+.2} deg (B left of A > 0), {} inliers of {} matches",
+                "yaw {:+.2} deg (B left of A > 0), {} inliers of {} matches, {}",
                 p.yaw.to_degrees(),
                 p.inlier_count,
-                matches.len()
+                matches.len(),
+                model_name(p.model)
             ),
             None => format!("no pose: {} matches", matches.len()),
         },
@@ -482,6 +491,7 @@ fn match_cmd(a: MatchArgs) -> Result<()> {
         "inliers": pose.as_ref().map(|p| p.inlier_count),
         "yaw_deg": yaw_deg,
         "yaw_convention": "rotation of B relative to A about the vertical axis; positive = B turned left (counter-clockwise from above)",
+        "model": pose.as_ref().map(|p| model_name(p.model)),
         "essential": pose.as_ref().map(|p| mat(&p.essential)),
         "rotation": pose.as_ref().map(|p| mat(&p.rotation)),
         "translation": pose.as_ref().map(|p| [p.translation.x, p.translation.y, p.translation.z]),

@@ -1,6 +1,7 @@
 //! `[subgoal]`: the paper's keys at the top level, each extension in its own table with an
 //! `enabled` flag (`[subgoal.fallback]`, `[subgoal.bearing]`, `[subgoal.hold]`,
-//! `[subgoal.detour]`). All off, the stage is the paper's.
+//! `[subgoal.detour]`, `[subgoal.rotation_only]`, `[subgoal.guided]`). All off, the stage is the
+//! paper's.
 
 use std::path::Path;
 
@@ -13,6 +14,8 @@ use crate::detour::DetourConfig;
 use crate::fallback::FallbackConfig;
 use crate::hold::HoldConfig;
 use crate::paper::PaperConfig;
+use pixelnav_twoview::RotationOnlyConfig;
+use pixelnav_twoview::guided::GuidedConfig;
 
 /// The `[subgoal]` section.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
@@ -23,6 +26,8 @@ pub struct SubgoalConfig {
     pub bearing: BearingConfig,
     pub hold: HoldConfig,
     pub detour: DetourConfig,
+    pub rotation_only: RotationOnlyConfig,
+    pub guided: GuidedConfig,
 }
 
 impl SubgoalConfig {
@@ -54,6 +59,14 @@ impl SubgoalConfig {
             detour: DetourConfig {
                 enabled: false,
                 ..self.detour
+            },
+            rotation_only: RotationOnlyConfig {
+                enabled: false,
+                ..self.rotation_only
+            },
+            guided: GuidedConfig {
+                enabled: false,
+                ..self.guided
             },
         }
     }
@@ -90,6 +103,8 @@ impl<'de> Deserialize<'de> for SubgoalConfig {
             bearing: extension(&mut table, "bearing").map_err(D::Error::custom)?,
             hold: extension(&mut table, "hold").map_err(D::Error::custom)?,
             detour: extension(&mut table, "detour").map_err(D::Error::custom)?,
+            rotation_only: extension(&mut table, "rotation_only").map_err(D::Error::custom)?,
+            guided: extension(&mut table, "guided").map_err(D::Error::custom)?,
             paper: PaperConfig::deserialize(toml::Value::Table(table))
                 .map_err(|e| D::Error::custom(e.message()))?,
         })
@@ -117,7 +132,9 @@ impl pixelnav_config::Section for SubgoalConfig {
         self.paper.validate()?;
         self.bearing.validate()?;
         self.hold.validate()?;
-        self.detour.validate()
+        self.detour.validate()?;
+        self.rotation_only.validate()?;
+        self.guided.validate()
     }
 }
 
@@ -153,6 +170,7 @@ mod tests {
         assert!(load_config(shipped("method.toml")).is_ok());
         assert!(load_config(shipped("method-tight-gaps.toml")).is_ok());
         assert!(load_config(shipped("method-xfeat.toml")).is_ok());
+        assert!(load_config(shipped("method-robust-matching.toml")).is_ok());
         let bad = |f: fn(&mut SubgoalConfig)| {
             let mut c = SubgoalConfig::default();
             f(&mut c);
@@ -164,6 +182,11 @@ mod tests {
         assert!(bad(|c| c.paper.max_alpha_deg = 90.0).starts_with("subgoal.max_alpha_deg:"));
         assert!(bad(|c| c.hold.max_age_s = -1.0).starts_with("subgoal.hold.max_age_s:"));
         assert!(bad(|c| c.detour.step_deg = 0.0).starts_with("subgoal.detour.step_deg:"));
+        assert!(
+            bad(|c| c.rotation_only.threshold_px = -1.0)
+                .starts_with("subgoal.rotation_only.threshold_px:")
+        );
+        assert!(bad(|c| c.guided.ratio = 1.5).starts_with("subgoal.guided.ratio:"));
         assert!(
             bad(|c| {
                 c.bearing.lookahead_m = 1.5;

@@ -8,7 +8,8 @@
 //!   `enabled` flag: [`fallback`] (nodes nearer on the path when the subgoal image does not
 //!   match), [`bearing`] (steer toward a place on the route ahead), [`hold`] (the last angle,
 //!   turned by odometry, when matching fails), [`detour`] (side rays around an obstacle, with
-//!   clearance, keeping their side).
+//!   clearance, keeping their side), [`geometry`] (the rotation-only model and guided matching
+//!   beside the paper's essential matrix).
 //! - [`SubgoalStage`]: the composition and its per-run state; [`SubgoalStage::select`] is what
 //!   the service, `pixelnav inspect subgoal` and `pixelnav bench perception` run.
 //! - [`floor`]: ground projection of mask pixels and obstacle edges (to be replaced by the shared
@@ -20,6 +21,7 @@ pub mod detour;
 mod error;
 pub mod fallback;
 pub mod floor;
+pub mod geometry;
 pub mod hold;
 pub mod nodes;
 pub mod paper;

@@ -142,12 +142,33 @@ pub fn two_view(
     subgoal: &Features,
     cfg: &PaperConfig,
 ) -> TwoView {
-    let matches = mutual_nearest(
+    let matches = match_keypoints(current, subgoal, cfg);
+    pose_from_matches(k, current, subgoal, matches, cfg, &estimate_relative_pose)
+}
+
+/// Mutual nearest neighbours of the two images' descriptors (`a` indexes the current image).
+pub fn match_keypoints(current: &Features, subgoal: &Features, cfg: &PaperConfig) -> Vec<Match> {
+    mutual_nearest(
         current.descriptors,
         subgoal.descriptors,
         current.dim,
         &cfg.matching,
-    );
+    )
+}
+
+/// A relative-pose estimator: the camera, matched pixels of image 1 and 2, RANSAC's settings.
+pub type Estimator<'a> =
+    &'a dyn Fn(&Intrinsics, &[(f64, f64)], &[(f64, f64)], &TwoViewConfig) -> Option<RelativePose>;
+
+/// `matches` and, with enough of them, the pose `estimate` finds from them.
+pub fn pose_from_matches(
+    k: &Intrinsics,
+    current: &Features,
+    subgoal: &Features,
+    matches: Vec<Match>,
+    cfg: &PaperConfig,
+    estimate: Estimator,
+) -> TwoView {
     if !cfg.enough_matches(matches.len()) {
         return TwoView {
             matches,
@@ -156,7 +177,7 @@ pub fn two_view(
     }
     let p1: Vec<(f64, f64)> = matches.iter().map(|m| current.points[m.a]).collect();
     let p2: Vec<(f64, f64)> = matches.iter().map(|m| subgoal.points[m.b]).collect();
-    let pose = estimate_relative_pose(k, &p1, &p2, &cfg.two_view);
+    let pose = estimate(k, &p1, &p2, &cfg.two_view);
     TwoView { matches, pose }
 }
 

@@ -13,7 +13,7 @@ use crate::detour::{Side, choose_pixel, detour_side};
 use crate::floor::FloorView;
 use crate::hold::AlphaHold;
 use crate::nodes::{NodeCache, TaughtRoute};
-use crate::paper::{Features, PixelChoice, TwoView, Yaw, YawStatus, two_view, yaw_of};
+use crate::paper::{Features, PixelChoice, TwoView, Yaw, YawStatus, yaw_of};
 use crate::{SubgoalConfig, SubgoalError, fallback};
 
 /// The current frame's features.
@@ -219,7 +219,7 @@ impl<R: TaughtRoute> SubgoalStage<R> {
         let mut yaw_to = |n: u32| {
             let image = nodes.get(&*route, n);
             let node_features = image.features(dim);
-            let tv = two_view(&k, &frame.features, &node_features, &cfg.paper);
+            let tv = crate::geometry::two_view(&k, &frame.features, &node_features, cfg);
             if !tried.iter().any(|(m, _)| *m == n) {
                 tried.push((n, keypoint_matches(&tv, &frame.features, &node_features)));
             }
