@@ -97,7 +97,7 @@ impl Default for FeaturePoint {
 /// Keypoints and descriptors of one frame. Payload: `[FeaturePoint]`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("pixelnav.FeaturesHeader.v1")]
+#[type_name("pixelnav.FeaturesHeader.v2")]
 pub struct FeaturesHeader {
     pub trace: Trace,
     /// Size of the image the coordinates refer to.
@@ -108,6 +108,10 @@ pub struct FeaturesHeader {
     /// Fingerprint of the extractor that made the descriptors (0: not stated); a graph built by
     /// another is refused.
     pub extractor: u32,
+    /// Image pixels per pixel of the extractor's input (it found the keypoints at its own
+    /// resolution, scaled to the image's): pixel thresholds on keypoints are meant in the
+    /// extractor's pixels (0: the same as 1).
+    pub keypoint_scale: f32,
 }
 
 /// A global (place-recognition) descriptor of one frame, L2-normalised. Payload: `[f32]`.

@@ -87,6 +87,9 @@ impl pixelnav_config::Section for FeaturesConfig {
 pub struct FrameFeatures {
     pub width: u32,
     pub height: u32,
+    /// Image pixels per pixel of the model's input, where the keypoints were found (their
+    /// precision is in those pixels).
+    pub keypoint_scale: f32,
     pub keypoints: Vec<Keypoint>,
     /// `keypoints.len() * dim`, each row L2-normalised.
     pub descriptors: Vec<f32>,
@@ -290,6 +293,7 @@ impl Extractor {
                 FrameFeatures {
                     width: width as u32,
                     height: height as u32,
+                    keypoint_scale: (sx + sy) / 2.0,
                     keypoints: kps,
                     descriptors,
                     dim,

@@ -69,6 +69,7 @@ impl FeaturesOutput {
             image_height: f.height,
             descriptor_dim: self.dim as u32,
             extractor: self.extractor,
+            keypoint_scale: f.keypoint_scale,
         }
     }
 

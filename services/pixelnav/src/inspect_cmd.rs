@@ -388,7 +388,7 @@ pub fn two_view(
             descriptors: &fb.descriptors,
             dim: fb.dim,
         },
-        &cfg,
+        &cfg.at_keypoint_scale(fa.keypoint_scale as f64),
     ))
 }
 
@@ -533,6 +533,7 @@ fn subgoal_cmd(a: SubgoalArgs) -> Result<()> {
         },
         width: img.width,
         height: img.height,
+        keypoint_scale: fa.keypoint_scale as f64,
         capture_ns: 0,
     });
     let yaw = selection

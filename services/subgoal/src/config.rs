@@ -40,6 +40,19 @@ impl SubgoalConfig {
         self
     }
 
+    /// The same settings with every pixel threshold on keypoints (the two-view steps') given for
+    /// keypoints `scale` image pixels apart per extractor pixel: the thresholds are meant in the
+    /// extractor's pixels, where keypoint precision lives (a 640x480 camera with a 320x240 model
+    /// doubles them).
+    pub fn at_keypoint_scale(&self, scale: f64) -> SubgoalConfig {
+        let mut c = *self;
+        c.paper.two_view.threshold_px *= scale;
+        c.rotation_only.threshold_px *= scale;
+        c.rotation_only.sigma_px *= scale;
+        c.guided.threshold_px *= scale;
+        c
+    }
+
     /// The same settings with every extension off: the paper's stage.
     pub fn paper_only(&self) -> SubgoalConfig {
         SubgoalConfig {
@@ -194,6 +207,28 @@ mod tests {
             })
             .starts_with("subgoal.bearing.tries:")
         );
+    }
+
+    #[test]
+    fn keypoint_thresholds_are_in_the_extractors_pixels() {
+        let c = SubgoalConfig::default();
+        let twice = c.at_keypoint_scale(2.0);
+        assert_eq!(
+            twice.paper.two_view.threshold_px,
+            2.0 * c.paper.two_view.threshold_px
+        );
+        assert_eq!(
+            (
+                twice.rotation_only.threshold_px,
+                twice.rotation_only.sigma_px
+            ),
+            (
+                2.0 * c.rotation_only.threshold_px,
+                2.0 * c.rotation_only.sigma_px
+            )
+        );
+        assert_eq!(twice.guided.threshold_px, 2.0 * c.guided.threshold_px);
+        assert_eq!(c.at_keypoint_scale(1.0), c);
     }
 
     #[test]

@@ -23,6 +23,8 @@ pub struct Frame<'a> {
     /// The size of the image the keypoints are in.
     pub width: u32,
     pub height: u32,
+    /// Image pixels per pixel of the extractor's input ([`FeaturesHeader::keypoint_scale`]).
+    pub keypoint_scale: f64,
     pub capture_ns: u64,
 }
 
@@ -55,6 +57,10 @@ impl FeatureBuffers {
             },
             width: header.image_width,
             height: header.image_height,
+            keypoint_scale: match header.keypoint_scale {
+                s if s > 0.0 => s as f64,
+                _ => 1.0,
+            },
             capture_ns: header.trace.capture_ns,
         }
     }
@@ -214,12 +220,13 @@ impl<R: TaughtRoute> SubgoalStage<R> {
             ..
         } = self;
         let k = camera.intrinsics.scaled(frame.width, frame.height);
+        let scaled = cfg.at_keypoint_scale(frame.keypoint_scale);
         let dim = route.descriptor_dim();
         tried.clear();
         let mut yaw_to = |n: u32| {
             let image = nodes.get(&*route, n);
             let node_features = image.features(dim);
-            let tv = crate::geometry::two_view(&k, &frame.features, &node_features, cfg);
+            let tv = crate::geometry::two_view(&k, &frame.features, &node_features, &scaled);
             if !tried.iter().any(|(m, _)| *m == n) {
                 tried.push((n, keypoint_matches(&tv, &frame.features, &node_features)));
             }
