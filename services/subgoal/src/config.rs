@@ -184,6 +184,7 @@ mod tests {
         assert!(load_config(shipped("method-tight-gaps.toml")).is_ok());
         assert!(load_config(shipped("method-xfeat.toml")).is_ok());
         assert!(load_config(shipped("method-robust-matching.toml")).is_ok());
+        assert!(load_config(shipped("method-aliked-t16.toml")).is_ok());
         let bad = |f: fn(&mut SubgoalConfig)| {
             let mut c = SubgoalConfig::default();
             f(&mut c);
