@@ -105,18 +105,22 @@ impl RecordFlags {
     }
 }
 
-/// The demo's run under `out` (recorded where `record` says), with its progress drawn as
-/// `label`; the terminal, whose bar the caller finishes.
+/// The demo's run under `out` with the method file `method` (recorded where `record` says),
+/// with its progress drawn as `label`; the terminal, whose bar the caller finishes.
 pub(crate) fn demo_run(
     out: &Path,
+    method: &Path,
     quiet: bool,
     record: Option<pixelnav_eval::RecordTo>,
     split: bool,
     label: &'static str,
 ) -> Result<(pixelnav_eval::Demo, Terminal)> {
+    if !method.is_file() {
+        anyhow::bail!("{}: method file not found (--method)", method.display());
+    }
     let ctx = RunContext {
         robot: "config/robot.toml".into(),
-        method: "config/method.toml".into(),
+        method: method.to_path_buf(),
         seed: 1,
         config: ConfigDir::default(),
         chaos: None,
@@ -304,14 +308,20 @@ fn link_table(run_dir: &Path) -> Result<String> {
 }
 
 /// `pixelnav demo`: one run of the full pipeline, as processes, on Space 1 with a target obstacle.
-pub fn demo(out: &Path, quiet: bool, flags: &RecordFlags, split: bool) -> Result<()> {
+pub fn demo(
+    out: &Path,
+    method: &Path,
+    quiet: bool,
+    flags: &RecordFlags,
+    split: bool,
+) -> Result<()> {
     if split && !cfg!(feature = "link") {
         anyhow::bail!(
             "--split: this pixelnav was built without the link between hosts; build it with `cargo build --release --features link`"
         );
     }
     let record = flags.record_to(out, false)?;
-    let (d, mut terminal) = demo_run(out, quiet, record, split, "demo")?;
+    let (d, mut terminal) = demo_run(out, method, quiet, record, split, "demo")?;
     terminal.finish_bar();
     let (r, m) = (&d.result, &d.metrics);
     println!(

@@ -43,6 +43,10 @@ enum Command {
         out: std::path::PathBuf,
         #[arg(long)]
         quiet: bool,
+        /// The method file of every stage (another extractor, the paper's cost alone, ...); the
+        /// taught graph is rebuilt when its extractor differs.
+        #[arg(long, default_value = "config/method.toml")]
+        method: std::path::PathBuf,
         #[command(flatten)]
         record: eval_cmd::RecordFlags,
         /// Run the pipeline as two hosts on this computer (robot: simulator and controller;
@@ -128,9 +132,10 @@ fn main() {
         Command::Demo {
             out,
             quiet,
+            method,
             record,
             split,
-        } => eval_cmd::demo(&out, quiet, &record, split),
+        } => eval_cmd::demo(&out, &method, quiet, &record, split),
         Command::Latency(a) => pixelnav_monitor::service::run(a),
         Command::Record(c) => record_cmd::run(c),
         Command::Status(a) => pipeline_cmd::status(a),

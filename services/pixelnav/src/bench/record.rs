@@ -88,7 +88,14 @@ fn run_demo(out: &Path, compression: Option<&str>, rerun: bool) -> Result<RunCos
     if let Some(r) = &record {
         let _ = std::fs::remove_dir_all(&r.dir);
     }
-    let (d, mut terminal) = crate::eval_cmd::demo_run(out, true, record, false, "bench record")?;
+    let (d, mut terminal) = crate::eval_cmd::demo_run(
+        out,
+        std::path::Path::new("config/method.toml"),
+        true,
+        record,
+        false,
+        "bench record",
+    )?;
     terminal.finish_bar();
     let log_path = out.join("run/supervisor.log");
     let log = std::fs::read_to_string(&log_path)
