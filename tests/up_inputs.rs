@@ -68,3 +68,24 @@ fn the_default_pipeline_looks_for_the_graph_the_demo_writes() {
         pixelnav_eval::demo_graph(demo_out).display().to_string()
     );
 }
+
+#[test]
+fn a_demo_with_a_missing_method_file_is_one_line_naming_it() {
+    let out = common::scratch("demo-method");
+    let err = run_err(&[
+        "demo",
+        "--quiet",
+        "--method",
+        "config/no-such-method.toml",
+        "--out",
+        &out.display().to_string(),
+    ]);
+    assert!(
+        err.contains("config/no-such-method.toml: method file not found (--method)"),
+        "{err}"
+    );
+    assert!(
+        !out.join("space1").exists(),
+        "nothing taught before the method file was checked"
+    );
+}
