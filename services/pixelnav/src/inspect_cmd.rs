@@ -389,6 +389,7 @@ pub fn two_view(
             dim: fb.dim,
         },
         &cfg.at_keypoint_scale(fa.keypoint_scale as f64),
+        None,
     ))
 }
 

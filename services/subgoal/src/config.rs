@@ -1,7 +1,7 @@
 //! `[subgoal]`: the paper's keys at the top level, each extension in its own table with an
 //! `enabled` flag (`[subgoal.fallback]`, `[subgoal.bearing]`, `[subgoal.hold]`,
-//! `[subgoal.detour]`, `[subgoal.rotation_only]`, `[subgoal.guided]`). All off, the stage is the
-//! paper's.
+//! `[subgoal.detour]`, `[subgoal.rotation_only]`, `[subgoal.guided]`,
+//! `[subgoal.rotation_prior]`). All off, the stage is the paper's.
 
 use std::path::Path;
 
@@ -14,6 +14,7 @@ use crate::detour::DetourConfig;
 use crate::fallback::FallbackConfig;
 use crate::hold::HoldConfig;
 use crate::paper::PaperConfig;
+use crate::prior::RotationPriorConfig;
 use pixelnav_twoview::RotationOnlyConfig;
 use pixelnav_twoview::guided::GuidedConfig;
 
@@ -28,6 +29,7 @@ pub struct SubgoalConfig {
     pub detour: DetourConfig,
     pub rotation_only: RotationOnlyConfig,
     pub guided: GuidedConfig,
+    pub rotation_prior: RotationPriorConfig,
 }
 
 impl SubgoalConfig {
@@ -50,6 +52,7 @@ impl SubgoalConfig {
         c.rotation_only.threshold_px *= scale;
         c.rotation_only.sigma_px *= scale;
         c.guided.threshold_px *= scale;
+        c.rotation_prior.threshold_px *= scale;
         c
     }
 
@@ -80,6 +83,10 @@ impl SubgoalConfig {
             guided: GuidedConfig {
                 enabled: false,
                 ..self.guided
+            },
+            rotation_prior: RotationPriorConfig {
+                enabled: false,
+                ..self.rotation_prior
             },
         }
     }
@@ -118,6 +125,7 @@ impl<'de> Deserialize<'de> for SubgoalConfig {
             detour: extension(&mut table, "detour").map_err(D::Error::custom)?,
             rotation_only: extension(&mut table, "rotation_only").map_err(D::Error::custom)?,
             guided: extension(&mut table, "guided").map_err(D::Error::custom)?,
+            rotation_prior: extension(&mut table, "rotation_prior").map_err(D::Error::custom)?,
             paper: PaperConfig::deserialize(toml::Value::Table(table))
                 .map_err(|e| D::Error::custom(e.message()))?,
         })
@@ -147,7 +155,8 @@ impl pixelnav_config::Section for SubgoalConfig {
         self.hold.validate()?;
         self.detour.validate()?;
         self.rotation_only.validate()?;
-        self.guided.validate()
+        self.guided.validate()?;
+        self.rotation_prior.validate()
     }
 }
 

@@ -9,7 +9,8 @@
 //!   match), [`bearing`] (steer toward a place on the route ahead), [`hold`] (the last angle,
 //!   turned by odometry, when matching fails), [`detour`] (side rays around an obstacle, with
 //!   clearance, keeping their side), [`geometry`] (the rotation-only model and guided matching
-//!   beside the paper's essential matrix).
+//!   beside the paper's essential matrix), [`prior`] (the last rotation to a node, turned by the
+//!   odometry, guiding the matching when the unguided matches give no pose).
 //! - [`SubgoalStage`]: the composition and its per-run state; [`SubgoalStage::select`] is what
 //!   the service, `pixelnav inspect subgoal` and `pixelnav bench perception` run.
 //! - [`floor`]: ground projection of mask pixels and obstacle edges (to be replaced by the shared
@@ -25,6 +26,7 @@ pub mod geometry;
 pub mod hold;
 pub mod nodes;
 pub mod paper;
+pub mod prior;
 pub mod service;
 pub mod stage;
 

@@ -14,6 +14,7 @@ use crate::floor::FloorView;
 use crate::hold::AlphaHold;
 use crate::nodes::{NodeCache, TaughtRoute};
 use crate::paper::{Features, PixelChoice, TwoView, Yaw, YawStatus, yaw_of};
+use crate::prior::RotationMemory;
 use crate::{SubgoalConfig, SubgoalError, fallback};
 
 /// The current frame's features.
@@ -95,6 +96,7 @@ pub struct SubgoalStage<R: TaughtRoute> {
     camera: GroundCamera,
     nodes: NodeCache,
     hold: AlphaHold,
+    rotations: RotationMemory,
     bearing_hold: BearingHold,
     /// The side of the detour in progress, kept until the way along alpha is open again.
     detour: Option<Side>,
@@ -118,6 +120,7 @@ impl<R: TaughtRoute> SubgoalStage<R> {
             camera,
             nodes: NodeCache::default(),
             hold: AlphaHold::default(),
+            rotations: RotationMemory::default(),
             bearing_hold: BearingHold::default(),
             detour: None,
             placed: PlacedWatch::new(),
@@ -157,6 +160,7 @@ impl<R: TaughtRoute> SubgoalStage<R> {
         if self.placed.placed(&odometry) {
             // Placed by hand: a held angle and a detour's hold-off belong to the old place.
             self.hold.reset();
+            self.rotations.reset();
             self.bearing_hold = BearingHold::default();
         }
         self.odometry = Some(odometry);
@@ -217,16 +221,22 @@ impl<R: TaughtRoute> SubgoalStage<R> {
             bearing_hold,
             odometry,
             tried,
+            rotations,
             ..
         } = self;
         let k = camera.intrinsics.scaled(frame.width, frame.height);
         let scaled = cfg.at_keypoint_scale(frame.keypoint_scale);
         let dim = route.descriptor_dim();
         tried.clear();
+        let heading = odometry.map(|o| o.theta as f64);
         let mut yaw_to = |n: u32| {
             let image = nodes.get(&*route, n);
             let node_features = image.features(dim);
-            let tv = crate::geometry::two_view(&k, &frame.features, &node_features, &scaled);
+            let prior = rotations.predict(&scaled.rotation_prior, n, heading, frame.capture_ns);
+            let tv = crate::geometry::two_view(&k, &frame.features, &node_features, &scaled, prior);
+            if let Some(pose) = &tv.pose {
+                rotations.remember(n, pose.rotation, heading, frame.capture_ns);
+            }
             if !tried.iter().any(|(m, _)| *m == n) {
                 tried.push((n, keypoint_matches(&tv, &frame.features, &node_features)));
             }
