@@ -91,6 +91,13 @@ pub fn yaw_from_rotation(r: &Matrix3<f64>) -> f64 {
     r[(0, 2)].atan2(r[(0, 0)])
 }
 
+/// The camera-frame rotation of a view turned left by `yaw` about the vertical axis, the inverse
+/// of [`yaw_from_rotation`].
+pub fn rotation_from_yaw(yaw: f64) -> Matrix3<f64> {
+    let (s, c) = yaw.sin_cos();
+    Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c)
+}
+
 pub(crate) fn normalized(k: &Intrinsics, p: (f64, f64)) -> Vector3<f64> {
     let (x, y) = k.undistort_to_normalized(p.0, p.1);
     Vector3::new(x, y, 1.0)
@@ -116,11 +123,25 @@ pub fn estimate_relative_pose(
     cfg: &TwoViewConfig,
 ) -> Option<RelativePose> {
     assert_eq!(p1.len(), p2.len(), "matched point lists");
-    let n = p1.len();
-    if n < 8 {
+    if p1.len() < 8 {
         return None;
     }
     let (x1, x2, f) = normalized_pairs(k, p1, p2);
+    relative_pose_of_rays(&x1, &x2, f, cfg)
+}
+
+/// [`estimate_relative_pose`] on matches already on the normalised image plane (`f`: the focal
+/// length that turns the pixel threshold into normalised units).
+pub(crate) fn relative_pose_of_rays(
+    x1: &[Vector3<f64>],
+    x2: &[Vector3<f64>],
+    f: f64,
+    cfg: &TwoViewConfig,
+) -> Option<RelativePose> {
+    let n = x1.len();
+    if n < 8 {
+        return None;
+    }
     // A pixel threshold in normalised coordinates; Sampson distance is squared.
     let thr2 = (cfg.threshold_px / f).powi(2);
 
@@ -216,15 +237,15 @@ pub fn estimate_relative_pose(
     let mut inliers: Vec<bool> = (0..n)
         .map(|i| sampson2(&e, &x1[i], &x2[i]) < thr2)
         .collect();
-    let (r, t, _) = recover_pose(&e, &x1, &x2, &inliers)?;
+    let (r, t, _) = recover_pose(&e, x1, x2, &inliers)?;
     // Non-linear refinement of (R, t) on the Sampson error of the inliers: the 8-point solution
     // minimises an algebraic error, which is biased at small baselines.
-    let (r, t) = refine(r, t, &x1, &x2, &inliers, thr2.sqrt() / 2.0);
+    let (r, t) = refine(r, t, x1, x2, &inliers, thr2.sqrt() / 2.0);
     let e = skew(&t) * r;
     inliers = (0..n)
         .map(|i| sampson2(&e, &x1[i], &x2[i]) < thr2)
         .collect();
-    let (r, t, front) = recover_pose(&e, &x1, &x2, &inliers)?;
+    let (r, t, front) = recover_pose(&e, x1, x2, &inliers)?;
     // Points behind a camera are not inliers of the chosen pose.
     let inlier_count = front.iter().filter(|v| **v).count();
     if inlier_count < cfg.min_inliers {
@@ -241,7 +262,7 @@ pub fn estimate_relative_pose(
     })
 }
 
-pub(crate) fn skew(t: &Vector3<f64>) -> Matrix3<f64> {
+fn skew(t: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -t.z, t.y, t.z, 0.0, -t.x, -t.y, t.x, 0.0)
 }
 
@@ -357,21 +378,8 @@ fn planar_two_point(
     a2: &Vector3<f64>,
     b2: &Vector3<f64>,
 ) -> Vec<Matrix3<f64>> {
-    let rot_y = |th: f64| {
-        Matrix3::new(
-            th.cos(),
-            0.0,
-            th.sin(),
-            0.0,
-            1.0,
-            0.0,
-            -th.sin(),
-            0.0,
-            th.cos(),
-        )
-    };
     // t . (R a x b) = 0 for t = (tx, 0, tz): t is perpendicular to n = (R a x b) in the xz plane.
-    let normal = |th: f64, a: &Vector3<f64>, b: &Vector3<f64>| (rot_y(th) * a).cross(b);
+    let normal = |th: f64, a: &Vector3<f64>, b: &Vector3<f64>| (rotation_from_yaw(th) * a).cross(b);
     let g = |th: f64| {
         let (n1, n2) = (normal(th, a1, b1), normal(th, a2, b2));
         n1.x * n2.z - n1.z * n2.x
@@ -399,7 +407,7 @@ fn planar_two_point(
             let n1 = normal(th, a1, b1);
             let t = Vector3::new(-n1.z, 0.0, n1.x);
             if t.norm() > 1e-12 {
-                out.push(skew(&t.normalize()) * rot_y(th));
+                out.push(skew(&t.normalize()) * rotation_from_yaw(th));
             }
         }
         prev = (th, v);
@@ -540,10 +548,6 @@ fn recover_pose(
 pub(crate) mod tests {
     use super::*;
 
-    fn rot_y(a: f64) -> Matrix3<f64> {
-        Matrix3::new(a.cos(), 0.0, a.sin(), 0.0, 1.0, 0.0, -a.sin(), 0.0, a.cos())
-    }
-
     /// The camera and the matched pixels in image 1 and image 2.
     pub(crate) type Scene = (Intrinsics, Vec<(f64, f64)>, Vec<(f64, f64)>);
 
@@ -558,7 +562,7 @@ pub(crate) mod tests {
     pub(crate) fn scene_with(yaw: f64, c2: Vector3<f64>, noise_px: f64, outliers: usize) -> Scene {
         let k = Intrinsics::from_hfov(320, 240, 90.0);
         // Turning left about the up axis (-y) by yaw: camera 2's axes in camera 1 are Rot_y(-yaw).
-        let q = rot_y(-yaw);
+        let q = rotation_from_yaw(-yaw);
         let r = q.transpose();
         let mut s = 12345u64;
         let mut rnd = move || {

@@ -11,7 +11,7 @@ use pixelnav_camera::Intrinsics;
 use serde::{Deserialize, Serialize};
 
 use crate::essential::{Model, RelativePose, normalized};
-use crate::matching::{Match, dot};
+use crate::matching::{Match, MatchConfig, mutual_best};
 
 /// `[subgoal.guided]`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -98,48 +98,11 @@ pub fn guided_matches(
             })
         }
     };
-    let mut col_best = vec![(f32::MIN, usize::MAX); nb];
-    let mut rows = Vec::with_capacity(na);
-    for i in 0..na {
-        let di = &da[i * dim..(i + 1) * dim];
-        let (mut best, mut second, mut bj) = (f32::MIN, f32::MIN, usize::MAX);
-        for (j, col) in col_best.iter_mut().enumerate() {
-            if !gate(i, j) {
-                continue;
-            }
-            let s = dot(di, &db[j * dim..(j + 1) * dim]);
-            if s > best {
-                (second, best, bj) = (best, s, j);
-            } else if s > second {
-                second = s;
-            }
-            if s >= col.0 {
-                *col = (s, i);
-            }
-        }
-        rows.push((best, second, bj));
-    }
-    rows.iter()
-        .enumerate()
-        .filter_map(|(i, &(best, second, bj))| {
-            if bj == usize::MAX || col_best[bj].1 != i || best < cfg.min_similarity {
-                return None;
-            }
-            // A lone candidate passes the ratio test: the geometry already ruled out the rest.
-            if second > f32::MIN {
-                let d1 = (2.0 - 2.0 * best).max(0.0).sqrt();
-                let d2 = (2.0 - 2.0 * second).max(0.0).sqrt();
-                if d1 >= cfg.ratio * d2 {
-                    return None;
-                }
-            }
-            Some(Match {
-                a: i,
-                b: bj,
-                similarity: best,
-            })
-        })
-        .collect()
+    let near = MatchConfig {
+        ratio: cfg.ratio,
+        min_similarity: cfg.min_similarity,
+    };
+    mutual_best(da, db, dim, &near, gate)
 }
 
 #[cfg(test)]

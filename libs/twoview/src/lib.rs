@@ -10,6 +10,7 @@ pub mod rotation;
 mod sampling;
 
 pub use essential::{
-    Model, RelativePose, TwoViewConfig, estimate_relative_pose, yaw_from_rotation,
+    Model, RelativePose, TwoViewConfig, estimate_relative_pose, rotation_from_yaw,
+    yaw_from_rotation,
 };
 pub use rotation::{RotationOnlyConfig, estimate_motion};

@@ -31,18 +31,35 @@ pub struct Match {
 
 /// Mutual nearest neighbours between `a` (na x dim) and `b` (nb x dim).
 pub fn mutual_nearest(a: &[f32], b: &[f32], dim: usize, cfg: &MatchConfig) -> Vec<Match> {
+    mutual_best(a, b, dim, cfg, |_, _| true)
+}
+
+/// Mutual best matches between `a` and `b` among the pairs `(i, j)` that `allowed` admits, with
+/// Lowe's ratio against a row's second-best admitted candidate (a lone candidate passes it): the
+/// whole matrix for [`mutual_nearest`], a band around the pose for guided matching.
+pub(crate) fn mutual_best(
+    a: &[f32],
+    b: &[f32],
+    dim: usize,
+    cfg: &MatchConfig,
+    allowed: impl Fn(usize, usize) -> bool,
+) -> Vec<Match> {
     let (na, nb) = (a.len() / dim, b.len() / dim);
     if na == 0 || nb == 0 {
         return Vec::new();
     }
     // One pass over the similarity matrix, never stored: each row's best and second best, and
     // each column's best so far (ties go to the later row, as before).
-    let mut col_best = vec![(f32::MIN, 0usize); nb];
+    const NONE: usize = usize::MAX;
+    let mut col_best = vec![(f32::MIN, NONE); nb];
     let mut rows = Vec::with_capacity(na);
     for i in 0..na {
         let da = &a[i * dim..(i + 1) * dim];
-        let (mut best, mut second, mut bj) = (f32::MIN, f32::MIN, 0);
+        let (mut best, mut second, mut bj) = (f32::MIN, f32::MIN, NONE);
         for (j, col) in col_best.iter_mut().enumerate() {
+            if !allowed(i, j) {
+                continue;
+            }
             let s = dot(da, &b[j * dim..(j + 1) * dim]);
             if s > best {
                 second = best;
@@ -59,13 +76,13 @@ pub fn mutual_nearest(a: &[f32], b: &[f32], dim: usize, cfg: &MatchConfig) -> Ve
     }
     let mut out = Vec::new();
     for (i, &(best, second, bj)) in rows.iter().enumerate() {
-        if col_best[bj].1 != i || best < cfg.min_similarity {
+        if bj == NONE || col_best[bj].1 != i || best < cfg.min_similarity {
             continue;
         }
         // On unit vectors, distance^2 = 2 - 2 similarity.
         let d1 = (2.0 - 2.0 * best).max(0.0).sqrt();
         let d2 = (2.0 - 2.0 * second).max(0.0).sqrt();
-        if nb > 1 && d1 >= cfg.ratio * d2 {
+        if second > f32::MIN && d1 >= cfg.ratio * d2 {
             continue;
         }
         out.push(Match {
@@ -79,7 +96,7 @@ pub fn mutual_nearest(a: &[f32], b: &[f32], dim: usize, cfg: &MatchConfig) -> Ve
 
 /// A dot product in eight independent sums, which the compiler turns into vector instructions
 /// (one running sum must be added in order, and stays scalar).
-pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
+fn dot(a: &[f32], b: &[f32]) -> f32 {
     let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
     let tail: f32 = ca
         .remainder()

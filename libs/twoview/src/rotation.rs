@@ -13,8 +13,8 @@ use pixelnav_camera::Intrinsics;
 use serde::{Deserialize, Serialize};
 
 use crate::essential::{
-    Model, RelativePose, TwoViewConfig, estimate_relative_pose, normalized_pairs, sampson2,
-    yaw_from_rotation,
+    Model, RelativePose, TwoViewConfig, estimate_relative_pose, normalized_pairs,
+    relative_pose_of_rays, sampson2, yaw_from_rotation,
 };
 use crate::sampling::{Sampler, iterations_needed};
 
@@ -99,11 +99,22 @@ pub fn estimate_rotation(
     cfg: &RotationOnlyConfig,
 ) -> Option<RotationFit> {
     assert_eq!(p1.len(), p2.len(), "matched point lists");
-    let n = p1.len();
+    let (x1, x2, f) = normalized_pairs(k, p1, p2);
+    rotation_of_rays(&x1, &x2, f, two_view, cfg)
+}
+
+/// [`estimate_rotation`] on matches already on the normalised image plane.
+fn rotation_of_rays(
+    x1: &[Vector3<f64>],
+    x2: &[Vector3<f64>],
+    f: f64,
+    two_view: &TwoViewConfig,
+    cfg: &RotationOnlyConfig,
+) -> Option<RotationFit> {
+    let n = x1.len();
     if n < 2 {
         return None;
     }
-    let (x1, x2, f) = normalized_pairs(k, p1, p2);
     let thr2 = (cfg.threshold_px / f).powi(2);
     let score = |r: &Matrix3<f64>| {
         (0..n)
@@ -180,11 +191,13 @@ pub fn estimate_motion(
     two_view: &TwoViewConfig,
     rotation: &RotationOnlyConfig,
 ) -> Option<RelativePose> {
-    let essential = estimate_relative_pose(k, p1, p2, two_view);
     if !rotation.enabled {
-        return essential;
+        return estimate_relative_pose(k, p1, p2, two_view);
     }
-    let Some(rot) = estimate_rotation(k, p1, p2, two_view, rotation) else {
+    assert_eq!(p1.len(), p2.len(), "matched point lists");
+    let (x1, x2, f) = normalized_pairs(k, p1, p2);
+    let essential = relative_pose_of_rays(&x1, &x2, f, two_view);
+    let Some(rot) = rotation_of_rays(&x1, &x2, f, two_view, rotation) else {
         return essential;
     };
     let as_pose = |rot: RotationFit| RelativePose {
@@ -199,7 +212,6 @@ pub fn estimate_motion(
     let Some(e) = essential else {
         return Some(as_pose(rot));
     };
-    let (x1, x2, f) = normalized_pairs(k, p1, p2);
     let var = (rotation.sigma_px / f).powi(2);
     let n = x1.len();
     // The Sampson distance approximates the distance to the model in the four-dimensional space

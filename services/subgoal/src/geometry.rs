@@ -93,10 +93,7 @@ pub fn two_view(
 mod tests {
     use super::*;
     use crate::prior::RotationPriorConfig;
-
-    fn rot_y(a: f64) -> Matrix3<f64> {
-        Matrix3::new(a.cos(), 0.0, a.sin(), 0.0, 1.0, 0.0, -a.sin(), 0.0, a.cos())
-    }
+    use pixelnav_twoview::rotation_from_yaw;
 
     /// The camera, each image's keypoints and each image's descriptors.
     type Scene = (Intrinsics, [Vec<(f64, f64)>; 2], [Vec<f32>; 2]);
@@ -113,7 +110,7 @@ mod tests {
             s ^= s << 17;
             (s % 100_000) as f64 / 100_000.0
         };
-        let r = rot_y(-yaw).transpose();
+        let r = rotation_from_yaw(-yaw).transpose();
         let c2 = Vector3::new(0.1, 0.0, 0.5);
         let proj = |v: Vector3<f64>| (k.fx * v.x / v.z + k.cx, k.fy * v.y / v.z + k.cy);
         let inside = |p: (f64, f64)| p.0 >= 0.0 && p.1 >= 0.0 && p.0 < 320.0 && p.1 < 240.0;
@@ -182,7 +179,7 @@ mod tests {
             unguided.matches.len()
         );
         // The rotation of a frame before, 3 deg off: the pose, and its yaw within a degree.
-        let prior = rot_y(yaw + 3f64.to_radians());
+        let prior = rotation_from_yaw(yaw + 3f64.to_radians());
         let tv = two_view(&k, &cur, &sub, &cfg, Some(prior));
         let pose = tv.pose.expect("a pose with the prior");
         assert!((pose.yaw - yaw).abs() < 1f64.to_radians(), "{}", pose.yaw);

@@ -5,6 +5,7 @@
 //! and the pose is estimated from those matches as from any others.
 
 use nalgebra::Matrix3;
+use pixelnav_twoview::rotation_from_yaw;
 use serde::{Deserialize, Serialize};
 
 /// `[subgoal.rotation_prior]`. Off by default (the paper).
@@ -36,12 +37,6 @@ impl RotationPriorConfig {
             ("subgoal.rotation_prior.max_age_s", self.max_age_s),
         ])
     }
-}
-
-/// A rotation about the camera's vertical axis: the view turned left by `yaw`.
-fn rot_y(yaw: f64) -> Matrix3<f64> {
-    let (s, c) = yaw.sin_cos();
-    Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c)
 }
 
 /// The last rotation found to each of a few nodes: (node, rotation, odometry heading, capture).
@@ -83,7 +78,7 @@ impl RotationMemory {
         self.last
             .iter()
             .find(|(n, _, _, t)| *n == node && at.saturating_sub(*t) <= max_age_ns)
-            .map(|(_, r, then, _)| r * rot_y(-crate::wrap(heading - then)))
+            .map(|(_, r, then, _)| r * rotation_from_yaw(-crate::wrap(heading - then)))
     }
 
     /// Forgets everything (the robot was placed elsewhere).
@@ -105,7 +100,7 @@ mod tests {
         };
         let mut m = RotationMemory::default();
         // The node's view was 0.3 rad to the left; the robot has turned 0.2 rad left since.
-        m.remember(4, rot_y(0.3), Some(1.0), 0);
+        m.remember(4, rotation_from_yaw(0.3), Some(1.0), 0);
         let r = m.predict(&cfg, 4, Some(1.2), 500_000_000).unwrap();
         assert!((yaw_from_rotation(&r) - 0.1).abs() < 1e-9);
         // Too old, another node, no odometry, or off: no prediction.
