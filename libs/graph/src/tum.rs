@@ -82,6 +82,26 @@ pub fn parse(path: &Path, text: &str) -> Result<Vec<TumPose>, GraphError> {
     Ok(out)
 }
 
+impl GroundPlane {
+    /// The heading on the ground (counter-clockwise from the ground's forward axis) of a pose
+    /// whose camera (`Xz`: optical axis z) or body (`Xy`: x) looks along the orientation
+    /// `[qx, qy, qz, qw]`.
+    pub fn heading(self, q: [f64; 4]) -> f64 {
+        let [x, y, z, w] = q;
+        match self {
+            // The rotated z axis, (forward, left) = (z, -x).
+            GroundPlane::Xz => {
+                let (fx, fz) = (2.0 * (x * z + w * y), 1.0 - 2.0 * (x * x + y * y));
+                (-fx).atan2(fz)
+            }
+            GroundPlane::Xy => {
+                let (fx, fy) = (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y + w * z));
+                fy.atan2(fx)
+            }
+        }
+    }
+}
+
 /// A ground-plane pose: x forward, y left (metres), heading theta (radians, counter-clockwise).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PlanarPose {
@@ -112,6 +132,27 @@ pub fn camera_convention_line(p: &PlanarPose, scale: f64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn headings_read_back_what_the_camera_convention_writes() {
+        for theta in [0.0, 0.4, -1.2, 2.9] {
+            let line = camera_convention_line(
+                &PlanarPose {
+                    t: 0.0,
+                    x: 1.0,
+                    y: 2.0,
+                    theta,
+                },
+                1.0,
+            );
+            let p = parse(Path::new("t.tum"), &line).unwrap()[0];
+            let h = GroundPlane::Xz.heading(p.orientation);
+            assert!((h - theta).abs() < 1e-6, "{h} vs {theta}");
+            let half = theta / 2.0;
+            let q = [0.0, 0.0, half.sin(), half.cos()];
+            assert!((GroundPlane::Xy.heading(q) - theta).abs() < 1e-9);
+        }
+    }
 
     #[test]
     fn parses_and_reports_bad_lines() {

@@ -123,24 +123,7 @@ pub struct Extractor {
 
 impl Extractor {
     pub fn new(cfg: FeaturesConfig) -> Result<Extractor, InferenceError> {
-        let model = Model::load(
-            &cfg.model,
-            &cfg.inference,
-            &[TensorSpec {
-                name: Some("image"),
-                rank: 4,
-            }],
-            &[
-                TensorSpec {
-                    name: Some("scores"),
-                    rank: 4,
-                },
-                TensorSpec {
-                    name: Some("descriptors"),
-                    rank: 4,
-                },
-            ],
-        )?;
+        let model = load_dense_model(&cfg.model, &cfg.inference)?;
         let shape = model.input_shapes[0].clone();
         let (height, width) = match shape.as_slice() {
             [_, 3, h, w] if *h > 0 && *w > 0 => (*h as usize, *w as usize),
@@ -301,6 +284,31 @@ impl Extractor {
                 }
             })
     }
+}
+
+/// Loads a dense feature model: input `image` (1, 3, H, W), outputs `scores` and `descriptors`.
+pub fn load_dense_model(
+    path: &std::path::Path,
+    inference: &pixelnav_inference::InferenceConfig,
+) -> Result<Model, InferenceError> {
+    Model::load(
+        path,
+        inference,
+        &[TensorSpec {
+            name: Some("image"),
+            rank: 4,
+        }],
+        &[
+            TensorSpec {
+                name: Some("scores"),
+                rank: 4,
+            },
+            TensorSpec {
+                name: Some("descriptors"),
+                rank: 4,
+            },
+        ],
+    )
 }
 
 /// SHA-256 over the model files' bytes and the global pooling settings, cut to 32 bits: what

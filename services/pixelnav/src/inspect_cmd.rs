@@ -57,6 +57,15 @@ pub struct TraversabilityArgs {
     /// Ground-truth mask (white = traversable), same size as the image.
     #[arg(long)]
     gt: Option<PathBuf>,
+    /// A learned head (`pixelnav traversability learn`): selects mode `learned` unless --mode.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// network, learned or fused (default: the method file's).
+    #[arg(long, value_parser = parse_mode)]
+    mode: Option<pixelnav_traversability::Mode>,
+    /// Write the binary mask (white = traversable, the image's size) here.
+    #[arg(long)]
+    mask_out: Option<PathBuf>,
     #[command(flatten)]
     common: Common,
 }
@@ -201,10 +210,26 @@ pub fn mask_for(img: &Canvas, mask: Option<&Path>, method: &Path) -> Result<Vec<
         }
         None => {
             let cfg = load_validated::<TraversabilityConfig>(method)?;
-            pixelnav_inference::runtime::ensure(cfg.inference.library.as_deref())?;
-            let mut seg = pixelnav_traversability::Segmenter::new(cfg)?;
-            Ok(seg.mask(&img.rgb, img.width as usize, img.height as usize)?)
+            Ok(estimated_mask(img, cfg)?.0)
         }
+    }
+}
+
+/// The mask of the configured estimator (network, learned head or both), and its threshold.
+fn estimated_mask(img: &Canvas, cfg: TraversabilityConfig) -> Result<(Vec<u8>, f32)> {
+    pixelnav_inference::runtime::ensure(cfg.inference.library.as_deref())?;
+    let mut est = pixelnav_traversability::Estimator::new(cfg)?;
+    let mask = est.mask(&img.rgb, img.width as usize, img.height as usize)?;
+    Ok((mask, est.threshold()))
+}
+
+pub fn parse_mode(s: &str) -> Result<pixelnav_traversability::Mode, String> {
+    use pixelnav_traversability::Mode;
+    match s {
+        "network" => Ok(Mode::Network),
+        "learned" => Ok(Mode::Learned),
+        "fused" => Ok(Mode::Fused),
+        _ => Err(format!("`{s}`: must be network, learned or fused")),
     }
 }
 
@@ -597,11 +622,15 @@ fn subgoal_cmd(a: SubgoalArgs) -> Result<()> {
     emit(&a.common, Some(pic), report)
 }
 
-const NEAREST_TOLERANCE_ROWS: usize = 4;
+pub const NEAREST_TOLERANCE_ROWS: usize = 4;
 
 fn traversability_cmd(a: TraversabilityArgs) -> Result<()> {
     let img = Canvas::load(&a.image)?;
-    let mask = mask_for(&img, None, &a.common.method)?;
+    let cfg = crate::traversability_cmd::config_with(&a.common.method, a.model.as_deref(), a.mode)?;
+    let (mask, threshold) = estimated_mask(&img, cfg.clone())?;
+    if let Some(p) = &a.mask_out {
+        Canvas::from_mask(img.width, img.height, &mask).save_png(p)?;
+    }
     let frac = mask.iter().filter(|m| **m != 0).count() as f64 / mask.len() as f64;
     let mut over = img.clone();
     over.overlay_mask(&mask, pixelnav_draw::GREEN, 0.45);
@@ -654,11 +683,12 @@ fn traversability_cmd(a: TraversabilityArgs) -> Result<()> {
         [240, 240, 240],
         1,
     );
-    let cfg = load_validated::<TraversabilityConfig>(&a.common.method)?;
     let report = json!({
         "image": a.image.display().to_string(),
+        "mode": format!("{:?}", cfg.mode).to_lowercase(),
         "model": cfg.model.display().to_string(),
-        "threshold": cfg.threshold,
+        "learned_model": cfg.learned_model.as_ref().map(|m| m.display().to_string()),
+        "threshold": threshold,
         "traversable_fraction": frac,
         "iou": iou,
         // Per column: the nearest predicted obstacle more than NEAREST_TOLERANCE_ROWS rows

@@ -14,6 +14,7 @@ mod progress;
 mod record_cmd;
 mod service_cmd;
 mod sim_cmd;
+mod traversability_cmd;
 
 use clap::{Parser, Subcommand};
 
@@ -90,6 +91,9 @@ enum Command {
     /// The simulator: render views, teach routes, benchmark rendering.
     #[command(subcommand)]
     Sim(sim_cmd::SimCommand),
+    /// Traversability learned from taught runs: learn the head, score masks on a dataset.
+    #[command(subcommand)]
+    Traversability(traversability_cmd::TraversabilityCommand),
 }
 
 fn setup() -> anyhow::Result<()> {
@@ -122,6 +126,7 @@ fn main() {
         Command::Bench(c) => bench::run(c),
         Command::Bus(c) => bus_tools::run(c),
         Command::Sim(c) => sim_cmd::run(c),
+        Command::Traversability(c) => traversability_cmd::run(c),
         Command::Service(c) => service_cmd::run(c),
         Command::Graph(c) => graph_cmd::run(c),
         Command::Up(a) => pipeline_cmd::up(a),

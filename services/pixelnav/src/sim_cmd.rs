@@ -111,6 +111,17 @@ pub struct DatasetArgs {
     /// tone (0..1): teaches the network that an unusual floor (dark planks) is still floor.
     #[arg(long, default_value_t = 0.0)]
     whole_floor: f64,
+    /// Poses along the world's route (what a repeat run sees) instead of anywhere: a uniform
+    /// arc length, up to --route-offset-m to either side, the route's heading +- --route-heading-deg.
+    #[arg(long)]
+    along_route: bool,
+    #[arg(long, default_value_t = 0.3)]
+    route_offset_m: f64,
+    #[arg(long, default_value_t = 15.0)]
+    route_heading_deg: f64,
+    /// A perturbation of the world (its new obstacles and people at their start) for every frame.
+    #[arg(long)]
+    perturbation: Option<String>,
 }
 
 fn dataset(a: DatasetArgs) -> Result<()> {
@@ -133,7 +144,12 @@ fn dataset(a: DatasetArgs) -> Result<()> {
     let mut bar = crate::progress::Progress::new("dataset", true);
     let mut n = 0usize;
     for path in &a.worlds {
-        let w = World::load(path)?;
+        let mut w = World::load(path)?;
+        if let Some(p) = &a.perturbation {
+            w = w
+                .with_perturbation(p)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        }
         let (lo, hi) = w.bounds();
         let mut made = 0;
         let mut tries = 0;
@@ -145,14 +161,24 @@ fn dataset(a: DatasetArgs) -> Result<()> {
                     path.display()
                 );
             }
-            let p = Vec2::new(
-                lo.x + (hi.x - lo.x) * rng.uniform(),
-                lo.y + (hi.y - lo.y) * rng.uniform(),
-            );
+            let (p, heading) = if a.along_route {
+                let (on, h) = w.route.at(rng.uniform() * w.route.length());
+                let side = Vec2::new(0.0, 1.0)
+                    .rotate(h)
+                    .scale(a.route_offset_m * (2.0 * rng.uniform() - 1.0));
+                let jitter = a.route_heading_deg.to_radians() * (2.0 * rng.uniform() - 1.0);
+                (on.plus(side), h + jitter)
+            } else {
+                let p = Vec2::new(
+                    lo.x + (hi.x - lo.x) * rng.uniform(),
+                    lo.y + (hi.y - lo.y) * rng.uniform(),
+                );
+                (p, rng.uniform() * std::f64::consts::TAU)
+            };
             if w.collides(p, robot.radius_m).is_some() || !inside(&w, p) {
                 continue;
             }
-            let pose = Pose::new(p.x, p.y, rng.uniform() * std::f64::consts::TAU);
+            let pose = Pose::new(p.x, p.y, heading);
             let mut img = if a.floor_patches > 0 || a.whole_floor > 0.0 {
                 let patches = FloorPatches {
                     max: a.floor_patches,

@@ -7,6 +7,10 @@
 //! road, sidewalk, path, rug, grass, ... for an ADE20K SegFormer), upsampled bilinearly to the
 //! frame and cut at the threshold (the paper: 0.95).
 
+pub mod estimator;
+pub mod labels;
+pub mod learn;
+pub mod learned;
 pub mod service;
 pub mod stage;
 
@@ -15,7 +19,22 @@ use std::path::PathBuf;
 use pixelnav_inference::{InferenceConfig, InferenceError, Model, TensorSpec};
 use serde::{Deserialize, Serialize};
 
+pub use estimator::Estimator;
 pub use stage::TraversabilityStage;
+
+/// Which estimate the traversability stage publishes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// The paper's segmentation network (`model`).
+    #[default]
+    Network,
+    /// Not in the paper: the head learned from the teach run (`learned_model`, see `learned`).
+    Learned,
+    /// Not in the paper: `fused_weight * learned + (1 - fused_weight) * network`, cut at
+    /// `fused_threshold`.
+    Fused,
+}
 
 /// ADE20K (150 classes, 0-based) classes one can drive on: floor 3, road 6, grass 9, sidewalk 11,
 /// earth 13, rug 28, field 29, sand 46, path 52, runway 54, dirt track 91.
@@ -42,6 +61,17 @@ pub struct TraversabilityConfig {
     /// an object 10 cm across from about 1.2 m).
     pub min_obstacle_px: usize,
     pub inference: InferenceConfig,
+    pub mode: Mode,
+    /// The learned head (`pixelnav traversability learn`; `graph build` stores one beside the
+    /// graph), for modes `learned` and `fused`.
+    pub learned_model: Option<PathBuf>,
+    /// The dense extractor the head reads; it must be the one the head was learned with.
+    pub features_model: PathBuf,
+    /// Share of the learned probability in mode `fused`, and the fused mask's threshold.
+    pub fused_weight: f32,
+    pub fused_threshold: f32,
+    /// How `pixelnav traversability learn` labels and fits.
+    pub learn: learn::LearnOptions,
 }
 
 impl Default for TraversabilityConfig {
@@ -55,6 +85,12 @@ impl Default for TraversabilityConfig {
             input_size: [0, 0],
             min_obstacle_px: 0,
             inference: InferenceConfig::default(),
+            mode: Mode::Network,
+            learned_model: None,
+            features_model: PathBuf::from("models/xfeat-240x320.onnx"),
+            fused_weight: 0.5,
+            fused_threshold: 0.5,
+            learn: learn::LearnOptions::default(),
         }
     }
 }
@@ -65,7 +101,38 @@ impl pixelnav_config::Section for TraversabilityConfig {
     /// Values the segmenter cannot work with, named by their key in `[traversability]`.
     fn validate(&self) -> Result<(), pixelnav_config::FieldError> {
         use pixelnav_config::{check, check_fraction};
-        check_fraction(&[("traversability.threshold", self.threshold.into())])?;
+        check_fraction(&[
+            ("traversability.threshold", self.threshold.into()),
+            ("traversability.fused_weight", self.fused_weight.into()),
+            (
+                "traversability.fused_threshold",
+                self.fused_threshold.into(),
+            ),
+            ("traversability.learn.gate_keep", self.learn.gate_keep),
+            (
+                "traversability.learn.labels.min_cover",
+                self.learn.labels.min_cover,
+            ),
+        ])?;
+        check(
+            self.mode == Mode::Network || self.learned_model.is_some(),
+            "traversability.learned_model",
+            format!(
+                "mode {:?} needs a learned model: `pixelnav traversability learn` writes one",
+                self.mode
+            ),
+        )?;
+        let l = &self.learn;
+        check(
+            l.labels.horizon_m > 0.0 && l.labels.max_turn_deg > 0.0 && l.labels.skip_m >= 0.0,
+            "traversability.learn.labels",
+            "horizon_m and max_turn_deg must be positive, skip_m not negative",
+        )?;
+        check(
+            l.max_cells >= 50 && l.prototypes >= 1 && l.steps >= 1,
+            "traversability.learn",
+            "max_cells must be at least 50, prototypes and steps at least 1",
+        )?;
         check(
             !self.traversable_classes.is_empty(),
             "traversability.traversable_classes",
@@ -204,15 +271,28 @@ impl Segmenter {
 
     /// The binary mask (1 = traversable).
     pub fn mask(&mut self, rgb: &[u8], w: usize, h: usize) -> Result<Vec<u8>, InferenceError> {
-        let t = self.cfg.threshold;
-        let mut mask: Vec<u8> = self
-            .probability(rgb, w, h)?
-            .iter()
-            .map(|p| (*p >= t) as u8)
-            .collect();
-        fill_small_islands(&mut mask, w, h, self.cfg.min_obstacle_px);
-        Ok(mask)
+        let p = self.probability(rgb, w, h)?;
+        Ok(binary_mask(
+            &p,
+            self.cfg.threshold,
+            w,
+            h,
+            self.cfg.min_obstacle_px,
+        ))
     }
+}
+
+/// Probabilities cut at `threshold`, obstacle islands under `min_obstacle_px` filled.
+pub fn binary_mask(
+    p: &[f32],
+    threshold: f32,
+    w: usize,
+    h: usize,
+    min_obstacle_px: usize,
+) -> Vec<u8> {
+    let mut mask: Vec<u8> = p.iter().map(|p| (*p >= threshold) as u8).collect();
+    fill_small_islands(&mut mask, w, h, min_obstacle_px);
+    mask
 }
 
 /// Makes traversable every 4-connected island of non-traversable pixels that touches neither

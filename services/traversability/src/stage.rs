@@ -3,19 +3,16 @@
 use pixelnav_inference::InferenceError;
 use pixelnav_types::{FrameHeader, MaskHeader, Stage, mask_source, monotonic_ns};
 
-use crate::{Segmenter, TraversabilityConfig};
+use crate::{Estimator, TraversabilityConfig};
 
 pub struct TraversabilityStage {
-    segmenter: Segmenter,
-    threshold: f32,
+    estimator: Estimator,
 }
 
 impl TraversabilityStage {
     pub fn new(cfg: TraversabilityConfig) -> Result<TraversabilityStage, InferenceError> {
-        let threshold = cfg.threshold;
         Ok(TraversabilityStage {
-            segmenter: Segmenter::new(cfg)?,
-            threshold,
+            estimator: Estimator::new(cfg)?,
         })
     }
 
@@ -28,14 +25,14 @@ impl TraversabilityStage {
         received_ns: u64,
     ) -> Result<(MaskHeader, Vec<u8>), InferenceError> {
         let (width, height) = (header.width, header.height);
-        let mask = self.segmenter.mask(rgb, width as usize, height as usize)?;
+        let mask = self.estimator.mask(rgb, width as usize, height as usize)?;
         let mask_header = MaskHeader {
             trace: header
                 .trace
                 .derive(Stage::Traversability, received_ns, monotonic_ns()),
             width,
             height,
-            threshold: self.threshold,
+            threshold: self.estimator.threshold(),
             source: mask_source::MODEL,
         };
         Ok((mask_header, mask))

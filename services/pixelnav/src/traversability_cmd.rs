@@ -1,0 +1,443 @@
+//! `pixelnav traversability`: learn the traversability head from taught runs, and score masks on
+//! a rendered dataset with ground truth.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use pixelnav_camera::GroundCamera;
+use pixelnav_config::{RobotConfig, load_validated};
+use pixelnav_draw::Canvas;
+use pixelnav_geometry::pose::Pose;
+use pixelnav_graph::tum::{self, GroundPlane};
+use pixelnav_traversability::labels::above_horizon_cells;
+use pixelnav_traversability::learn::Learner;
+use pixelnav_traversability::learned::DenseFeatures;
+use pixelnav_traversability::{Estimator, Mode, TraversabilityConfig};
+use serde_json::json;
+
+use crate::progress::Progress;
+
+#[derive(clap::Subcommand)]
+pub enum TraversabilityCommand {
+    /// Learn the traversability head from taught runs: the ground the robot drove over is
+    /// traversable, the image above the horizon is not (see `[traversability.learn]`).
+    Learn(LearnArgs),
+    /// Score masks against a dataset's ground truth (`pixelnav sim dataset`): IoU and the
+    /// per-column nearest-obstacle errors of the network, the learned head and their fusion.
+    Score(ScoreArgs),
+    /// Check a mask on real frames with a trajectory and no ground truth: how much of the
+    /// ground the robot went on to drive over is traversable, and how much above the horizon
+    /// (should be none); the trivial mask (all below the horizon) beside it; a picture.
+    Check(CheckArgs),
+}
+
+#[derive(clap::Args)]
+pub struct CheckArgs {
+    #[arg(long)]
+    images: PathBuf,
+    /// The run's trajectory in metres (TUM, one pose per image).
+    #[arg(long)]
+    trajectory: PathBuf,
+    #[arg(long, default_value = "xz")]
+    plane: String,
+    /// Only frames from this index (0-based, in name order) on, e.g. those not learned from.
+    #[arg(long, default_value_t = 0)]
+    from: usize,
+    /// A learned head (selects mode `learned` unless --mode).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    #[arg(long, value_parser = crate::inspect_cmd::parse_mode)]
+    mode: Option<Mode>,
+    #[arg(long, default_value = "config/robot.toml")]
+    robot: PathBuf,
+    #[arg(long, default_value = "config/method.toml")]
+    method: PathBuf,
+    /// A picture of four checked frames with their masks.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args)]
+pub struct LearnArgs {
+    /// A folder written by `pixelnav sim teach` (frames/ and odometry.tum); repeat to add runs.
+    #[arg(long = "teach")]
+    teach: Vec<PathBuf>,
+    /// An image folder of a run (sorted by name), with --trajectory; repeat both to add runs.
+    #[arg(long = "images")]
+    images: Vec<PathBuf>,
+    /// The run's trajectory in metres (TUM, one pose per image): wheel odometry, or a visual
+    /// odometry with its scale fixed.
+    #[arg(long = "trajectory")]
+    trajectories: Vec<PathBuf>,
+    /// Which plane of the trajectories is the ground: xz (camera convention, x right, y down,
+    /// z forward) or xy (robot convention).
+    #[arg(long, default_value = "xz")]
+    plane: String,
+    #[arg(long, default_value = "config/robot.toml")]
+    robot: PathBuf,
+    #[arg(long, default_value = "config/method.toml")]
+    method: PathBuf,
+    #[arg(long)]
+    out: PathBuf,
+    /// A picture of the labels on a few frames (green: driven, red: above the horizon).
+    #[arg(long)]
+    labels_out: Option<PathBuf>,
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(clap::Args)]
+pub struct ScoreArgs {
+    /// A folder with index.csv, images/ and masks/ (`pixelnav sim dataset`).
+    #[arg(long)]
+    dataset: PathBuf,
+    /// The learned head (enables the learned and fused rows).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    #[arg(long, default_value = "config/method.toml")]
+    method: PathBuf,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(cmd: TraversabilityCommand) -> Result<()> {
+    match cmd {
+        TraversabilityCommand::Learn(a) => learn(a),
+        TraversabilityCommand::Score(a) => score(a),
+        TraversabilityCommand::Check(a) => check(a),
+    }
+}
+
+/// One taught run: its images and metric poses.
+struct Run {
+    name: String,
+    images: Vec<PathBuf>,
+    poses: Vec<Pose>,
+}
+
+fn load_run(images_dir: &Path, trajectory: &Path, plane: GroundPlane) -> Result<Run> {
+    let images = pixelnav_files::list_images(images_dir)?;
+    let poses = tum::read(trajectory)?;
+    if poses.len() != images.len() {
+        bail!(
+            "{}: {} poses for {} images in {}: the trajectory needs one pose per image",
+            trajectory.display(),
+            poses.len(),
+            images.len(),
+            images_dir.display()
+        );
+    }
+    Ok(Run {
+        name: images_dir.display().to_string(),
+        images,
+        poses: poses
+            .iter()
+            .map(|p| {
+                let [x, y] = plane.project(p.position);
+                Pose::new(x, y, plane.heading(p.orientation))
+            })
+            .collect(),
+    })
+}
+
+/// The footprint's width across the heading: the chassis rectangle, else the disk.
+pub fn footprint_width(robot: &RobotConfig) -> f64 {
+    robot
+        .footprint
+        .as_ref()
+        .map_or(2.0 * robot.radius_m, |f| f.width_m)
+}
+
+fn camera_for(robot: &RobotConfig, width: u32, height: u32) -> GroundCamera {
+    let mut cam = robot.camera;
+    cam.intrinsics = cam.intrinsics.scaled(width, height);
+    cam
+}
+
+fn parse_plane(s: &str) -> Result<GroundPlane> {
+    match s {
+        "xz" => Ok(GroundPlane::Xz),
+        "xy" => Ok(GroundPlane::Xy),
+        other => bail!("--plane {other}: must be xz or xy"),
+    }
+}
+
+fn learn(a: LearnArgs) -> Result<()> {
+    let plane = parse_plane(&a.plane)?;
+    if a.images.len() != a.trajectories.len() {
+        bail!("give one --trajectory per --images folder");
+    }
+    let mut runs = Vec::new();
+    for d in &a.teach {
+        let odometry = d.join("odometry.tum");
+        if !odometry.is_file() {
+            bail!(
+                "{}: no odometry.tum; the labels need the run in metres (give --images and a metric --trajectory)",
+                d.display()
+            );
+        }
+        runs.push(load_run(&d.join("frames"), &odometry, GroundPlane::Xz)?);
+    }
+    for (i, t) in a.images.iter().zip(&a.trajectories) {
+        runs.push(load_run(i, t, plane)?);
+    }
+    if runs.is_empty() {
+        bail!("nothing to learn from: give --teach DIR or --images DIR --trajectory FILE");
+    }
+    let robot = RobotConfig::load(&a.robot)?;
+    let cfg = load_validated::<TraversabilityConfig>(&a.method)?;
+    pixelnav_inference::runtime::ensure(cfg.inference.library.as_deref())?;
+    let started = Instant::now();
+    let mut features = DenseFeatures::new(&cfg.features_model, &cfg.inference)?;
+    let stamp = features.stamp().clone();
+    let grid = (stamp.grid[0], stamp.grid[1]);
+    let width = footprint_width(&robot);
+    let mut learner = Learner::new(cfg.learn, stamp.dims);
+    learner.runs = runs.len();
+    let total: usize = runs.iter().map(|r| r.images.len()).sum();
+    let mut bar = Progress::new("learn traversability", !a.quiet);
+    let mut sheet = Vec::new();
+    let mut done = 0;
+    for run in &runs {
+        for (i, path) in run.images.iter().enumerate() {
+            let img = Canvas::load(path)?;
+            let camera = camera_for(&robot, img.width, img.height);
+            let cells = features.cells(&img.rgb, img.width as usize, img.height as usize)?;
+            let positive = cfg.learn.labels.cells(&camera, &run.poses, i, width, grid);
+            let negative = above_horizon_cells(&camera, grid, cfg.learn.horizon_margin_px);
+            learner.add(&cells, &positive, &negative);
+            if a.labels_out.is_some() && sheet.len() < 4 && i % (run.images.len() / 4).max(1) == 0 {
+                sheet.push(label_picture(&img, &positive, &negative, grid));
+            }
+            done += 1;
+            bar.update(
+                done as f64 / total as f64,
+                &format!("{done}/{total} frames ({})", run.name),
+            );
+        }
+    }
+    bar.finish("");
+    let features_s = started.elapsed().as_secs_f64();
+    // The first image's camera gives the horizon (a run's images share one camera).
+    let first = Canvas::load(&runs[0].images[0])?;
+    let camera = camera_for(&robot, first.width, first.height);
+    let horizon = (camera.horizon_row() - cfg.learn.horizon_margin_px) / first.height as f64;
+    let model = learner
+        .fit(stamp, horizon, features_s)
+        .map_err(|why| anyhow::anyhow!("{}: {why}", a.out.display()))?;
+    model.save(&a.out)?;
+    if let Some(p) = &a.labels_out {
+        let parts: Vec<&Canvas> = sheet.iter().collect();
+        Canvas::hstack(&parts, 4).save_png(p)?;
+    }
+    let t = &model.training;
+    println!(
+        "learned from {} frames of {} run(s) in {:.1} s (features {:.1} s): {} driven cells, {} above \
+         the horizon; training accuracy {:.3} / {:.3}, gate keeps {:.3} -> {}",
+        t.frames,
+        t.runs,
+        t.features_s + t.fit_s,
+        t.features_s,
+        t.positive_cells,
+        t.negative_cells,
+        t.positive_accuracy,
+        t.negative_accuracy,
+        t.gate_keeps,
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// The frame with its labelled cells: green driven, red above the horizon.
+fn label_picture(img: &Canvas, positive: &[u8], negative: &[u8], grid: (usize, usize)) -> Canvas {
+    let (w, h) = (img.width as usize, img.height as usize);
+    let up = |cells: &[u8]| -> Vec<u8> {
+        (0..w * h)
+            .map(|k| cells[(k / w) * grid.1 / h * grid.0 + (k % w) * grid.0 / w])
+            .collect()
+    };
+    let mut c = img.clone();
+    c.overlay_mask(&up(positive), pixelnav_draw::GREEN, 0.5);
+    c.overlay_mask(&up(negative), pixelnav_draw::RED, 0.35);
+    c
+}
+
+/// The traversability settings of a method file, with the learned head and mode given on the
+/// command line: a head alone selects mode `learned`.
+pub fn config_with(
+    method: &Path,
+    model: Option<&Path>,
+    mode: Option<Mode>,
+) -> Result<TraversabilityConfig> {
+    let mut cfg = load_validated::<TraversabilityConfig>(method)?;
+    if let Some(m) = model {
+        cfg.learned_model = Some(m.to_path_buf());
+        if mode.is_none() && cfg.mode == Mode::Network {
+            cfg.mode = Mode::Learned;
+        }
+    }
+    if let Some(m) = mode {
+        cfg.mode = m;
+    }
+    Ok(cfg)
+}
+
+fn score(a: ScoreArgs) -> Result<()> {
+    let index = a.dataset.join("index.csv");
+    let text = std::fs::read_to_string(&index)
+        .with_context(|| format!("{}: cannot read", index.display()))?;
+    let rows: Vec<(PathBuf, PathBuf)> = text
+        .lines()
+        .skip(1)
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            match f.as_slice() {
+                [img, mask, ..] => Ok((a.dataset.join(img), a.dataset.join(mask))),
+                _ => bail!("{}: line `{l}`: needs image,mask,...", index.display()),
+            }
+        })
+        .collect::<Result<_>>()?;
+    let mut modes = vec![Mode::Network];
+    if a.model.is_some() {
+        modes.extend([Mode::Learned, Mode::Fused]);
+    }
+    let mut report = serde_json::Map::new();
+    for mode in modes {
+        let cfg = config_with(&a.method, a.model.as_deref(), Some(mode))?;
+        pixelnav_inference::runtime::ensure(cfg.inference.library.as_deref())?;
+        let mut est = Estimator::new(cfg)?;
+        let (mut iou, mut nearest, mut trav) = (0.0, Default::default(), 0.0);
+        let mut bar = Progress::new(&format!("score {mode:?}"), !a.json);
+        for (k, (img, gt)) in rows.iter().enumerate() {
+            let img = Canvas::load(img)?;
+            let truth = crate::inspect_cmd::mask_for(&img, Some(gt), &a.method)?;
+            let (w, h) = (img.width as usize, img.height as usize);
+            let mask = est.mask(&img.rgb, w, h)?;
+            iou += pixelnav_traversability::iou(&mask, &truth);
+            trav += mask.iter().filter(|m| **m != 0).count() as f64 / mask.len() as f64;
+            let n: &mut pixelnav_traversability::NearestObstacleErrors = &mut nearest;
+            n.add(pixelnav_traversability::nearest_obstacle_errors(
+                &mask,
+                &truth,
+                w,
+                h,
+                crate::inspect_cmd::NEAREST_TOLERANCE_ROWS,
+            ));
+            bar.update((k + 1) as f64 / rows.len() as f64, "");
+        }
+        bar.finish("");
+        let n = rows.len().max(1) as f64;
+        let nearest: pixelnav_traversability::NearestObstacleErrors = nearest;
+        report.insert(
+            format!("{mode:?}").to_lowercase(),
+            json!({
+                "frames": rows.len(),
+                "iou": iou / n,
+                "phantom_columns": nearest.phantom_rate(),
+                "missed_columns": nearest.missed_rate(),
+                "traversable_fraction": trav / n,
+            }),
+        );
+    }
+    let report = json!({
+        "dataset": a.dataset.display().to_string(),
+        "model": a.model.map(|m| m.display().to_string()),
+        "modes": report,
+    });
+    if a.json {
+        println!("{report}");
+    } else {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    }
+    Ok(())
+}
+
+/// Traversable share of the pixels of `mask` where `cells` (a `grid` over the image) is set.
+fn share_on(mask: &[u8], cells: &[u8], grid: (usize, usize), w: usize, h: usize) -> (usize, usize) {
+    let (mut on, mut all) = (0, 0);
+    for (k, m) in mask.iter().enumerate() {
+        if cells[(k / w) * grid.1 / h * grid.0 + (k % w) * grid.0 / w] != 0 {
+            all += 1;
+            on += (*m != 0) as usize;
+        }
+    }
+    (on, all)
+}
+
+fn check(a: CheckArgs) -> Result<()> {
+    let run = load_run(&a.images, &a.trajectory, parse_plane(&a.plane)?)?;
+    if a.from >= run.images.len() {
+        bail!("--from {}: the run has {} images", a.from, run.images.len());
+    }
+    let robot = RobotConfig::load(&a.robot)?;
+    let cfg = config_with(&a.method, a.model.as_deref(), a.mode)?;
+    let labels = cfg.learn.labels;
+    let margin = cfg.learn.horizon_margin_px;
+    pixelnav_inference::runtime::ensure(cfg.inference.library.as_deref())?;
+    let mode = cfg.mode;
+    let mut est = Estimator::new(cfg)?;
+    // Labels on a grid of 8 x 8 pixel cells at the image's size.
+    let (mut foot, mut sky, mut below, mut trivial_below) = ((0, 0), (0, 0), (0, 0), (0, 0));
+    let mut pictures = Vec::new();
+    let frames: Vec<usize> = (a.from..run.images.len()).collect();
+    let width = footprint_width(&robot);
+    for (n, &i) in frames.iter().enumerate() {
+        let img = Canvas::load(&run.images[i])?;
+        let (w, h) = (img.width as usize, img.height as usize);
+        let grid = (w.div_ceil(8), h.div_ceil(8));
+        let camera = camera_for(&robot, img.width, img.height);
+        let mask = est.mask(&img.rgb, w, h)?;
+        let driven = labels.cells(&camera, &run.poses, i, width, grid);
+        let above = above_horizon_cells(&camera, grid, margin);
+        let not_above: Vec<u8> = above.iter().map(|v| (*v == 0) as u8).collect();
+        let add = |acc: &mut (usize, usize), s: (usize, usize)| {
+            acc.0 += s.0;
+            acc.1 += s.1;
+        };
+        add(&mut foot, share_on(&mask, &driven, grid, w, h));
+        add(&mut sky, share_on(&mask, &above, grid, w, h));
+        add(&mut below, share_on(&mask, &not_above, grid, w, h));
+        let everything = vec![1u8; mask.len()];
+        add(
+            &mut trivial_below,
+            share_on(&everything, &not_above, grid, w, h),
+        );
+        if pictures.len() < 4 && n % (frames.len() / 4).max(1) == 0 {
+            let mut c = img.clone();
+            c.overlay_mask(&mask, pixelnav_draw::GREEN, 0.45);
+            pictures.push(c);
+        }
+    }
+    let ratio = |s: (usize, usize)| s.0 as f64 / s.1.max(1) as f64;
+    let report = json!({
+        "images": a.images.display().to_string(),
+        "frames": frames.len(),
+        "from": a.from,
+        "mode": format!("{mode:?}").to_lowercase(),
+        "learned_model": a.model.as_ref().map(|m| m.display().to_string()),
+        "driven_traversable": ratio(foot),
+        "driven_pixels": foot.1,
+        "above_horizon_traversable": ratio(sky),
+        "below_horizon_traversable": ratio(below),
+        "trivial": {
+            "driven_traversable": 1.0,
+            "above_horizon_traversable": 0.0,
+            "below_horizon_traversable": ratio(trivial_below),
+        },
+    });
+    if let Some(p) = &a.out {
+        let parts: Vec<&Canvas> = pictures.iter().collect();
+        Canvas::vstack(&parts, 4).save_png(p)?;
+    }
+    if a.json {
+        println!("{report}");
+    } else {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    }
+    Ok(())
+}

@@ -1,0 +1,124 @@
+//! The mask the stage publishes, by `[traversability] mode`: the paper's network, the head learned
+//! from the teach run, or both fused.
+
+use std::path::Path;
+
+use pixelnav_inference::InferenceError;
+
+use crate::learned::{DenseFeatures, LearnedModel};
+use crate::{Mode, Segmenter, TraversabilityConfig, binary_mask, upsample};
+
+/// The learned head with the extractor it reads.
+pub struct LearnedSegmenter {
+    pub features: DenseFeatures,
+    pub model: LearnedModel,
+}
+
+impl LearnedSegmenter {
+    /// Loads the head and its extractor; refuses a head learned with another extractor.
+    pub fn new(cfg: &TraversabilityConfig, model_path: &Path) -> Result<Self, InferenceError> {
+        let model = LearnedModel::load(model_path)?;
+        let features = DenseFeatures::new(&cfg.features_model, &cfg.inference)?;
+        features.check(&model, model_path)?;
+        Ok(LearnedSegmenter { features, model })
+    }
+
+    /// Probability of traversable for every pixel of an RGB8 frame.
+    pub fn probability(
+        &mut self,
+        rgb: &[u8],
+        w: usize,
+        h: usize,
+    ) -> Result<Vec<f32>, InferenceError> {
+        let cells = self.features.cells(rgb, w, h)?;
+        let p = self.model.cell_probabilities(&cells);
+        Ok(upsample(&p, cells.cols, cells.rows, w, h))
+    }
+}
+
+pub struct Estimator {
+    mode: Mode,
+    network: Option<Segmenter>,
+    learned: Option<LearnedSegmenter>,
+    cfg: TraversabilityConfig,
+}
+
+impl Estimator {
+    pub fn new(cfg: TraversabilityConfig) -> Result<Estimator, InferenceError> {
+        let network = match cfg.mode {
+            Mode::Network | Mode::Fused => Some(Segmenter::new(cfg.clone())?),
+            Mode::Learned => None,
+        };
+        let learned = match (cfg.mode, &cfg.learned_model) {
+            (Mode::Network, _) => None,
+            (_, Some(path)) => Some(LearnedSegmenter::new(&cfg, path)?),
+            (mode, None) => {
+                return Err(InferenceError::new(
+                    &cfg.features_model,
+                    format!(
+                        "[traversability] mode {mode:?} needs learned_model (`pixelnav traversability learn` writes one)"
+                    ),
+                ));
+            }
+        };
+        Ok(Estimator {
+            mode: cfg.mode,
+            network,
+            learned,
+            cfg,
+        })
+    }
+
+    pub fn config(&self) -> &TraversabilityConfig {
+        &self.cfg
+    }
+
+    /// The threshold the mask is cut at.
+    pub fn threshold(&self) -> f32 {
+        match (self.mode, &self.learned) {
+            (Mode::Learned, Some(l)) => l.model.threshold,
+            (Mode::Fused, _) => self.cfg.fused_threshold,
+            _ => self.cfg.threshold,
+        }
+    }
+
+    /// Probability of traversable for every pixel.
+    pub fn probability(
+        &mut self,
+        rgb: &[u8],
+        w: usize,
+        h: usize,
+    ) -> Result<Vec<f32>, InferenceError> {
+        let network = match self.network.as_mut() {
+            Some(n) => Some(n.probability(rgb, w, h)?),
+            None => None,
+        };
+        let learned = match self.learned.as_mut() {
+            Some(l) => Some(l.probability(rgb, w, h)?),
+            None => None,
+        };
+        Ok(match (network, learned) {
+            (Some(n), Some(l)) => {
+                let a = self.cfg.fused_weight;
+                n.iter()
+                    .zip(&l)
+                    .map(|(n, l)| a * l + (1.0 - a) * n)
+                    .collect()
+            }
+            (Some(p), None) | (None, Some(p)) => p,
+            (None, None) => unreachable!("every mode loads a model"),
+        })
+    }
+
+    /// The binary mask (1 = traversable), small obstacle islands filled as configured.
+    pub fn mask(&mut self, rgb: &[u8], w: usize, h: usize) -> Result<Vec<u8>, InferenceError> {
+        let p = self.probability(rgb, w, h)?;
+        Ok(binary_mask(
+            &p,
+            self.threshold(),
+            w,
+            h,
+            self.cfg.min_obstacle_px,
+        ))
+    }
+}
