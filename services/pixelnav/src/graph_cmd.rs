@@ -70,6 +70,11 @@ pub struct BuildArgs {
     /// Overrides [graph].downsample.
     #[arg(long)]
     downsample: Option<usize>,
+    /// Do not learn the traversability head from the runs (by default it is learned and stored
+    /// beside the graph, NAME.traversability.json, for `[traversability] mode = "learned"` or
+    /// "fused").
+    #[arg(long)]
+    no_traversability: bool,
     /// Build without node features (no localization possible; for geometry checks).
     #[arg(long)]
     no_features: bool,
@@ -140,6 +145,7 @@ pub fn build_from_teach(
         robot: robot.to_path_buf(),
         downsample: None,
         no_features: false,
+        no_traversability: false,
         quiet,
     })
 }
@@ -247,6 +253,7 @@ fn build(a: BuildArgs) -> Result<()> {
     } else {
         features_cfg.model.display().to_string()
     };
+    let plane = params.plane;
     let mut graph = Graph::build(runs, params, Some(robot.camera.intrinsics), &model)
         .map_err(anyhow::Error::msg)?;
     graph.meta.extractor = extractor.as_ref().map(|ex| ExtractorId {
@@ -259,6 +266,24 @@ fn build(a: BuildArgs) -> Result<()> {
         graph.add_loop_closures(&closures);
     }
     graph.save(&a.out)?;
+    if !a.no_traversability {
+        // The labels need metres: the wheel odometry where there is one, else the trajectory
+        // (taken as metric, as the graph takes it).
+        let runs: Vec<_> = sources
+            .iter()
+            .map(|s| match &s.odometry {
+                Some(o) => (s.images.clone(), o.clone(), plane),
+                None => (s.images.clone(), s.trajectory.clone(), plane),
+            })
+            .collect();
+        crate::traversability_cmd::learn_from_graph_sources(
+            &runs,
+            &a.robot,
+            &a.method,
+            &pixelnav_traversability::learned::beside_graph(&a.out),
+            a.quiet,
+        )?;
+    }
     let comps = graph.components();
     println!(
         "graph: {} nodes, {} edges, {} run(s), {} component(s) -> {}",

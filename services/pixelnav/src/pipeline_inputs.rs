@@ -97,6 +97,8 @@ const METHOD_FILE: &str = "the method file";
 const RESTORE_CONFIG: &str = "restore it from the repository (git checkout -- config/)";
 const MODEL: &str = "the model";
 const MAKE_MODEL: &str = "restore it (git checkout -- models/) or make it as models/README.md says";
+const LEARNED: &str = "the learned traversability head";
+const LEARN: &str = "rebuild the graph with `pixelnav graph build` (it learns one) or run `pixelnav traversability learn`";
 const RUNTIME: &str = "the ONNX Runtime library";
 const SETUP: &str = "run `pixelnav setup` first";
 
@@ -127,7 +129,26 @@ impl Service<'_> {
                 self.file(METHOD_FILE, &a.method, RESTORE_CONFIG)?;
                 let cfg = load_validated::<TraversabilityConfig>(&a.method)
                     .map_err(|e| self.method(e))?;
-                self.file(MODEL, a.model.as_ref().unwrap_or(&cfg.model), MAKE_MODEL)?;
+                if cfg.mode != pixelnav_traversability::Mode::Learned {
+                    self.file(MODEL, a.model.as_ref().unwrap_or(&cfg.model), MAKE_MODEL)?;
+                }
+                if cfg.mode != pixelnav_traversability::Mode::Network {
+                    self.file(MODEL, &cfg.features_model, MAKE_MODEL)?;
+                    let head = cfg.learned_model.clone().or_else(|| {
+                        a.graph
+                            .as_deref()
+                            .map(pixelnav_traversability::learned::beside_graph)
+                    });
+                    match head {
+                        Some(h) => self.file(LEARNED, &h, LEARN)?,
+                        None => {
+                            return Err(self.method(
+                                "traversability.learned_model: modes learned and fused need a \
+                                 learned head, or --graph with one stored beside it",
+                            ));
+                        }
+                    }
+                }
                 self.runtime(cfg.inference.library.as_deref())
             }
             _ => Ok(()),

@@ -11,7 +11,7 @@ use pixelnav_draw::Canvas;
 use pixelnav_geometry::pose::Pose;
 use pixelnav_graph::tum::{self, GroundPlane};
 use pixelnav_traversability::labels::above_horizon_cells;
-use pixelnav_traversability::learn::Learner;
+use pixelnav_traversability::learn::{Learner, mirrored};
 use pixelnav_traversability::learned::DenseFeatures;
 use pixelnav_traversability::{Estimator, Mode, TraversabilityConfig};
 use serde_json::json;
@@ -190,27 +190,72 @@ fn learn(a: LearnArgs) -> Result<()> {
     }
     let robot = RobotConfig::load(&a.robot)?;
     let cfg = load_validated::<TraversabilityConfig>(&a.method)?;
+    learn_runs(
+        &runs,
+        &robot,
+        &cfg,
+        &a.out,
+        a.labels_out.as_deref(),
+        a.quiet,
+    )
+}
+
+/// A run of `graph build` to learn from: its images and the trajectory in metres.
+pub fn learn_from_graph_sources(
+    sources: &[(PathBuf, PathBuf, GroundPlane)],
+    robot: &Path,
+    method: &Path,
+    out: &Path,
+    quiet: bool,
+) -> Result<()> {
+    let runs = sources
+        .iter()
+        .map(|(i, t, plane)| load_run(i, t, *plane))
+        .collect::<Result<Vec<_>>>()?;
+    let robot = RobotConfig::load(robot)?;
+    let cfg = load_validated::<TraversabilityConfig>(method)?;
+    learn_runs(&runs, &robot, &cfg, out, None, quiet)
+}
+
+fn learn_runs(
+    runs: &[Run],
+    robot: &RobotConfig,
+    cfg: &TraversabilityConfig,
+    out: &Path,
+    labels_out: Option<&Path>,
+    quiet: bool,
+) -> Result<()> {
     pixelnav_inference::runtime::ensure(cfg.inference.library.as_deref())?;
     let started = Instant::now();
     let mut features = DenseFeatures::new(&cfg.features_model, &cfg.inference)?;
     let stamp = features.stamp().clone();
     let grid = (stamp.grid[0], stamp.grid[1]);
-    let width = footprint_width(&robot);
+    let width = footprint_width(robot);
     let mut learner = Learner::new(cfg.learn, stamp.dims);
     learner.runs = runs.len();
     let total: usize = runs.iter().map(|r| r.images.len()).sum();
-    let mut bar = Progress::new("learn traversability", !a.quiet);
+    let mut bar = Progress::new("learn traversability", !quiet);
     let mut sheet = Vec::new();
     let mut done = 0;
-    for run in &runs {
+    for run in runs {
         for (i, path) in run.images.iter().enumerate() {
             let img = Canvas::load(path)?;
-            let camera = camera_for(&robot, img.width, img.height);
+            let camera = camera_for(robot, img.width, img.height);
             let cells = features.cells(&img.rgb, img.width as usize, img.height as usize)?;
             let positive = cfg.learn.labels.cells(&camera, &run.poses, i, width, grid);
             let negative = above_horizon_cells(&camera, grid, cfg.learn.horizon_margin_px);
             learner.add(&cells, &positive, &negative);
-            if a.labels_out.is_some() && sheet.len() < 4 && i % (run.images.len() / 4).max(1) == 0 {
+            learner.frames += 1;
+            if cfg.learn.mirror {
+                let flipped = mirrored(&img.rgb, img.width as usize, 3);
+                let cells = features.cells(&flipped, img.width as usize, img.height as usize)?;
+                learner.add(
+                    &cells,
+                    &mirrored(&positive, grid.0, 1),
+                    &mirrored(&negative, grid.0, 1),
+                );
+            }
+            if labels_out.is_some() && sheet.len() < 4 && i % (run.images.len() / 4).max(1) == 0 {
                 sheet.push(label_picture(&img, &positive, &negative, grid));
             }
             done += 1;
@@ -224,20 +269,20 @@ fn learn(a: LearnArgs) -> Result<()> {
     let features_s = started.elapsed().as_secs_f64();
     // The first image's camera gives the horizon (a run's images share one camera).
     let first = Canvas::load(&runs[0].images[0])?;
-    let camera = camera_for(&robot, first.width, first.height);
+    let camera = camera_for(robot, first.width, first.height);
     let horizon = (camera.horizon_row() - cfg.learn.horizon_margin_px) / first.height as f64;
     let model = learner
         .fit(stamp, horizon, features_s)
-        .map_err(|why| anyhow::anyhow!("{}: {why}", a.out.display()))?;
-    model.save(&a.out)?;
-    if let Some(p) = &a.labels_out {
+        .map_err(|why| anyhow::anyhow!("{}: {why}", out.display()))?;
+    model.save(out)?;
+    if let Some(p) = labels_out {
         let parts: Vec<&Canvas> = sheet.iter().collect();
         Canvas::hstack(&parts, 4).save_png(p)?;
     }
     let t = &model.training;
     println!(
-        "learned from {} frames of {} run(s) in {:.1} s (features {:.1} s): {} driven cells, {} above \
-         the horizon; training accuracy {:.3} / {:.3}, gate keeps {:.3} -> {}",
+        "traversability learned from {} frames of {} run(s) in {:.1} s (features {:.1} s): {} driven \
+         cells, {} above the horizon; training accuracy {:.3} / {:.3}, gate keeps {:.3} -> {}",
         t.frames,
         t.runs,
         t.features_s + t.fit_s,
@@ -247,7 +292,7 @@ fn learn(a: LearnArgs) -> Result<()> {
         t.positive_accuracy,
         t.negative_accuracy,
         t.gate_keeps,
-        a.out.display()
+        out.display()
     );
     Ok(())
 }

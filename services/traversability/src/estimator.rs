@@ -56,7 +56,9 @@ impl Estimator {
                 return Err(InferenceError::new(
                     &cfg.features_model,
                     format!(
-                        "[traversability] mode {mode:?} needs learned_model (`pixelnav traversability learn` writes one)"
+                        "traversability.learned_model: mode {} needs a learned head (`pixelnav \
+                         traversability learn` writes one, `pixelnav graph build` one beside the graph)",
+                        format!("{mode:?}").to_lowercase()
                     ),
                 ));
             }

@@ -27,6 +27,9 @@ pub struct LearnOptions {
     pub l2: f32,
     /// Probability threshold stored in the model.
     pub threshold: f32,
+    /// Also learn from every frame mirrored left to right: the descriptors are not invariant to
+    /// the orientation of floor patterns (planks, tiles), which a route sees from few angles.
+    pub mirror: bool,
 }
 
 impl Default for LearnOptions {
@@ -40,6 +43,7 @@ impl Default for LearnOptions {
             steps: 300,
             l2: 1e-4,
             threshold: 0.5,
+            mirror: true,
         }
     }
 }
@@ -68,7 +72,8 @@ impl Learner {
         }
     }
 
-    /// One frame's cells with its labels (1 = positive / negative, per cell).
+    /// One frame's cells with its labels (1 = positive / negative, per cell). The caller counts
+    /// `frames` (a mirrored copy is no new frame).
     pub fn add(&mut self, cells: &CellFeatures, positive: &[u8], negative: &[u8]) {
         assert_eq!(cells.stride, self.stride, "cell feature size");
         for k in 0..cells.len() {
@@ -78,7 +83,6 @@ impl Learner {
                 self.negatives.offer(cells.cell(k));
             }
         }
-        self.frames += 1;
     }
 
     /// Fits the head; `horizon_fraction` is the camera's (see [`LearnedModel`]).
@@ -235,6 +239,19 @@ fn spherical_kmeans(points: &[&[f32]], k: usize, iterations: usize) -> Vec<Vec<f
     centres
 }
 
+/// A row-major `cols`-wide grid (of pixels or cells, `channels` values each) mirrored left to
+/// right.
+pub fn mirrored<T: Copy>(grid: &[T], cols: usize, channels: usize) -> Vec<T> {
+    let row = cols * channels;
+    let mut out = Vec::with_capacity(grid.len());
+    for r in grid.chunks(row) {
+        for c in (0..cols).rev() {
+            out.extend_from_slice(&r[c * channels..(c + 1) * channels]);
+        }
+    }
+    out
+}
+
 /// A uniform sample of at most `cap` rows of a stream (Algorithm R), deterministic per seed.
 struct Reservoir {
     cap: usize,
@@ -321,6 +338,7 @@ mod tests {
         let (floor, wall) = (cells(200, true, dims), cells(200, false, dims));
         l.add(&floor, &[1; 200], &[0; 200]);
         l.add(&wall, &[0; 200], &[1; 200]);
+        l.frames = 2;
         let m = l.fit(stamp(dims), 0.0, 0.0).unwrap();
         assert!(m.training.positive_accuracy > 0.95, "{:?}", m.training);
         assert!(m.training.negative_accuracy > 0.95, "{:?}", m.training);
@@ -345,6 +363,16 @@ mod tests {
         l.add(&cells(10, true, dims), &[1; 10], &[0; 10]);
         let e = l.fit(stamp(dims), 0.0, 0.0).unwrap_err();
         assert!(e.contains("driven-ground cells"), "{e}");
+    }
+
+    #[test]
+    fn mirroring_reverses_each_row_and_keeps_channels_together() {
+        let rgb = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12];
+        assert_eq!(
+            mirrored(&rgb, 2, 3),
+            [4, 5, 6, 1, 2, 3, 10, 11, 12, 7, 8, 9]
+        );
+        assert_eq!(mirrored(&mirrored(&rgb, 2, 3), 2, 3), rgb);
     }
 
     #[test]

@@ -33,6 +33,12 @@ pub fn cell_stride(dims: usize) -> usize {
     2 * dims + COLOUR
 }
 
+/// Where `graph build` stores the head learned from a graph's taught runs: beside the graph,
+/// `NAME.traversability.json` for `NAME.pnvg`.
+pub fn beside_graph(graph: &Path) -> PathBuf {
+    graph.with_extension("traversability.json")
+}
+
 /// Which extractor, at which resolution, made the features a head was learned on.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -62,8 +62,8 @@ pub struct TraversabilityConfig {
     pub min_obstacle_px: usize,
     pub inference: InferenceConfig,
     pub mode: Mode,
-    /// The learned head (`pixelnav traversability learn`; `graph build` stores one beside the
-    /// graph), for modes `learned` and `fused`.
+    /// The learned head (`pixelnav traversability learn`), for modes `learned` and `fused`; unset,
+    /// the service takes the one `graph build` stored beside its `--graph`.
     pub learned_model: Option<PathBuf>,
     /// The dense extractor the head reads; it must be the one the head was learned with.
     pub features_model: PathBuf,
@@ -88,7 +88,7 @@ impl Default for TraversabilityConfig {
             mode: Mode::Network,
             learned_model: None,
             features_model: PathBuf::from("models/xfeat-240x320.onnx"),
-            fused_weight: 0.5,
+            fused_weight: 0.3,
             fused_threshold: 0.5,
             learn: learn::LearnOptions::default(),
         }
@@ -114,14 +114,6 @@ impl pixelnav_config::Section for TraversabilityConfig {
                 self.learn.labels.min_cover,
             ),
         ])?;
-        check(
-            self.mode == Mode::Network || self.learned_model.is_some(),
-            "traversability.learned_model",
-            format!(
-                "mode {:?} needs a learned model: `pixelnav traversability learn` writes one",
-                self.mode
-            ),
-        )?;
         let l = &self.learn;
         check(
             l.labels.horizon_m > 0.0 && l.labels.max_turn_deg > 0.0 && l.labels.skip_m >= 0.0,

@@ -20,6 +20,10 @@ pub struct TraversabilityArgs {
     /// Overrides [traversability].model (to swap in another model).
     #[arg(long)]
     pub model: Option<PathBuf>,
+    /// The taught graph: modes `learned` and `fused` use the head stored beside it when
+    /// [traversability].learned_model is not set.
+    #[arg(long)]
+    pub graph: Option<PathBuf>,
 }
 
 struct Wiring<'a> {
@@ -52,6 +56,9 @@ pub fn run(args: TraversabilityArgs) -> Result<()> {
     let mut cfg = pixelnav_config::load_validated::<TraversabilityConfig>(&args.method)?;
     if let Some(m) = &args.model {
         cfg.model = m.clone();
+    }
+    if cfg.mode != crate::Mode::Network && cfg.learned_model.is_none() {
+        cfg.learned_model = args.graph.as_deref().map(crate::learned::beside_graph);
     }
     let stage = TraversabilityStage::new(cfg)?;
     let node = Node::open(&args.pipeline, &args.name)?;
