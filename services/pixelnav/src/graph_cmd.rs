@@ -72,7 +72,7 @@ pub struct BuildArgs {
     downsample: Option<usize>,
     /// Do not learn the traversability head from the runs (by default it is learned and stored
     /// beside the graph, NAME.traversability.json, for `[traversability] mode = "learned"` or
-    /// "fused").
+    /// "fused"; not with --no-features either).
     #[arg(long)]
     no_traversability: bool,
     /// Build without node features (no localization possible; for geometry checks).
@@ -266,7 +266,7 @@ fn build(a: BuildArgs) -> Result<()> {
         graph.add_loop_closures(&closures);
     }
     graph.save(&a.out)?;
-    if !a.no_traversability {
+    if !a.no_traversability && !a.no_features {
         // The labels need metres: the wheel odometry where there is one, else the trajectory
         // (taken as metric, as the graph takes it).
         let runs: Vec<_> = sources

@@ -236,8 +236,11 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
     let ref_trav = reference(&tcfg.model, "pixel_values", trav_in, 3, h, w)?;
     let ref_feat = reference(&fcfg.model, "image", feat_in, 3, ex.height, ex.width)?;
 
+    let (t_dense, t_head, learn_s) = learned_head(&tcfg, &robot, &frames, &poses)?;
     let stages = [
         ("traversability (frame -> mask)", &t_trav),
+        ("learned traversability: dense map (XFeat)", &t_dense),
+        ("learned traversability: head (cells -> mask)", &t_head),
         ("features (frame -> keypoints, global)", &t_feat),
         ("subgoal (match, essential, ray)", &t_sub),
         ("  the same, the paper's steps alone", &t_sub_paper),
@@ -253,6 +256,7 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
     let (search, per_ray) = (t_detour.summary(), t_detour_per_ray.summary());
     let report = json!({
         "width": w, "height": h, "frames": a.frames, "threads": 1,
+        "learned_traversability_learn_s": learn_s,
         "detour_search": {
             "shared_edges": search, "edges_per_ray": per_ray,
             "ratio_p50_per_ray_vs_shared": per_ray.p50_us / search.p50_us,
@@ -290,4 +294,57 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
         per_ray.p50_us / search.p50_us
     );
     Ok(())
+}
+
+/// The learned traversability head, learned on the bench frames (their true poses as the teach
+/// run), then timed per frame: the dense map, and the head alone. Also the learning time.
+fn learned_head(
+    tcfg: &TraversabilityConfig,
+    robot: &RobotConfig,
+    frames: &[Vec<u8>],
+    poses: &[Pose],
+) -> Result<(LatencyRecorder, LatencyRecorder, f64)> {
+    use pixelnav_traversability::labels::above_horizon_cells;
+    use pixelnav_traversability::learn::Learner;
+    use pixelnav_traversability::learned::DenseFeatures;
+    let k = robot.camera.intrinsics;
+    let (w, h) = (k.width as usize, k.height as usize);
+    let started = Instant::now();
+    let mut dense = DenseFeatures::new(&tcfg.features_model, &tcfg.inference)?;
+    let stamp = dense.stamp().clone();
+    let grid = (stamp.grid[0], stamp.grid[1]);
+    let mut learner = Learner::new(tcfg.learn, stamp.dims);
+    let width = crate::traversability_cmd::footprint_width(robot);
+    let (mut t_dense, mut t_head) = (LatencyRecorder::default(), LatencyRecorder::default());
+    let mut all_cells = Vec::new();
+    for (i, f) in frames.iter().enumerate() {
+        let cells = time(&mut t_dense, || Ok(dense.cells(f, w, h)?))?;
+        let positive = tcfg
+            .learn
+            .labels
+            .cells(&robot.camera, poses, i, width, grid);
+        let negative = above_horizon_cells(&robot.camera, grid, tcfg.learn.horizon_margin_px);
+        learner.add(&cells, &positive, &negative);
+        learner.frames += 1;
+        all_cells.push(cells);
+    }
+    let horizon = (robot.camera.horizon_row() - tcfg.learn.horizon_margin_px) / h as f64;
+    let model = learner
+        .fit(stamp, horizon, 0.0)
+        .map_err(anyhow::Error::msg)?;
+    let learn_s = started.elapsed().as_secs_f64();
+    for cells in &all_cells {
+        time(&mut t_head, || {
+            let p = model.cell_probabilities(cells);
+            let up = pixelnav_traversability::upsample(&p, cells.cols, cells.rows, w, h);
+            Ok(pixelnav_traversability::binary_mask(
+                &up,
+                model.threshold,
+                w,
+                h,
+                tcfg.min_obstacle_px,
+            ))
+        })?;
+    }
+    Ok((t_dense, t_head, learn_s))
 }
