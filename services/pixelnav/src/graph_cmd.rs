@@ -95,6 +95,25 @@ pub fn run(cmd: GraphCommand) -> Result<()> {
     }
 }
 
+/// A run's images (sorted by name) and its TUM trajectory, one pose per image.
+pub fn images_with_poses(
+    images_dir: &Path,
+    trajectory: &Path,
+) -> Result<(Vec<PathBuf>, Vec<tum::TumPose>)> {
+    let images = list_images(images_dir)?;
+    let poses = tum::read(trajectory)?;
+    if poses.len() != images.len() {
+        bail!(
+            "{}: {} poses for {} images in {}: the trajectory needs one pose per image",
+            trajectory.display(),
+            poses.len(),
+            images.len(),
+            images_dir.display()
+        );
+    }
+    Ok((images, poses))
+}
+
 fn list_images(dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(pixelnav_files::list_images(dir)?)
 }
@@ -206,17 +225,7 @@ fn build(a: BuildArgs) -> Result<()> {
             trajectory: traj,
             ..
         } = source;
-        let images = list_images(images_dir)?;
-        let poses = tum::read(traj)?;
-        if poses.len() != images.len() {
-            bail!(
-                "{}: {} poses for {} images in {}: the trajectory needs one pose per image",
-                traj.display(),
-                poses.len(),
-                images.len(),
-                images_dir.display()
-            );
-        }
+        let (images, poses) = images_with_poses(images_dir, traj)?;
         let keep: Vec<usize> = (0..images.len()).step_by(params.downsample).collect();
         let mut run = RunInput {
             name: name.clone(),
@@ -271,9 +280,9 @@ fn build(a: BuildArgs) -> Result<()> {
         // (taken as metric, as the graph takes it).
         let runs: Vec<_> = sources
             .iter()
-            .map(|s| match &s.odometry {
-                Some(o) => (s.images.clone(), o.clone(), plane),
-                None => (s.images.clone(), s.trajectory.clone(), plane),
+            .map(|s| {
+                let metric = s.odometry.as_ref().unwrap_or(&s.trajectory);
+                (s.images.clone(), metric.clone(), plane)
             })
             .collect();
         crate::traversability_cmd::learn_from_graph_sources(

@@ -61,7 +61,7 @@ pub struct TraversabilityArgs {
     #[arg(long)]
     model: Option<PathBuf>,
     /// network, learned or fused (default: the method file's).
-    #[arg(long, value_parser = parse_mode)]
+    #[arg(long, value_enum)]
     mode: Option<pixelnav_traversability::Mode>,
     /// Write the binary mask (white = traversable, the image's size) here.
     #[arg(long)]
@@ -182,7 +182,7 @@ fn parse_pair(s: &str, what: &str) -> Result<(f64, f64)> {
 }
 
 /// The robot's camera at the size of `img`, so that any image size works.
-fn camera_for(robot: &RobotConfig, img: &Canvas) -> GroundCamera {
+pub fn camera_for(robot: &RobotConfig, img: &Canvas) -> GroundCamera {
     let mut cam = robot.camera;
     cam.intrinsics = cam.intrinsics.scaled(img.width, img.height);
     cam
@@ -221,16 +221,6 @@ fn estimated_mask(img: &Canvas, cfg: TraversabilityConfig) -> Result<(Vec<u8>, f
     let mut est = pixelnav_traversability::Estimator::new(cfg)?;
     let mask = est.mask(&img.rgb, img.width as usize, img.height as usize)?;
     Ok((mask, est.threshold()))
-}
-
-pub fn parse_mode(s: &str) -> Result<pixelnav_traversability::Mode, String> {
-    use pixelnav_traversability::Mode;
-    match s {
-        "network" => Ok(Mode::Network),
-        "learned" => Ok(Mode::Learned),
-        "fused" => Ok(Mode::Fused),
-        _ => Err(format!("`{s}`: must be network, learned or fused")),
-    }
 }
 
 fn emit(common: &Common, picture: Option<Canvas>, report: serde_json::Value) -> Result<()> {
@@ -685,7 +675,7 @@ fn traversability_cmd(a: TraversabilityArgs) -> Result<()> {
     );
     let report = json!({
         "image": a.image.display().to_string(),
-        "mode": format!("{:?}", cfg.mode).to_lowercase(),
+        "mode": cfg.mode.name(),
         "model": cfg.model.display().to_string(),
         "learned_model": cfg.learned_model.as_ref().map(|m| m.display().to_string()),
         "threshold": threshold,

@@ -134,12 +134,7 @@ impl Service<'_> {
                 }
                 if cfg.mode != pixelnav_traversability::Mode::Network {
                     self.file(MODEL, &cfg.features_model, MAKE_MODEL)?;
-                    let head = cfg.learned_model.clone().or_else(|| {
-                        a.graph
-                            .as_deref()
-                            .map(pixelnav_traversability::learned::beside_graph)
-                    });
-                    match head {
+                    match cfg.head_for(a.graph.as_deref()) {
                         Some(h) => self.file(LEARNED, &h, LEARN)?,
                         None => {
                             return Err(self.method(

@@ -5,17 +5,17 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use pixelnav_camera::GroundCamera;
 use pixelnav_config::{RobotConfig, load_validated};
 use pixelnav_draw::Canvas;
 use pixelnav_geometry::pose::Pose;
-use pixelnav_graph::tum::{self, GroundPlane};
+use pixelnav_graph::tum::GroundPlane;
 use pixelnav_traversability::labels::above_horizon_cells;
-use pixelnav_traversability::learn::{Learner, mirrored};
+use pixelnav_traversability::learn::Learner;
 use pixelnav_traversability::learned::DenseFeatures;
 use pixelnav_traversability::{Estimator, Mode, TraversabilityConfig};
 use serde_json::json;
 
+use crate::inspect_cmd::camera_for;
 use crate::progress::Progress;
 
 #[derive(clap::Subcommand)]
@@ -47,7 +47,7 @@ pub struct CheckArgs {
     /// A learned head (selects mode `learned` unless --mode).
     #[arg(long)]
     model: Option<PathBuf>,
-    #[arg(long, value_parser = crate::inspect_cmd::parse_mode)]
+    #[arg(long, value_enum)]
     mode: Option<Mode>,
     #[arg(long, default_value = "config/robot.toml")]
     robot: PathBuf,
@@ -120,17 +120,7 @@ struct Run {
 }
 
 fn load_run(images_dir: &Path, trajectory: &Path, plane: GroundPlane) -> Result<Run> {
-    let images = pixelnav_files::list_images(images_dir)?;
-    let poses = tum::read(trajectory)?;
-    if poses.len() != images.len() {
-        bail!(
-            "{}: {} poses for {} images in {}: the trajectory needs one pose per image",
-            trajectory.display(),
-            poses.len(),
-            images.len(),
-            images_dir.display()
-        );
-    }
+    let (images, poses) = crate::graph_cmd::images_with_poses(images_dir, trajectory)?;
     Ok(Run {
         name: images_dir.display().to_string(),
         images,
@@ -150,12 +140,6 @@ pub fn footprint_width(robot: &RobotConfig) -> f64 {
         .footprint
         .as_ref()
         .map_or(2.0 * robot.radius_m, |f| f.width_m)
-}
-
-fn camera_for(robot: &RobotConfig, width: u32, height: u32) -> GroundCamera {
-    let mut cam = robot.camera;
-    cam.intrinsics = cam.intrinsics.scaled(width, height);
-    cam
 }
 
 fn parse_plane(s: &str) -> Result<GroundPlane> {
@@ -240,21 +224,17 @@ fn learn_runs(
     for run in runs {
         for (i, path) in run.images.iter().enumerate() {
             let img = Canvas::load(path)?;
-            let camera = camera_for(robot, img.width, img.height);
-            let cells = features.cells(&img.rgb, img.width as usize, img.height as usize)?;
-            let positive = cfg.learn.labels.cells(&camera, &run.poses, i, width, grid);
-            let negative = above_horizon_cells(&camera, grid, cfg.learn.horizon_margin_px);
-            learner.add(&cells, &positive, &negative);
-            learner.frames += 1;
-            if cfg.learn.mirror {
-                let flipped = mirrored(&img.rgb, img.width as usize, 3);
-                let cells = features.cells(&flipped, img.width as usize, img.height as usize)?;
-                learner.add(
-                    &cells,
-                    &mirrored(&positive, grid.0, 1),
-                    &mirrored(&negative, grid.0, 1),
-                );
-            }
+            let (w, h) = (img.width as usize, img.height as usize);
+            let cells = features.cells(&img.rgb, w, h)?;
+            let (positive, negative) = learner.add_labelled(
+                &mut features,
+                &cells,
+                (&img.rgb, w, h),
+                &camera_for(robot, &img),
+                &run.poses,
+                i,
+                width,
+            )?;
             if labels_out.is_some() && sheet.len() < 4 && i % (run.images.len() / 4).max(1) == 0 {
                 sheet.push(label_picture(&img, &positive, &negative, grid));
             }
@@ -267,12 +247,8 @@ fn learn_runs(
     }
     bar.finish("");
     let features_s = started.elapsed().as_secs_f64();
-    // The first image's camera gives the horizon (a run's images share one camera).
-    let first = Canvas::load(&runs[0].images[0])?;
-    let camera = camera_for(robot, first.width, first.height);
-    let horizon = (camera.horizon_row() - cfg.learn.horizon_margin_px) / first.height as f64;
     let model = learner
-        .fit(stamp, horizon, features_s)
+        .fit(stamp, features_s)
         .map_err(|why| anyhow::anyhow!("{}: {why}", out.display()))?;
     model.save(out)?;
     if let Some(p) = labels_out {
@@ -300,15 +276,25 @@ fn learn_runs(
 /// The frame with its labelled cells: green driven, red above the horizon.
 fn label_picture(img: &Canvas, positive: &[u8], negative: &[u8], grid: (usize, usize)) -> Canvas {
     let (w, h) = (img.width as usize, img.height as usize);
-    let up = |cells: &[u8]| -> Vec<u8> {
-        (0..w * h)
-            .map(|k| cells[(k / w) * grid.1 / h * grid.0 + (k % w) * grid.0 / w])
-            .collect()
-    };
     let mut c = img.clone();
-    c.overlay_mask(&up(positive), pixelnav_draw::GREEN, 0.5);
-    c.overlay_mask(&up(negative), pixelnav_draw::RED, 0.35);
+    c.overlay_mask(
+        &cells_to_pixels(positive, grid, w, h),
+        pixelnav_draw::GREEN,
+        0.5,
+    );
+    c.overlay_mask(
+        &cells_to_pixels(negative, grid, w, h),
+        pixelnav_draw::RED,
+        0.35,
+    );
     c
+}
+
+/// A per-cell mask of a `grid` (columns, rows) over a `w x h` image, per pixel.
+fn cells_to_pixels(cells: &[u8], grid: (usize, usize), w: usize, h: usize) -> Vec<u8> {
+    (0..w * h)
+        .map(|k| cells[(k / w) * grid.1 / h * grid.0 + (k % w) * grid.0 / w])
+        .collect()
 }
 
 /// The traversability settings of a method file, with the learned head and mode given on the
@@ -357,7 +343,7 @@ fn score(a: ScoreArgs) -> Result<()> {
         pixelnav_inference::runtime::ensure(cfg.inference.library.as_deref())?;
         let mut est = Estimator::new(cfg)?;
         let (mut iou, mut nearest, mut trav) = (0.0, Default::default(), 0.0);
-        let mut bar = Progress::new(&format!("score {mode:?}"), !a.json);
+        let mut bar = Progress::new(&format!("score {}", mode.name()), !a.json);
         for (k, (img, gt)) in rows.iter().enumerate() {
             let img = Canvas::load(img)?;
             let truth = crate::inspect_cmd::mask_for(&img, Some(gt), &a.method)?;
@@ -379,7 +365,7 @@ fn score(a: ScoreArgs) -> Result<()> {
         let n = rows.len().max(1) as f64;
         let nearest: pixelnav_traversability::NearestObstacleErrors = nearest;
         report.insert(
-            format!("{mode:?}").to_lowercase(),
+            mode.name().to_string(),
             json!({
                 "frames": rows.len(),
                 "iou": iou / n,
@@ -402,16 +388,15 @@ fn score(a: ScoreArgs) -> Result<()> {
     Ok(())
 }
 
-/// Traversable share of the pixels of `mask` where `cells` (a `grid` over the image) is set.
+/// Traversable pixels of `mask` where `cells` (a `grid` over the image) is set, and all of them.
 fn share_on(mask: &[u8], cells: &[u8], grid: (usize, usize), w: usize, h: usize) -> (usize, usize) {
-    let (mut on, mut all) = (0, 0);
-    for (k, m) in mask.iter().enumerate() {
-        if cells[(k / w) * grid.1 / h * grid.0 + (k % w) * grid.0 / w] != 0 {
-            all += 1;
-            on += (*m != 0) as usize;
-        }
-    }
-    (on, all)
+    let region = cells_to_pixels(cells, grid, w, h);
+    let on = mask
+        .iter()
+        .zip(&region)
+        .filter(|(m, r)| **r != 0 && **m != 0)
+        .count();
+    (on, region.iter().filter(|r| **r != 0).count())
 }
 
 fn check(a: CheckArgs) -> Result<()> {
@@ -435,7 +420,7 @@ fn check(a: CheckArgs) -> Result<()> {
         let img = Canvas::load(&run.images[i])?;
         let (w, h) = (img.width as usize, img.height as usize);
         let grid = (w.div_ceil(8), h.div_ceil(8));
-        let camera = camera_for(&robot, img.width, img.height);
+        let camera = camera_for(&robot, &img);
         let mask = est.mask(&img.rgb, w, h)?;
         let driven = labels.cells(&camera, &run.poses, i, width, grid);
         let above = above_horizon_cells(&camera, grid, margin);
@@ -463,7 +448,7 @@ fn check(a: CheckArgs) -> Result<()> {
         "images": a.images.display().to_string(),
         "frames": frames.len(),
         "from": a.from,
-        "mode": format!("{mode:?}").to_lowercase(),
+        "mode": mode.name(),
         "learned_model": a.model.as_ref().map(|m| m.display().to_string()),
         "driven_traversable": ratio(foot),
         "driven_pixels": foot.1,

@@ -6,7 +6,7 @@ use std::path::Path;
 use pixelnav_inference::InferenceError;
 
 use crate::learned::{DenseFeatures, LearnedModel};
-use crate::{Mode, Segmenter, TraversabilityConfig, binary_mask, upsample};
+use crate::{Mode, Segmenter, TraversabilityConfig, binary_mask};
 
 /// The learned head with the extractor it reads.
 pub struct LearnedSegmenter {
@@ -31,8 +31,7 @@ impl LearnedSegmenter {
         h: usize,
     ) -> Result<Vec<f32>, InferenceError> {
         let cells = self.features.cells(rgb, w, h)?;
-        let p = self.model.cell_probabilities(&cells);
-        Ok(upsample(&p, cells.cols, cells.rows, w, h))
+        Ok(self.model.probability_map(&cells, w, h))
     }
 }
 
@@ -58,7 +57,7 @@ impl Estimator {
                     format!(
                         "traversability.learned_model: mode {} needs a learned head (`pixelnav \
                          traversability learn` writes one, `pixelnav graph build` one beside the graph)",
-                        format!("{mode:?}").to_lowercase()
+                        mode.name()
                     ),
                 ));
             }
@@ -69,10 +68,6 @@ impl Estimator {
             learned,
             cfg,
         })
-    }
-
-    pub fn config(&self) -> &TraversabilityConfig {
-        &self.cfg
     }
 
     /// The threshold the mask is cut at.

@@ -2,10 +2,15 @@
 //! footprint ([`crate::labels`]), negatives the image above the horizon. Cells below the horizon
 //! that were never driven over are left out (unknown); the anomaly gate decides about them.
 
+use pixelnav_camera::GroundCamera;
+use pixelnav_geometry::pose::Pose;
+use pixelnav_inference::InferenceError;
 use serde::{Deserialize, Serialize};
 
+use crate::labels::above_horizon_cells;
 use crate::learned::{
-    CellFeatures, ExtractorStamp, LearnedModel, TrainingSummary, cell_stride, dot, sigmoid,
+    CellFeatures, DenseFeatures, ExtractorStamp, LearnedModel, TrainingSummary, cell_stride, dot,
+    sigmoid,
 };
 
 /// The `[traversability.learn]` settings.
@@ -30,6 +35,13 @@ pub struct LearnOptions {
     /// Also learn from every frame mirrored left to right: the descriptors are not invariant to
     /// the orientation of floor patterns (planks, tiles), which a route sees from few angles.
     pub mirror: bool,
+}
+
+impl LearnOptions {
+    /// Where negatives end, as a fraction of the image height from the top.
+    pub fn horizon_fraction(&self, camera: &GroundCamera) -> f64 {
+        (camera.horizon_row() - self.horizon_margin_px) / camera.intrinsics.height as f64
+    }
 }
 
 impl Default for LearnOptions {
@@ -57,6 +69,9 @@ pub struct Learner {
     negatives: Reservoir,
     pub frames: usize,
     pub runs: usize,
+    /// The camera's horizon (see [`LearnedModel`]), from the first frame [`Learner::add_labelled`]
+    /// saw; 0 without one.
+    pub horizon_fraction: f64,
 }
 
 impl Learner {
@@ -69,7 +84,42 @@ impl Learner {
             negatives: Reservoir::new(opts.max_cells, 2),
             frames: 0,
             runs: 0,
+            horizon_fraction: 0.0,
         }
+    }
+
+    /// Labels taught frame `i` of a run (`poses` in metres, the robot `width_m` wide, seen by
+    /// `camera` at the frame's size) and adds its `cells`, and with `mirror` the frame mirrored
+    /// left to right. Returns the positive and negative labels, per cell.
+    #[allow(clippy::too_many_arguments)]
+    pub fn add_labelled(
+        &mut self,
+        features: &mut DenseFeatures,
+        cells: &CellFeatures,
+        (rgb, w, h): (&[u8], usize, usize),
+        camera: &GroundCamera,
+        poses: &[Pose],
+        i: usize,
+        width_m: f64,
+    ) -> Result<(Vec<u8>, Vec<u8>), InferenceError> {
+        let grid = (cells.cols, cells.rows);
+        let o = self.opts;
+        let positive = o.labels.cells(camera, poses, i, width_m, grid);
+        let negative = above_horizon_cells(camera, grid, o.horizon_margin_px);
+        self.add(cells, &positive, &negative);
+        if o.mirror {
+            let flipped = features.cells(&mirrored(rgb, w, 3), w, h)?;
+            self.add(
+                &flipped,
+                &mirrored(&positive, grid.0, 1),
+                &mirrored(&negative, grid.0, 1),
+            );
+        }
+        if self.frames == 0 {
+            self.horizon_fraction = o.horizon_fraction(camera);
+        }
+        self.frames += 1;
+        Ok((positive, negative))
     }
 
     /// One frame's cells with its labels (1 = positive / negative, per cell). The caller counts
@@ -85,13 +135,7 @@ impl Learner {
         }
     }
 
-    /// Fits the head; `horizon_fraction` is the camera's (see [`LearnedModel`]).
-    pub fn fit(
-        self,
-        extractor: ExtractorStamp,
-        horizon_fraction: f64,
-        features_s: f64,
-    ) -> Result<LearnedModel, String> {
+    pub fn fit(self, extractor: ExtractorStamp, features_s: f64) -> Result<LearnedModel, String> {
         let started = std::time::Instant::now();
         let (p, n) = (&self.positives, &self.negatives);
         if p.kept() < 50 {
@@ -134,7 +178,7 @@ impl Learner {
             prototypes,
             min_similarity,
             threshold: o.threshold,
-            horizon_fraction,
+            horizon_fraction: self.horizon_fraction,
             training: TrainingSummary::default(),
         };
         let accuracy = |data: &[f32], want: bool| {
@@ -339,7 +383,7 @@ mod tests {
         l.add(&floor, &[1; 200], &[0; 200]);
         l.add(&wall, &[0; 200], &[1; 200]);
         l.frames = 2;
-        let m = l.fit(stamp(dims), 0.0, 0.0).unwrap();
+        let m = l.fit(stamp(dims), 0.0).unwrap();
         assert!(m.training.positive_accuracy > 0.95, "{:?}", m.training);
         assert!(m.training.negative_accuracy > 0.95, "{:?}", m.training);
         let p = m.cell_probabilities(&floor);
@@ -361,7 +405,7 @@ mod tests {
         let dims = 8;
         let mut l = Learner::new(LearnOptions::default(), dims);
         l.add(&cells(10, true, dims), &[1; 10], &[0; 10]);
-        let e = l.fit(stamp(dims), 0.0, 0.0).unwrap_err();
+        let e = l.fit(stamp(dims), 0.0).unwrap_err();
         assert!(e.contains("driven-ground cells"), "{e}");
     }
 

@@ -173,6 +173,19 @@ impl LearnedModel {
     }
 }
 
+impl LearnedModel {
+    /// Traversable probability per pixel of a `w x h` frame: the cells' upsampled.
+    pub fn probability_map(&self, cells: &CellFeatures, w: usize, h: usize) -> Vec<f32> {
+        crate::upsample(
+            &self.cell_probabilities(cells),
+            cells.cols,
+            cells.rows,
+            w,
+            h,
+        )
+    }
+}
+
 pub fn dot(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }

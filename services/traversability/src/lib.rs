@@ -14,7 +14,7 @@ pub mod learned;
 pub mod service;
 pub mod stage;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use pixelnav_inference::{InferenceConfig, InferenceError, Model, TensorSpec};
 use serde::{Deserialize, Serialize};
@@ -23,7 +23,7 @@ pub use estimator::Estimator;
 pub use stage::TraversabilityStage;
 
 /// Which estimate the traversability stage publishes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Mode {
     /// The paper's segmentation network (`model`).
@@ -72,6 +72,30 @@ pub struct TraversabilityConfig {
     pub fused_threshold: f32,
     /// How `pixelnav traversability learn` labels and fits.
     pub learn: learn::LearnOptions,
+}
+
+impl Mode {
+    /// The name in method files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Network => "network",
+            Mode::Learned => "learned",
+            Mode::Fused => "fused",
+        }
+    }
+}
+
+impl TraversabilityConfig {
+    /// The learned head this configuration uses with the taught `graph`: `learned_model`, else
+    /// the one `graph build` stored beside the graph; none in mode `network`.
+    pub fn head_for(&self, graph: Option<&Path>) -> Option<PathBuf> {
+        if self.mode == Mode::Network {
+            return None;
+        }
+        self.learned_model
+            .clone()
+            .or_else(|| graph.map(learned::beside_graph))
+    }
 }
 
 impl Default for TraversabilityConfig {

@@ -57,9 +57,7 @@ pub fn run(args: TraversabilityArgs) -> Result<()> {
     if let Some(m) = &args.model {
         cfg.model = m.clone();
     }
-    if cfg.mode != crate::Mode::Network && cfg.learned_model.is_none() {
-        cfg.learned_model = args.graph.as_deref().map(crate::learned::beside_graph);
-    }
+    cfg.learned_model = cfg.head_for(args.graph.as_deref());
     let stage = TraversabilityStage::new(cfg)?;
     let node = Node::open(&args.pipeline, &args.name)?;
     let frames = node.bus().slice_subscriber(&topics::FRAME)?;

@@ -304,7 +304,6 @@ fn learned_head(
     frames: &[Vec<u8>],
     poses: &[Pose],
 ) -> Result<(LatencyRecorder, LatencyRecorder, f64)> {
-    use pixelnav_traversability::labels::above_horizon_cells;
     use pixelnav_traversability::learn::Learner;
     use pixelnav_traversability::learned::DenseFeatures;
     let k = robot.camera.intrinsics;
@@ -312,31 +311,28 @@ fn learned_head(
     let started = Instant::now();
     let mut dense = DenseFeatures::new(&tcfg.features_model, &tcfg.inference)?;
     let stamp = dense.stamp().clone();
-    let grid = (stamp.grid[0], stamp.grid[1]);
     let mut learner = Learner::new(tcfg.learn, stamp.dims);
     let width = crate::traversability_cmd::footprint_width(robot);
     let (mut t_dense, mut t_head) = (LatencyRecorder::default(), LatencyRecorder::default());
     let mut all_cells = Vec::new();
     for (i, f) in frames.iter().enumerate() {
         let cells = time(&mut t_dense, || Ok(dense.cells(f, w, h)?))?;
-        let positive = tcfg
-            .learn
-            .labels
-            .cells(&robot.camera, poses, i, width, grid);
-        let negative = above_horizon_cells(&robot.camera, grid, tcfg.learn.horizon_margin_px);
-        learner.add(&cells, &positive, &negative);
-        learner.frames += 1;
+        learner.add_labelled(
+            &mut dense,
+            &cells,
+            (f, w, h),
+            &robot.camera,
+            poses,
+            i,
+            width,
+        )?;
         all_cells.push(cells);
     }
-    let horizon = (robot.camera.horizon_row() - tcfg.learn.horizon_margin_px) / h as f64;
-    let model = learner
-        .fit(stamp, horizon, 0.0)
-        .map_err(anyhow::Error::msg)?;
+    let model = learner.fit(stamp, 0.0).map_err(anyhow::Error::msg)?;
     let learn_s = started.elapsed().as_secs_f64();
     for cells in &all_cells {
         time(&mut t_head, || {
-            let p = model.cell_probabilities(cells);
-            let up = pixelnav_traversability::upsample(&p, cells.cols, cells.rows, w, h);
+            let up = model.probability_map(cells, w, h);
             Ok(pixelnav_traversability::binary_mask(
                 &up,
                 model.threshold,
