@@ -13,6 +13,7 @@ use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use pixelnav_camera::Intrinsics;
 use serde::{Deserialize, Serialize};
 
+use crate::five_point::five_point;
 use crate::sampling::{Sampler, iterations_needed};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -34,6 +35,32 @@ pub struct TwoViewConfig {
     /// planar one. Several times faster with many outliers (XFeat's matches); on motion that is
     /// not planar (a hand-held camera) it stops before a general model is found.
     pub stop_by_best_sample: bool,
+    /// The general model's solver beside the planar one: `five_point` (Nistér's minimal solver,
+    /// what OpenCV samples: an all-inlier sample of five comes far more often among many
+    /// outliers) or `eight_point` (linear, eight matches a sample; the default until 2026-12-24).
+    pub general_solver: GeneralSolver,
+}
+
+/// How RANSAC hypothesises a general essential matrix from a sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GeneralSolver {
+    /// The normalised 8-point algorithm on eight matches, projected onto the essential manifold.
+    EightPoint,
+    /// The minimal five-point solver (`five_point.rs`): up to ten models from five matches.
+    /// Its samples stop once enough were drawn for the best model's inlier ratio; the planar
+    /// ones go on to `min_iterations` (five-point hypotheses cost about 25 us each).
+    #[default]
+    FivePoint,
+}
+
+impl GeneralSolver {
+    fn sample_size(self) -> usize {
+        match self {
+            GeneralSolver::EightPoint => 8,
+            GeneralSolver::FivePoint => 5,
+        }
+    }
 }
 
 impl Default for TwoViewConfig {
@@ -46,6 +73,7 @@ impl Default for TwoViewConfig {
             min_inliers: 15,
             seed: 7,
             stop_by_best_sample: false,
+            general_solver: GeneralSolver::FivePoint,
         }
     }
 }
@@ -171,13 +199,19 @@ pub(crate) fn relative_pose_of_rays(
     let mut iterations = cfg.max_iterations;
     let mut it = 0;
     let mut sample = [0usize; 8];
+    let (mut general_draws, mut general_needed) = (0usize, usize::MAX);
     while it < iterations {
         it += 1;
         sampler.distinct(n, &mut sample);
         // Odd iterations hypothesise planar motion (yaw and a ground-plane translation, what a
         // wheeled robot does) from two matches; even ones the general 8-point model. Planar
-        // hypotheses survive near-planar scenes, where the 8-point system degenerates.
-        let planar = it % 2 == 1;
+        // hypotheses survive near-planar scenes, where the 8-point system degenerates. With the
+        // five-point solver, general samples stop once enough were drawn for the best model's
+        // inlier ratio (`general_needed`); the cheap planar ones go on to `min_iterations`.
+        let planar = it % 2 == 1 || general_draws >= general_needed;
+        if !planar {
+            general_draws += 1;
+        }
         let hypotheses: Vec<Matrix3<f64>> = if planar {
             planar_two_point(
                 &x1[sample[0]],
@@ -186,9 +220,17 @@ pub(crate) fn relative_pose_of_rays(
                 &x2[sample[1]],
             )
         } else {
-            let a: Vec<Vector3<f64>> = sample.iter().map(|i| x1[*i]).collect();
-            let b: Vec<Vector3<f64>> = sample.iter().map(|i| x2[*i]).collect();
-            eight_point(&a, &b).into_iter().collect()
+            match cfg.general_solver {
+                GeneralSolver::EightPoint => {
+                    let a: Vec<Vector3<f64>> = sample.iter().map(|i| x1[*i]).collect();
+                    let b: Vec<Vector3<f64>> = sample.iter().map(|i| x2[*i]).collect();
+                    eight_point(&a, &b).into_iter().collect()
+                }
+                GeneralSolver::FivePoint => five_point(
+                    &std::array::from_fn(|k| x1[sample[k]]),
+                    &std::array::from_fn(|k| x2[sample[k]]),
+                ),
+            }
         };
         for e in hypotheses {
             // The score only grows: stop scoring a model once it cannot beat the best.
@@ -210,18 +252,23 @@ pub(crate) fn relative_pose_of_rays(
             if score < bound {
                 best = Some((e, score));
                 // Adaptive number of iterations for the observed inlier ratio: enough to draw,
-                // with `confidence`, one all-inlier eight-match sample, or with
-                // `stop_by_best_sample` one of the kind that found this model (2 matches for a
-                // planar one), which only every other iteration draws.
+                // with `confidence`, one all-inlier general sample (eight or five matches), or
+                // with `stop_by_best_sample` one of the kind that found this model (2 matches
+                // for a planar one), which only every other iteration draws.
                 let w = count as f64 / n as f64;
+                let general = cfg.general_solver.sample_size() as i32;
                 let (sample, draws) = match (cfg.stop_by_best_sample, planar) {
-                    (false, _) => (8, 1.0),
+                    (false, _) => (general, 1.0),
                     (true, true) => (2, 2.0),
-                    (true, false) => (8, 2.0),
+                    (true, false) => (general, 2.0),
                 };
                 if let Some(need) = iterations_needed(w, sample, cfg.confidence) {
                     let need = draws * need;
                     iterations = iterations.min((need as usize).max(it).max(cfg.min_iterations));
+                }
+                if cfg.general_solver == GeneralSolver::FivePoint {
+                    general_needed = iterations_needed(w, general, cfg.confidence)
+                        .map_or(usize::MAX, |n| n as usize);
                 }
             }
         }
@@ -616,6 +663,29 @@ pub(crate) mod tests {
             *p = (rnd() * 320.0, rnd() * 240.0);
         }
         (k, p1, p2)
+    }
+
+    #[test]
+    fn the_five_point_solver_finds_a_hand_held_motion_among_sixty_percent_outliers() {
+        // Camera 2 rose 0.25 m as well as moving: no planar hypothesis explains it, and at 40 %
+        // inliers an all-inlier eight-match sample comes once in about 1500 draws.
+        let cfg = TwoViewConfig {
+            general_solver: GeneralSolver::FivePoint,
+            ..TwoViewConfig::default()
+        };
+        for yaw_deg in [-28.0f64, -6.0, 12.0, 25.0] {
+            let yaw = yaw_deg.to_radians();
+            let (k, p1, p2) = scene_with(yaw, Vector3::new(0.6, -0.25, 0.4), 0.5, 120);
+            let pose = estimate_relative_pose(&k, &p1, &p2, &cfg).expect("a pose");
+            assert!(
+                (pose.yaw - yaw).abs().to_degrees() < 1.0,
+                "yaw {yaw_deg}: estimated {:.2}",
+                pose.yaw.to_degrees()
+            );
+            // 80 true inliers (the eight-point default keeps 29-70 of them here and misses the
+            // yaw by 2.5-6 degrees).
+            assert!(pose.inlier_count >= 75, "{} inliers", pose.inlier_count);
+        }
     }
 
     #[test]
