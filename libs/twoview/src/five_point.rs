@@ -10,6 +10,7 @@
 //! monomials of degree <= 2, and the action matrix of multiplication by x on those has the
 //! solutions' x as its eigenvalues.
 
+use nalgebra::linalg::Schur;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 /// Monomials x^i y^j z^k of degree <= 3, the ten cubics first, then the basis of degree <= 2
@@ -176,8 +177,13 @@ pub fn five_point(x1: &[Vector3<f64>; 5], x2: &[Vector3<f64>; 5]) -> Vec<Matrix3
     if !action.iter().all(|v| v.is_finite()) {
         return Vec::new();
     }
+    // Capped, as LAPACK caps its QR iterations (30 per row): nalgebra's plain eigenvalue call
+    // iterates without a bound, and a sample that does not converge must not stall the stage.
+    let Some(schur) = Schur::try_new(action, f64::EPSILON, 30 * 10) else {
+        return Vec::new();
+    };
     let mut out = Vec::new();
-    for lambda in action.complex_eigenvalues().iter() {
+    for lambda in schur.complex_eigenvalues().iter() {
         if lambda.im.abs() > 1e-8 * (1.0 + lambda.re.abs()) {
             continue;
         }
