@@ -35,9 +35,9 @@ pub struct TwoViewConfig {
     /// planar one. Several times faster with many outliers (XFeat's matches); on motion that is
     /// not planar (a hand-held camera) it stops before a general model is found.
     pub stop_by_best_sample: bool,
-    /// The general model's solver beside the planar one: `five_point` (Nistér's minimal solver,
-    /// what OpenCV samples: an all-inlier sample of five comes far more often among many
-    /// outliers) or `eight_point` (linear, eight matches a sample; the default until 2026-12-24).
+    /// The general model's solver beside the planar one: `eight_point` (linear, eight matches a
+    /// sample) or `five_point` (Nistér's minimal solver, what OpenCV samples: an all-inlier
+    /// sample of five comes far more often among many outliers).
     pub general_solver: GeneralSolver,
 }
 
@@ -46,11 +46,11 @@ pub struct TwoViewConfig {
 #[serde(rename_all = "snake_case")]
 pub enum GeneralSolver {
     /// The normalised 8-point algorithm on eight matches, projected onto the essential manifold.
+    #[default]
     EightPoint,
     /// The minimal five-point solver (`five_point.rs`): up to ten models from five matches.
     /// Its samples stop once enough were drawn for the best model's inlier ratio; the planar
     /// ones go on to `min_iterations` (five-point hypotheses cost about 25 us each).
-    #[default]
     FivePoint,
 }
 
@@ -73,7 +73,7 @@ impl Default for TwoViewConfig {
             min_inliers: 15,
             seed: 7,
             stop_by_best_sample: false,
-            general_solver: GeneralSolver::FivePoint,
+            general_solver: GeneralSolver::EightPoint,
         }
     }
 }
