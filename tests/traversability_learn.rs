@@ -5,8 +5,47 @@ mod common;
 
 use common::{json, repo, run_err, run_ok, scratch};
 
-fn s(p: &std::path::Path) -> String {
+use std::path::{Path, PathBuf};
+
+fn s(p: &Path) -> String {
     p.display().to_string()
+}
+
+/// A view from Space 1's route, 6 m in, with its ground truth: (frame, mask).
+fn space1_route_view(dir: &Path) -> (PathBuf, PathBuf) {
+    let (frame, truth, both) = (dir.join("f.png"), dir.join("t.png"), dir.join("b.png"));
+    run_ok(&[
+        "sim",
+        "render",
+        "--world",
+        &s(&repo("config/worlds/space1.toml")),
+        "--at",
+        "6",
+        "--out",
+        &s(&both),
+        "--frame-out",
+        &s(&frame),
+        "--mask-out",
+        &s(&truth),
+    ]);
+    (frame, truth)
+}
+
+/// `pixelnav inspect traversability FRAME --gt TRUTH --model HEAD --json` and `extra` flags.
+fn inspect(frame: &Path, truth: &Path, head: &Path, extra: &[&str]) -> serde_json::Value {
+    let (frame, truth, head) = (s(frame), s(truth), s(head));
+    let mut args = vec![
+        "inspect",
+        "traversability",
+        &frame,
+        "--gt",
+        &truth,
+        "--model",
+        &head,
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    json(String::from_utf8_lossy(&run_ok(&args).stdout).trim())
 }
 
 #[test]
@@ -47,41 +86,9 @@ fn a_head_learned_from_the_teach_run_masks_the_route_and_refuses_another_extract
     assert!(m["training"]["positive_cells"].as_u64().unwrap() > 1000);
     assert!(m["training"]["positive_accuracy"].as_f64().unwrap() > 0.9);
 
-    // A view from the route, 6 m in, with its ground truth.
-    let (frame, truth, both) = (dir.join("f.png"), dir.join("t.png"), dir.join("b.png"));
-    run_ok(&[
-        "sim",
-        "render",
-        "--world",
-        &world,
-        "--at",
-        "6",
-        "--out",
-        &s(&both),
-        "--frame-out",
-        &s(&frame),
-        "--mask-out",
-        &s(&truth),
-    ]);
+    let (frame, truth) = space1_route_view(&dir);
     let mask = dir.join("mask.png");
-    let report = json(
-        String::from_utf8_lossy(
-            &run_ok(&[
-                "inspect",
-                "traversability",
-                &s(&frame),
-                "--gt",
-                &s(&truth),
-                "--model",
-                &s(&model),
-                "--mask-out",
-                &s(&mask),
-                "--json",
-            ])
-            .stdout,
-        )
-        .trim(),
-    );
+    let report = inspect(&frame, &truth, &model, &["--mask-out", &s(&mask)]);
     assert_eq!(report["mode"], "learned");
     let iou = report["iou"].as_f64().unwrap();
     assert!(
@@ -122,6 +129,71 @@ fn a_head_learned_from_the_teach_run_masks_the_route_and_refuses_another_extract
     ]);
     assert!(err.contains("learned with the extractor"), "{err}");
     assert!(err.contains("aliked-t16"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_prior_learned_from_renders_with_true_masks_masks_a_world_it_never_saw() {
+    let dir = scratch(&format!("pixelnav-trav-prior-{}", std::process::id()));
+    let data = dir.join("ds");
+    run_ok(&[
+        "sim",
+        "dataset",
+        "--world",
+        &s(&repo("config/worlds/training/office.toml")),
+        "--count",
+        "60",
+        "--vary-appearance",
+        "--seed",
+        "2",
+        "--out",
+        &s(&data),
+    ]);
+    let prior = dir.join("prior.json");
+    let out = run_ok(&[
+        "traversability",
+        "learn",
+        "--dataset",
+        &s(&data),
+        "--out",
+        &s(&prior),
+        "--quiet",
+    ]);
+    assert!(String::from_utf8_lossy(&out.stdout).contains("prior learned from 60 frames"));
+    let m = json(&std::fs::read_to_string(&prior).unwrap());
+    assert_eq!(m["training"]["labels"], "truth_masks");
+    assert_eq!(
+        m["prototypes"].as_array().unwrap().len(),
+        0,
+        "no anomaly gate"
+    );
+    assert_eq!(m["horizon_fraction"], 0.0);
+    assert!(m["row_weight"].as_f64().unwrap() > 0.0, "floor lies low");
+
+    // Space 1, 6 m along its route: the prior learned here (which never saw it) and the shipped
+    // one (whose data has Space 1 renders: it must load and agree with the extractor).
+    let (frame, truth) = space1_route_view(&dir);
+    for head in [prior.clone(), repo("models/traversability-prior.json")] {
+        let iou = inspect(&frame, &truth, &head, &[])["iou"].as_f64().unwrap();
+        assert!(iou > 0.8, "{}: IoU {iou}", head.display());
+    }
+
+    // A dataset without frames is refused, naming its index.
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    std::fs::write(empty.join("index.csv"), "image,mask\n").unwrap();
+    let err = run_err(&[
+        "traversability",
+        "learn",
+        "--dataset",
+        &s(&empty),
+        "--out",
+        &s(&dir.join("x.json")),
+    ]);
+    assert!(
+        err.contains("index.csv") && err.contains("no frames"),
+        "{err}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -191,28 +191,31 @@ pub fn camera_for(robot: &RobotConfig, img: &Canvas) -> GroundCamera {
 /// A binary mask for `img`: the given file (same size required) or the traversability model.
 pub fn mask_for(img: &Canvas, mask: Option<&Path>, method: &Path) -> Result<Vec<u8>> {
     match mask {
-        Some(p) => {
-            let m = Canvas::load(p)?;
-            if (m.width, m.height) != (img.width, img.height) {
-                bail!(
-                    "{}: mask is {}x{}, the image {}x{}: they must be the same size",
-                    p.display(),
-                    m.width,
-                    m.height,
-                    img.width,
-                    img.height
-                );
-            }
-            Ok(m.rgb
-                .chunks_exact(3)
-                .map(|px| (px[0] > 127) as u8)
-                .collect())
-        }
+        Some(p) => truth_mask(img, p),
         None => {
             let cfg = load_validated::<TraversabilityConfig>(method)?;
             Ok(estimated_mask(img, cfg)?.0)
         }
     }
+}
+
+/// A mask file for `img` (white = traversable), 1 = traversable per pixel.
+pub fn truth_mask(img: &Canvas, p: &Path) -> Result<Vec<u8>> {
+    let m = Canvas::load(p)?;
+    if (m.width, m.height) != (img.width, img.height) {
+        bail!(
+            "{}: mask is {}x{}, the image {}x{}: they must be the same size",
+            p.display(),
+            m.width,
+            m.height,
+            img.width,
+            img.height
+        );
+    }
+    Ok(m.rgb
+        .chunks_exact(3)
+        .map(|px| (px[0] > 127) as u8)
+        .collect())
 }
 
 /// The mask of the configured estimator (network, learned head or both), and its threshold.
@@ -626,7 +629,7 @@ fn traversability_cmd(a: TraversabilityArgs) -> Result<()> {
     over.overlay_mask(&mask, pixelnav_draw::GREEN, 0.45);
     let (iou, nearest, pic) = match &a.gt {
         Some(g) => {
-            let gt = mask_for(&img, Some(g), &a.common.method)?;
+            let gt = truth_mask(&img, g)?;
             let iou = pixelnav_traversability::iou(&mask, &gt);
             let nearest = pixelnav_traversability::nearest_obstacle_errors(
                 &mask,

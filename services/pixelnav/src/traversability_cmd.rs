@@ -11,7 +11,7 @@ use pixelnav_geometry::pose::Pose;
 use pixelnav_graph::tum::GroundPlane;
 use pixelnav_traversability::labels::above_horizon_cells;
 use pixelnav_traversability::learn::Learner;
-use pixelnav_traversability::learned::DenseFeatures;
+use pixelnav_traversability::learned::{DenseFeatures, LabelSource};
 use pixelnav_traversability::{Estimator, Mode, TraversabilityConfig};
 use serde_json::json;
 
@@ -21,7 +21,8 @@ use crate::progress::Progress;
 #[derive(clap::Subcommand)]
 pub enum TraversabilityCommand {
     /// Learn the traversability head from taught runs: the ground the robot drove over is
-    /// traversable, the image above the horizon is not (see `[traversability.learn]`).
+    /// traversable, the image above the horizon is not (see `[traversability.learn]`). With
+    /// --dataset: a prior, from rendered frames with their true masks, for a robot not yet taught.
     Learn(LearnArgs),
     /// Score masks against a dataset's ground truth (`pixelnav sim dataset`): IoU and the
     /// per-column nearest-obstacle errors of the network, the learned head and their fusion.
@@ -72,6 +73,10 @@ pub struct LearnArgs {
     /// odometry with its scale fixed.
     #[arg(long = "trajectory")]
     trajectories: Vec<PathBuf>,
+    /// A folder with index.csv, images/ and masks/ (`pixelnav sim dataset`): learn a prior from
+    /// the true masks instead of a teach run (no anomaly gate, no horizon); repeat to add sets.
+    #[arg(long = "dataset", conflicts_with_all = ["teach", "images"])]
+    datasets: Vec<PathBuf>,
     /// Which plane of the trajectories is the ground: xz (camera convention, x right, y down,
     /// z forward) or xy (robot convention).
     #[arg(long, default_value = "xz")]
@@ -87,6 +92,29 @@ pub struct LearnArgs {
     labels_out: Option<PathBuf>,
     #[arg(long)]
     quiet: bool,
+}
+
+/// The (image, mask) pairs of a dataset's index.csv.
+fn read_dataset_index(dataset: &Path) -> Result<Vec<(PathBuf, PathBuf)>> {
+    let index = dataset.join("index.csv");
+    let text = std::fs::read_to_string(&index)
+        .with_context(|| format!("{}: cannot read", index.display()))?;
+    let rows: Vec<(PathBuf, PathBuf)> = text
+        .lines()
+        .skip(1)
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            match f.as_slice() {
+                [img, mask, ..] => Ok((dataset.join(img), dataset.join(mask))),
+                _ => bail!("{}: line `{l}`: needs image,mask,...", index.display()),
+            }
+        })
+        .collect::<Result<_>>()?;
+    if rows.is_empty() {
+        bail!("{}: no frames listed", index.display());
+    }
+    Ok(rows)
 }
 
 #[derive(clap::Args)]
@@ -151,6 +179,10 @@ fn parse_plane(s: &str) -> Result<GroundPlane> {
 }
 
 fn learn(a: LearnArgs) -> Result<()> {
+    if !a.datasets.is_empty() {
+        let cfg = load_validated::<TraversabilityConfig>(&a.method)?;
+        return learn_prior(&a.datasets, &cfg, &a.out, a.labels_out.as_deref(), a.quiet);
+    }
     let plane = parse_plane(&a.plane)?;
     if a.images.len() != a.trajectories.len() {
         bail!("give one --trajectory per --images folder");
@@ -246,6 +278,19 @@ fn learn_runs(
         }
     }
     bar.finish("");
+    fit_and_save(learner, stamp, started, out, labels_out, &sheet)
+}
+
+/// Fits what `learner` collected, writes the model (and the labels picture of `sheet`) and says
+/// what it learned from.
+fn fit_and_save(
+    learner: Learner,
+    stamp: pixelnav_traversability::learned::ExtractorStamp,
+    started: Instant,
+    out: &Path,
+    labels_out: Option<&Path>,
+    sheet: &[Canvas],
+) -> Result<()> {
     let features_s = started.elapsed().as_secs_f64();
     let model = learner
         .fit(stamp, features_s)
@@ -256,21 +301,69 @@ fn learn_runs(
         Canvas::hstack(&parts, 4).save_png(p)?;
     }
     let t = &model.training;
+    let (what, of, classes) = match t.labels {
+        LabelSource::Footprint => ("traversability", "run(s)", ("driven", "above the horizon")),
+        LabelSource::TruthMasks => ("traversability prior", "dataset(s)", ("traversable", "not")),
+    };
     println!(
-        "traversability learned from {} frames of {} run(s) in {:.1} s (features {:.1} s): {} driven \
-         cells, {} above the horizon; training accuracy {:.3} / {:.3}, gate keeps {:.3} -> {}",
+        "{what} learned from {} frames of {} {of} in {:.1} s (features {:.1} s): {} {} cells, {} {}; \
+         training accuracy {:.3} / {:.3}, gate keeps {:.3} -> {}",
         t.frames,
         t.runs,
         t.features_s + t.fit_s,
         t.features_s,
         t.positive_cells,
+        classes.0,
         t.negative_cells,
+        classes.1,
         t.positive_accuracy,
         t.negative_accuracy,
         t.gate_keeps,
         out.display()
     );
     Ok(())
+}
+
+/// A prior from rendered frames with their true masks: cells mostly traversable against cells
+/// mostly not (see `Learner::prior`).
+fn learn_prior(
+    datasets: &[PathBuf],
+    cfg: &TraversabilityConfig,
+    out: &Path,
+    labels_out: Option<&Path>,
+    quiet: bool,
+) -> Result<()> {
+    let rows = datasets
+        .iter()
+        .map(|d| read_dataset_index(d))
+        .collect::<Result<Vec<_>>>()?
+        .concat();
+    pixelnav_inference::runtime::ensure(cfg.inference.library.as_deref())?;
+    let started = Instant::now();
+    let mut features = DenseFeatures::new(&cfg.features_model, &cfg.inference)?;
+    let stamp = features.stamp().clone();
+    let grid = (stamp.grid[0], stamp.grid[1]);
+    let mut learner = Learner::prior(cfg.learn, stamp.dims);
+    learner.runs = datasets.len();
+    let mut bar = Progress::new("learn traversability prior", !quiet);
+    let mut sheet = Vec::new();
+    for (k, (image, mask)) in rows.iter().enumerate() {
+        let img = Canvas::load(image)?;
+        let truth = crate::inspect_cmd::truth_mask(&img, mask)?;
+        let (w, h) = (img.width as usize, img.height as usize);
+        let cells = features.cells(&img.rgb, w, h)?;
+        let (positive, negative) =
+            learner.add_truth(&mut features, &cells, (&img.rgb, w, h), &truth)?;
+        if labels_out.is_some() && sheet.len() < 4 && k % (rows.len() / 4).max(1) == 0 {
+            sheet.push(label_picture(&img, &positive, &negative, grid));
+        }
+        bar.update(
+            (k + 1) as f64 / rows.len() as f64,
+            &format!("{}/{} frames", k + 1, rows.len()),
+        );
+    }
+    bar.finish("");
+    fit_and_save(learner, stamp, started, out, labels_out, &sheet)
 }
 
 /// The frame with its labelled cells: green driven, red above the horizon.
@@ -318,21 +411,7 @@ pub fn config_with(
 }
 
 fn score(a: ScoreArgs) -> Result<()> {
-    let index = a.dataset.join("index.csv");
-    let text = std::fs::read_to_string(&index)
-        .with_context(|| format!("{}: cannot read", index.display()))?;
-    let rows: Vec<(PathBuf, PathBuf)> = text
-        .lines()
-        .skip(1)
-        .filter(|l| !l.trim().is_empty())
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            match f.as_slice() {
-                [img, mask, ..] => Ok((a.dataset.join(img), a.dataset.join(mask))),
-                _ => bail!("{}: line `{l}`: needs image,mask,...", index.display()),
-            }
-        })
-        .collect::<Result<_>>()?;
+    let rows = read_dataset_index(&a.dataset)?;
     let mut modes = vec![Mode::Network];
     if a.model.is_some() {
         modes.extend([Mode::Learned, Mode::Fused]);
@@ -346,7 +425,7 @@ fn score(a: ScoreArgs) -> Result<()> {
         let mut bar = Progress::new(&format!("score {}", mode.name()), !a.json);
         for (k, (img, gt)) in rows.iter().enumerate() {
             let img = Canvas::load(img)?;
-            let truth = crate::inspect_cmd::mask_for(&img, Some(gt), &a.method)?;
+            let truth = crate::inspect_cmd::truth_mask(&img, gt)?;
             let (w, h) = (img.width as usize, img.height as usize);
             let mask = est.mask(&img.rgb, w, h)?;
             iou += pixelnav_traversability::iou(&mask, &truth);

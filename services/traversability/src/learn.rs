@@ -1,6 +1,9 @@
 //! Learning the head of [`crate::learned`] from labelled cells: positives are the driven
 //! footprint ([`crate::labels`]), negatives the image above the horizon. Cells below the horizon
 //! that were never driven over are left out (unknown); the anomaly gate decides about them.
+//!
+//! A prior ([`Learner::prior`]) is fitted the same way on rendered frames with their true masks:
+//! cells mostly floor against cells mostly not, with no gate and no horizon (see `learned`).
 
 use pixelnav_camera::GroundCamera;
 use pixelnav_geometry::pose::Pose;
@@ -9,8 +12,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::labels::above_horizon_cells;
 use crate::learned::{
-    CellFeatures, DenseFeatures, ExtractorStamp, LearnedModel, TrainingSummary, cell_stride, dot,
-    sigmoid,
+    CellFeatures, DenseFeatures, ExtractorStamp, LabelSource, LearnedModel, TrainingSummary,
+    cell_row, cell_stride, dot, sigmoid,
 };
 
 /// The `[traversability.learn]` settings.
@@ -35,6 +38,10 @@ pub struct LearnOptions {
     /// Also learn from every frame mirrored left to right: the descriptors are not invariant to
     /// the orientation of floor patterns (planks, tiles), which a route sees from few angles.
     pub mirror: bool,
+    /// A prior (`learn --dataset`) uses the cell's height in the image, and the cell's colour
+    /// (off by default: renders' colours are not a building's).
+    pub prior_row: bool,
+    pub prior_colour: bool,
 }
 
 impl LearnOptions {
@@ -56,13 +63,17 @@ impl Default for LearnOptions {
             l2: 1e-4,
             threshold: 0.5,
             mirror: true,
+            prior_row: true,
+            prior_colour: false,
         }
     }
 }
 
-/// Collects labelled cells frame by frame, then fits.
+/// Collects labelled cells frame by frame, then fits. Each kept row is a cell's features
+/// followed by its height in the image ([`cell_row`]).
 pub struct Learner {
     opts: LearnOptions,
+    labels: LabelSource,
     stride: usize,
     dims: usize,
     positives: Reservoir,
@@ -75,9 +86,20 @@ pub struct Learner {
 }
 
 impl Learner {
+    /// A learner of a teach run's head (footprint labels).
     pub fn new(opts: LearnOptions, dims: usize) -> Learner {
+        Learner::with_labels(opts, dims, LabelSource::Footprint)
+    }
+
+    /// A learner of a prior, from frames with true masks ([`Learner::add_truth`]).
+    pub fn prior(opts: LearnOptions, dims: usize) -> Learner {
+        Learner::with_labels(opts, dims, LabelSource::TruthMasks)
+    }
+
+    fn with_labels(opts: LearnOptions, dims: usize, labels: LabelSource) -> Learner {
         Learner {
             opts,
+            labels,
             stride: cell_stride(dims),
             dims,
             positives: Reservoir::new(opts.max_cells, 1),
@@ -106,17 +128,46 @@ impl Learner {
         let o = self.opts;
         let positive = o.labels.cells(camera, poses, i, width_m, grid);
         let negative = above_horizon_cells(camera, grid, o.horizon_margin_px);
+        if self.frames == 0 {
+            self.horizon_fraction = o.horizon_fraction(camera);
+        }
+        self.add_with_mirror(features, cells, (rgb, w, h), positive, negative)
+    }
+
+    /// Adds a frame with its true mask (`truth`, 1 = traversable, at the frame's size): cells at
+    /// least `labels.min_cover` traversable are positives, those at most `1 - min_cover`
+    /// negatives. Returns the labels, per cell.
+    pub fn add_truth(
+        &mut self,
+        features: &mut DenseFeatures,
+        cells: &CellFeatures,
+        (rgb, w, h): (&[u8], usize, usize),
+        truth: &[u8],
+    ) -> Result<(Vec<u8>, Vec<u8>), InferenceError> {
+        let cover = cell_cover(truth, w, h, (cells.cols, cells.rows));
+        let c = self.opts.labels.min_cover;
+        let positive = cover.iter().map(|f| (*f >= c) as u8).collect();
+        let negative = cover.iter().map(|f| (*f <= 1.0 - c) as u8).collect();
+        self.add_with_mirror(features, cells, (rgb, w, h), positive, negative)
+    }
+
+    fn add_with_mirror(
+        &mut self,
+        features: &mut DenseFeatures,
+        cells: &CellFeatures,
+        (rgb, w, h): (&[u8], usize, usize),
+        positive: Vec<u8>,
+        negative: Vec<u8>,
+    ) -> Result<(Vec<u8>, Vec<u8>), InferenceError> {
+        let cols = cells.cols;
         self.add(cells, &positive, &negative);
-        if o.mirror {
+        if self.opts.mirror {
             let flipped = features.cells(&mirrored(rgb, w, 3), w, h)?;
             self.add(
                 &flipped,
-                &mirrored(&positive, grid.0, 1),
-                &mirrored(&negative, grid.0, 1),
+                &mirrored(&positive, cols, 1),
+                &mirrored(&negative, cols, 1),
             );
-        }
-        if self.frames == 0 {
-            self.horizon_fraction = o.horizon_fraction(camera);
         }
         self.frames += 1;
         Ok((positive, negative))
@@ -126,18 +177,49 @@ impl Learner {
     /// `frames` (a mirrored copy is no new frame).
     pub fn add(&mut self, cells: &CellFeatures, positive: &[u8], negative: &[u8]) {
         assert_eq!(cells.stride, self.stride, "cell feature size");
+        let mut row = Vec::with_capacity(self.stride + 1);
         for k in 0..cells.len() {
-            if positive[k] != 0 {
-                self.positives.offer(cells.cell(k));
+            let to = if positive[k] != 0 {
+                &mut self.positives
             } else if negative[k] != 0 {
-                self.negatives.offer(cells.cell(k));
-            }
+                &mut self.negatives
+            } else {
+                continue;
+            };
+            row.clear();
+            row.extend_from_slice(cells.cell(k));
+            row.push(cell_row(k / cells.cols, cells.rows));
+            to.offer(&row);
         }
+    }
+
+    /// Which of the kept row's values the regression uses: for a teach run's head the cell's
+    /// features, for a prior the descriptors with the colour and the row as configured.
+    fn used_features(&self) -> Vec<bool> {
+        let (d, o) = (self.dims, &self.opts);
+        (0..=self.stride)
+            .map(|i| match self.labels {
+                LabelSource::Footprint => i < self.stride,
+                LabelSource::TruthMasks if i < 2 * d => true,
+                LabelSource::TruthMasks if i < self.stride => o.prior_colour,
+                LabelSource::TruthMasks => o.prior_row,
+            })
+            .collect()
     }
 
     pub fn fit(self, extractor: ExtractorStamp, features_s: f64) -> Result<LearnedModel, String> {
         let started = std::time::Instant::now();
         let (p, n) = (&self.positives, &self.negatives);
+        let prior = self.labels == LabelSource::TruthMasks;
+        if prior && (p.kept() < 50 || n.kept() < 50) {
+            return Err(format!(
+                "only {} traversable and {} non-traversable cells in {} frames: the prior needs \
+                 frames whose masks show both",
+                p.kept(),
+                n.kept(),
+                self.frames
+            ));
+        }
         if p.kept() < 50 {
             return Err(format!(
                 "only {} driven-ground cells in {} frames: the trajectory must move the robot \
@@ -156,47 +238,56 @@ impl Learner {
             ));
         }
         let o = &self.opts;
-        let weights = fit_logistic(&p.data, &n.data, self.stride, o.steps, o.l2);
-        let descriptors: Vec<&[f32]> = p
-            .data
-            .chunks(self.stride)
-            .map(|c| &c[..self.dims])
-            .collect();
-        let prototypes = spherical_kmeans(&descriptors, o.prototypes.max(1), 15);
-        let mut sims: Vec<f32> = descriptors
-            .iter()
-            .map(|d| nearest_similarity(&prototypes, d))
-            .collect();
-        sims.sort_by(f32::total_cmp);
-        let q = ((1.0 - o.gate_keep) * sims.len() as f64) as usize;
-        // The gate halves at s_min: three ramps below the quantile, where it keeps 95 %.
-        let min_similarity = sims[q.min(sims.len() - 1)] - 3.0 * crate::learned::S_RAMP;
+        let row_len = self.stride + 1;
+        let mut w = fit_logistic(&p.data, &n.data, &self.used_features(), o.steps, o.l2);
+        // [features, row, bias] -> the model's [features, bias] and its row weight.
+        let row_weight = w.remove(self.stride);
+        let descriptors: Vec<&[f32]> = p.data.chunks(row_len).map(|c| &c[..self.dims]).collect();
+        let (prototypes, min_similarity) = if prior {
+            (Vec::new(), 0.0)
+        } else {
+            let prototypes = spherical_kmeans(&descriptors, o.prototypes.max(1), 15);
+            let mut sims: Vec<f32> = descriptors
+                .iter()
+                .map(|d| nearest_similarity(&prototypes, d))
+                .collect();
+            sims.sort_by(f32::total_cmp);
+            let q = ((1.0 - o.gate_keep) * sims.len() as f64) as usize;
+            // The gate halves at s_min: three ramps below the quantile, where it keeps 95 %.
+            (
+                prototypes,
+                sims[q.min(sims.len() - 1)] - 3.0 * crate::learned::S_RAMP,
+            )
+        };
         let mut model = LearnedModel {
             format: crate::learned::FORMAT,
             extractor,
-            weights,
+            weights: w,
+            row_weight,
             prototypes,
             min_similarity,
             threshold: o.threshold,
-            horizon_fraction: self.horizon_fraction,
+            horizon_fraction: if prior { 0.0 } else { self.horizon_fraction },
             training: TrainingSummary::default(),
         };
-        let accuracy = |data: &[f32], want: bool| {
-            let cells = CellFeatures {
-                cols: data.len() / self.stride,
-                rows: 1,
-                stride: self.stride,
-                data: data.to_vec(),
-            };
-            let probs = model.cell_probabilities(&cells);
-            probs
-                .iter()
-                .filter(|q| (**q >= o.threshold) == want)
-                .count() as f64
-                / probs.len() as f64
+        let share = |data: &[f32], want: bool, of: &dyn Fn(&[f32]) -> bool| {
+            let rows = data.chunks(row_len);
+            let n = rows.len().max(1) as f64;
+            rows.filter(|r| of(r) == want).count() as f64 / n
         };
-        let (pa, na) = (accuracy(&p.data, true), accuracy(&n.data, false));
+        let floor =
+            |r: &[f32]| model.probability_of(&r[..self.stride], r[self.stride]) >= o.threshold;
+        let (pa, na) = (share(&p.data, true, &floor), share(&n.data, false, &floor));
+        let gate_keeps = if prior {
+            1.0
+        } else {
+            let passes = |r: &[f32]| {
+                nearest_similarity(&model.prototypes, &r[..self.dims]) >= min_similarity
+            };
+            share(&p.data, true, &passes)
+        };
         model.training = TrainingSummary {
+            labels: self.labels,
             runs: self.runs,
             frames: self.frames,
             positive_cells: p.seen,
@@ -207,8 +298,7 @@ impl Learner {
             fit_s: started.elapsed().as_secs_f64(),
             positive_accuracy: pa,
             negative_accuracy: na,
-            gate_keeps: sims.iter().filter(|s| **s >= min_similarity).count() as f64
-                / sims.len() as f64,
+            gate_keeps,
         };
         Ok(model)
     }
@@ -221,9 +311,10 @@ fn nearest_similarity(prototypes: &[Vec<f32>], d: &[f32]) -> f32 {
         .fold(f32::MIN, f32::max)
 }
 
-/// Class-balanced logistic regression by full-batch gradient descent with Adam; returns the
-/// weights then the bias.
-fn fit_logistic(pos: &[f32], neg: &[f32], stride: usize, steps: usize, l2: f32) -> Vec<f32> {
+/// Class-balanced logistic regression by full-batch gradient descent with Adam over the rows'
+/// values marked in `used` (the others keep weight 0); returns the weights then the bias.
+fn fit_logistic(pos: &[f32], neg: &[f32], used: &[bool], steps: usize, l2: f32) -> Vec<f32> {
+    let stride = used.len();
     let mut w = vec![0f32; stride + 1];
     let (mut m, mut v) = (vec![0f32; stride + 1], vec![0f32; stride + 1]);
     let (b1, b2, lr) = (0.9f32, 0.999f32, 0.05f32);
@@ -243,6 +334,9 @@ fn fit_logistic(pos: &[f32], neg: &[f32], stride: usize, steps: usize, l2: f32) 
             }
         }
         for i in 0..=stride {
+            if i < stride && !used[i] {
+                continue;
+            }
             let g = grad[i] + if i < stride { l2 * w[i] } else { 0.0 };
             m[i] = b1 * m[i] + (1.0 - b1) * g;
             v[i] = b2 * v[i] + (1.0 - b2) * g * g;
@@ -281,6 +375,20 @@ fn spherical_kmeans(points: &[&[f32]], k: usize, iterations: usize) -> Vec<Vec<f
         }
     }
     centres
+}
+
+/// The share of each cell of a `grid` (columns, rows) over a `w x h` mask that is set.
+pub fn cell_cover(mask: &[u8], w: usize, h: usize, (cols, rows): (usize, usize)) -> Vec<f64> {
+    let (mut on, mut all) = (vec![0usize; cols * rows], vec![0usize; cols * rows]);
+    for (k, m) in mask.iter().enumerate() {
+        let cell = (k / w) * rows / h * cols + (k % w) * cols / w;
+        all[cell] += 1;
+        on[cell] += (*m != 0) as usize;
+    }
+    on.iter()
+        .zip(&all)
+        .map(|(o, a)| *o as f64 / (*a).max(1) as f64)
+        .collect()
 }
 
 /// A row-major `cols`-wide grid (of pixels or cells, `channels` values each) mirrored left to
@@ -398,6 +506,73 @@ mod tests {
             c[2 * dims - 1] = 1.0;
         }
         assert!(m.cell_probabilities(&odd).iter().all(|p| *p < 0.5));
+    }
+
+    /// Cells with one and the same descriptor: floor in the bottom half of the image, not floor
+    /// in the top half. Only the row can tell them apart.
+    fn ambiguous_frame(dims: usize) -> (CellFeatures, Vec<u8>, Vec<u8>) {
+        let (cols, rows) = (10, 20);
+        let one = cells(1, true, dims);
+        let data = (0..cols * rows).flat_map(|_| one.data.clone()).collect();
+        let bottom: Vec<u8> = (0..cols * rows)
+            .map(|k| (k / cols >= rows / 2) as u8)
+            .collect();
+        let top = bottom.iter().map(|b| 1 - b).collect();
+        let c = CellFeatures {
+            cols,
+            rows,
+            stride: one.stride,
+            data,
+        };
+        (c, bottom, top)
+    }
+
+    #[test]
+    fn a_prior_uses_the_row_and_has_no_gate() {
+        let dims = 8;
+        let (frame, floor, not_floor) = ambiguous_frame(dims);
+        let fit = |prior_row| {
+            let o = LearnOptions {
+                prior_row,
+                ..Default::default()
+            };
+            let mut l = Learner::prior(o, dims);
+            l.add(&frame, &floor, &not_floor);
+            l.frames = 1;
+            l.fit(stamp(dims), 0.0).unwrap()
+        };
+        let m = fit(true);
+        assert!(m.prototypes.is_empty() && m.horizon_fraction == 0.0);
+        assert_eq!(m.training.labels, LabelSource::TruthMasks);
+        assert!(m.row_weight > 0.0, "{}", m.row_weight);
+        let t = &m.training;
+        assert!(
+            t.positive_accuracy > 0.9 && t.negative_accuracy > 0.9,
+            "{t:?}"
+        );
+        let p = m.cell_probabilities(&frame);
+        assert!(p[5] < 0.5 && p[195] >= 0.5, "{} {}", p[5], p[195]);
+        // Without the row the two halves cannot be told apart.
+        let t = fit(false).training;
+        assert!(t.positive_accuracy.min(t.negative_accuracy) < 0.6, "{t:?}");
+        // A head without prototypes reads back (a prior), one without row_weight too (older files).
+        let path = std::env::temp_dir().join(format!("pixelnav-prior-{}.json", std::process::id()));
+        m.save(&path).unwrap();
+        assert_eq!(LearnedModel::load(&path).unwrap(), m);
+        let old = std::fs::read_to_string(&path)
+            .unwrap()
+            .replace(&format!("\"row_weight\": {},", m.row_weight), "");
+        std::fs::write(&path, old).unwrap();
+        let read = LearnedModel::load(&path);
+        std::fs::remove_file(&path).unwrap();
+        assert_eq!(read.unwrap().row_weight, 0.0);
+    }
+
+    #[test]
+    fn cell_cover_is_the_share_of_each_cell_set() {
+        // 4 x 2 pixels, 2 x 1 cells: the left cell half set, the right one fully.
+        let mask = [1, 0, 1, 1, 0, 1, 1, 1];
+        assert_eq!(cell_cover(&mask, 4, 2, (2, 1)), vec![0.5, 1.0]);
     }
 
     #[test]

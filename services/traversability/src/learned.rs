@@ -4,7 +4,7 @@
 //! `descriptors` interface). Per descriptor cell the head gives
 //!
 //! ```text
-//! p = sigmoid(w . [d, rgb] + b) * sigmoid((max_k d . m_k - s_min) / S_RAMP)
+//! p = sigmoid(w . [d, rgb] + w_row * row + b) * sigmoid((max_k d . m_k - s_min) / S_RAMP)
 //! ```
 //!
 //! with d the cell's unit descriptor (and, beside it, the unit mean descriptor of its 3 x 3
@@ -13,6 +13,13 @@
 //! everything the robot drove over is not traversable, however the regression scores it (Wild
 //! Visual Navigation's anomaly idea). Cells above the camera's horizon are never ground (p = 0).
 //! The cell map is upsampled to the frame and cut at `threshold`.
+//!
+//! A *prior* is the same head learned from rendered frames with their true masks instead of a
+//! teach run (`pixelnav traversability learn --dataset`): for a robot that has not been taught
+//! yet. It has no prototypes (no gate: the renders' floors are not the building's), no horizon
+//! (a photo's pitch is unknown) and uses `row`, the cell's height in the image (0 at the top, 1
+//! at the bottom), in place of the colour: where a floor lies in a frame transfers from renders
+//! to photographs, the renders' colours do not.
 
 use std::path::{Path, PathBuf};
 
@@ -55,13 +62,28 @@ pub struct ExtractorStamp {
     pub dims: usize,
 }
 
+/// What a head's labels came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum LabelSource {
+    /// Taught runs: the driven footprint against the image above the horizon.
+    #[default]
+    Footprint,
+    /// Rendered frames with their true masks (a prior).
+    TruthMasks,
+}
+
 /// What went into learning a head, for the record.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct TrainingSummary {
+    #[serde(default)]
+    pub labels: LabelSource,
+    /// Runs, or datasets for a prior.
     pub runs: usize,
     pub frames: usize,
-    /// Cells labelled driven ground / above the horizon, before subsampling.
+    /// Cells labelled driven ground / above the horizon (a prior: floor / not floor), before
+    /// subsampling.
     pub positive_cells: usize,
     pub negative_cells: usize,
     /// Cells the regression was fitted on (each class subsampled to the same cap).
@@ -85,7 +107,11 @@ pub struct LearnedModel {
     pub extractor: ExtractorStamp,
     /// Regression weights over [descriptor, context, colour], then the bias.
     pub weights: Vec<f32>,
-    /// Unit descriptors of driven ground.
+    /// Regression weight of the cell's height in the image (0 = top row, 1 = bottom); 0 in heads
+    /// learned from a teach run (files written before it existed have none).
+    #[serde(default)]
+    pub row_weight: f32,
+    /// Unit descriptors of driven ground; none: no anomaly gate (a prior).
     pub prototypes: Vec<Vec<f32>>,
     /// The anomaly gate's cosine similarity (`s_min`).
     pub min_similarity: f32,
@@ -126,10 +152,8 @@ impl LearnedModel {
                 m.horizon_fraction
             ));
         }
-        if m.prototypes.is_empty() || m.prototypes.iter().any(|p| p.len() != d) {
-            return bad(format!(
-                "prototypes: must be one or more {d}-dimensional vectors"
-            ));
+        if m.prototypes.iter().any(|p| p.len() != d) {
+            return bad(format!("prototypes: must be {d}-dimensional vectors"));
         }
         if !(m.threshold > 0.0 && m.threshold < 1.0) {
             return bad(format!("threshold {} must be in (0, 1)", m.threshold));
@@ -139,6 +163,7 @@ impl LearnedModel {
             .chain(m.prototypes.iter().flatten())
             .any(|v| !v.is_finite())
             || !m.min_similarity.is_finite()
+            || !m.row_weight.is_finite()
         {
             return bad("non-finite weights".into());
         }
@@ -156,20 +181,29 @@ impl LearnedModel {
     pub fn cell_probabilities(&self, cells: &CellFeatures) -> Vec<f32> {
         (0..cells.len())
             .map(|k| {
-                if ((k / cells.cols) + 1) as f64 <= self.horizon_fraction * cells.rows as f64 {
+                let r = k / cells.cols;
+                if (r + 1) as f64 <= self.horizon_fraction * cells.rows as f64 {
                     return 0.0;
                 }
-                let f = cells.cell(k);
-                let d = &f[..self.extractor.dims];
-                let logit = dot(&self.weights[..f.len()], f) + self.weights[f.len()];
-                let s = self
-                    .prototypes
-                    .iter()
-                    .map(|p| dot(p, d))
-                    .fold(f32::MIN, f32::max);
-                sigmoid(logit) * sigmoid((s - self.min_similarity) / S_RAMP)
+                self.probability_of(cells.cell(k), cell_row(r, cells.rows))
             })
             .collect()
+    }
+
+    /// The head's probability for one cell's features at height `row` (see [`cell_row`]).
+    pub fn probability_of(&self, f: &[f32], row: f32) -> f32 {
+        let logit =
+            dot(&self.weights[..f.len()], f) + self.row_weight * row + self.weights[f.len()];
+        if self.prototypes.is_empty() {
+            return sigmoid(logit);
+        }
+        let d = &f[..self.extractor.dims];
+        let s = self
+            .prototypes
+            .iter()
+            .map(|p| dot(p, d))
+            .fold(f32::MIN, f32::max);
+        sigmoid(logit) * sigmoid((s - self.min_similarity) / S_RAMP)
     }
 }
 
@@ -184,6 +218,11 @@ impl LearnedModel {
             h,
         )
     }
+}
+
+/// The height of cell row `r` of `rows` in the image: its centre, 0 at the top, 1 at the bottom.
+pub fn cell_row(r: usize, rows: usize) -> f32 {
+    (r as f32 + 0.5) / rows as f32
 }
 
 pub fn dot(a: &[f32], b: &[f32]) -> f32 {
