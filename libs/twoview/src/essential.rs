@@ -39,6 +39,12 @@ pub struct TwoViewConfig {
     /// sample) or `five_point` (Nistér's minimal solver, what OpenCV samples: an all-inlier
     /// sample of five comes far more often among many outliers).
     pub general_solver: GeneralSolver,
+    /// Our addition (false: the best MSAC score wins, planar or general): a general model wins
+    /// over the best planar one only when its score beats the planar one's by GRIC's penalty for
+    /// its three extra parameters (Torr 1998: ln(4n) per parameter, in units of the noise
+    /// variance, here threshold^2 / 2). At small baselines a general model can fit the matches
+    /// as well as the true planar motion with a wrong rotation.
+    pub select_by_gric: bool,
 }
 
 /// How RANSAC hypothesises a general essential matrix from a sample.
@@ -74,6 +80,7 @@ impl Default for TwoViewConfig {
             seed: 7,
             stop_by_best_sample: false,
             general_solver: GeneralSolver::EightPoint,
+            select_by_gric: false,
         }
     }
 }
@@ -196,6 +203,8 @@ pub(crate) fn relative_pose_of_rays(
     // MSAC: models are ranked by the truncated sum of squared errors, not only the inlier count,
     // so that of the many near-equivalent models at small baselines the tightest one wins.
     let mut best: Option<(Matrix3<f64>, f64)> = None;
+    // With `select_by_gric`, the best planar model too (scored against its own kind).
+    let mut best_planar: Option<(Matrix3<f64>, f64)> = None;
     let mut iterations = cfg.max_iterations;
     let mut it = 0;
     let mut sample = [0usize; 8];
@@ -234,7 +243,14 @@ pub(crate) fn relative_pose_of_rays(
         };
         for e in hypotheses {
             // The score only grows: stop scoring a model once it cannot beat the best.
-            let bound = best.as_ref().map_or(f64::INFINITY, |(_, s)| *s);
+            let of =
+                |b: &Option<(Matrix3<f64>, f64)>| b.as_ref().map_or(f64::INFINITY, |(_, s)| *s);
+            // A planar model is scored against the best planar one when GRIC selects at the end.
+            let bound = if planar && cfg.select_by_gric {
+                of(&best_planar)
+            } else {
+                of(&best)
+            };
             let mut count = 0;
             let mut score = 0.0;
             for i in 0..n {
@@ -249,7 +265,10 @@ pub(crate) fn relative_pose_of_rays(
                     break;
                 }
             }
-            if score < bound {
+            if planar && cfg.select_by_gric && score < of(&best_planar) {
+                best_planar = Some((e, score));
+            }
+            if score < of(&best) {
                 best = Some((e, score));
                 // Adaptive number of iterations for the observed inlier ratio: enough to draw,
                 // with `confidence`, one all-inlier general sample (eight or five matches), or
@@ -273,7 +292,13 @@ pub(crate) fn relative_pose_of_rays(
             }
         }
     }
-    let (mut e, _) = best?;
+    let (mut e, general_score) = best?;
+    if let Some((planar_e, planar_score)) = best_planar {
+        let penalty = 3.0 * (4.0 * n as f64).ln() * thr2 / 2.0;
+        if planar_score <= general_score + penalty {
+            e = planar_e;
+        }
+    }
     // Least squares on the inliers, kept only where it scores better: with near-planar scenes
     // the 8-point system is close to degenerate and its least-squares answer can be far worse
     // than the sample that found the inliers.
@@ -328,7 +353,7 @@ pub(crate) fn relative_pose_of_rays(
     })
 }
 
-fn skew(t: &Vector3<f64>) -> Matrix3<f64> {
+pub(crate) fn skew(t: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -t.z, t.y, t.z, 0.0, -t.x, -t.y, t.x, 0.0)
 }
 
@@ -668,18 +693,23 @@ pub(crate) mod tests {
     #[test]
     fn the_five_point_solver_finds_a_hand_held_motion_among_sixty_percent_outliers() {
         // Camera 2 rose 0.25 m as well as moving: no planar hypothesis explains it, and at 40 %
-        // inliers an all-inlier eight-match sample comes once in about 1500 draws.
-        let cfg = TwoViewConfig {
-            general_solver: GeneralSolver::FivePoint,
-            ..TwoViewConfig::default()
-        };
-        for yaw_deg in [-28.0f64, -6.0, 12.0, 25.0] {
+        // inliers an all-inlier eight-match sample comes once in about 1500 draws. With GRIC's
+        // model selection too: the planar models that fit part of the matches must not win.
+        for (yaw_deg, select_by_gric) in [-28.0f64, -6.0, 12.0, 25.0]
+            .into_iter()
+            .flat_map(|y| [(y, false), (y, true)])
+        {
+            let cfg = TwoViewConfig {
+                general_solver: GeneralSolver::FivePoint,
+                select_by_gric,
+                ..TwoViewConfig::default()
+            };
             let yaw = yaw_deg.to_radians();
             let (k, p1, p2) = scene_with(yaw, Vector3::new(0.6, -0.25, 0.4), 0.5, 120);
             let pose = estimate_relative_pose(&k, &p1, &p2, &cfg).expect("a pose");
             assert!(
                 (pose.yaw - yaw).abs().to_degrees() < 1.0,
-                "yaw {yaw_deg}: estimated {:.2}",
+                "yaw {yaw_deg}, GRIC {select_by_gric}: estimated {:.2}",
                 pose.yaw.to_degrees()
             );
             // 80 true inliers (the eight-point default keeps 29-70 of them here and misses the

@@ -239,13 +239,10 @@ fn y_z_of(action: &SMatrix<f64, 10, 10>, x: f64) -> Option<(f64, f64)> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::essential::rotation_from_yaw;
+    use crate::essential::{rotation_from_yaw, skew};
 
-    fn skew(t: &Vector3<f64>) -> Matrix3<f64> {
-        Matrix3::new(0.0, -t.z, t.y, t.z, 0.0, -t.x, -t.y, t.x, 0.0)
-    }
-
-    /// Five points seen from two cameras `x2 = R x1 + t`, as rays on the image plane.
+    /// Five points seen from two cameras `x2 = R x1 + t`, as rays on the image plane, noise-free
+    /// and for any rotation (essential.rs's `scene_with` gives pixels, with noise, for a yaw).
     fn scene(
         r: &Matrix3<f64>,
         t: &Vector3<f64>,
