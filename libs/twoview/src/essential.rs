@@ -651,9 +651,13 @@ pub(crate) mod tests {
     /// 200 points 3-11 m in front of camera 1, seen from a camera 2 whose centre is `c2` in
     /// camera-1 coordinates, turned left by `yaw`; `outliers` of them matched to random pixels.
     pub(crate) fn scene_with(yaw: f64, c2: Vector3<f64>, noise_px: f64, outliers: usize) -> Scene {
-        let k = Intrinsics::from_hfov(320, 240, 90.0);
         // Turning left about the up axis (-y) by yaw: camera 2's axes in camera 1 are Rot_y(-yaw).
-        let q = rotation_from_yaw(-yaw);
+        scene_moved(rotation_from_yaw(-yaw), c2, noise_px, outliers)
+    }
+
+    /// As [`scene_with`], camera 2's axes in camera 1 given as `q`.
+    fn scene_moved(q: Matrix3<f64>, c2: Vector3<f64>, noise_px: f64, outliers: usize) -> Scene {
+        let k = Intrinsics::from_hfov(320, 240, 90.0);
         let r = q.transpose();
         let mut s = 12345u64;
         let mut rnd = move || {
@@ -715,6 +719,36 @@ pub(crate) mod tests {
             // 80 true inliers (the eight-point default keeps 29-70 of them here and misses the
             // yaw by 2.5-6 degrees).
             assert!(pose.inlier_count >= 75, "{} inliers", pose.inlier_count);
+        }
+    }
+
+    #[test]
+    fn gric_keeps_the_yaw_of_a_camera_tilted_down_on_a_robot_turning_on_the_floor() {
+        // A camera pitched down 5 or 10 deg on a robot that turns and drives 0.3-0.6 m: the
+        // planar hypotheses (rotation about the camera's own vertical) are only near the motion.
+        for pitch_deg in [5.0f64, 10.0] {
+            let (s, c) = pitch_deg.to_radians().sin_cos();
+            let tilt = Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c);
+            for (yaw_deg, ahead) in [(-15.0f64, 0.3), (-4.0, 0.6), (8.0, 0.4), (18.0, 0.5)] {
+                let yaw = yaw_deg.to_radians();
+                let q = tilt * rotation_from_yaw(-yaw) * tilt.transpose();
+                let c2 = tilt * Vector3::new(0.1, 0.0, ahead);
+                let (k, p1, p2) = scene_moved(q, c2, 0.5, 20);
+                for select_by_gric in [false, true] {
+                    let cfg = TwoViewConfig {
+                        general_solver: GeneralSolver::FivePoint,
+                        select_by_gric,
+                        ..TwoViewConfig::default()
+                    };
+                    let pose = estimate_relative_pose(&k, &p1, &p2, &cfg).expect("a pose");
+                    let got = pose.levelled(pitch_deg.to_radians()).yaw;
+                    assert!(
+                        (got - yaw).abs().to_degrees() < 0.5,
+                        "pitch {pitch_deg}, yaw {yaw_deg}, GRIC {select_by_gric}: {:.2}",
+                        got.to_degrees()
+                    );
+                }
+            }
         }
     }
 
