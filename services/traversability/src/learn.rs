@@ -242,10 +242,13 @@ impl Learner {
         let mut w = fit_logistic(&p.data, &n.data, &self.used_features(), o.steps, o.l2);
         // [features, row, bias] -> the model's [features, bias] and its row weight.
         let row_weight = w.remove(self.stride);
-        let descriptors: Vec<&[f32]> = p.data.chunks(row_len).map(|c| &c[..self.dims]).collect();
-        let (prototypes, min_similarity) = if prior {
-            (Vec::new(), 0.0)
+        // The anomaly gate: prototypes of driven ground, and the similarity where it halves. A
+        // prior has none (no gate).
+        let (prototypes, min_similarity, gate_keeps) = if prior {
+            (Vec::new(), 0.0, 1.0)
         } else {
+            let descriptors: Vec<&[f32]> =
+                p.data.chunks(row_len).map(|c| &c[..self.dims]).collect();
             let prototypes = spherical_kmeans(&descriptors, o.prototypes.max(1), 15);
             let mut sims: Vec<f32> = descriptors
                 .iter()
@@ -254,10 +257,10 @@ impl Learner {
             sims.sort_by(f32::total_cmp);
             let q = ((1.0 - o.gate_keep) * sims.len() as f64) as usize;
             // The gate halves at s_min: three ramps below the quantile, where it keeps 95 %.
-            (
-                prototypes,
-                sims[q.min(sims.len() - 1)] - 3.0 * crate::learned::S_RAMP,
-            )
+            let min_similarity = sims[q.min(sims.len() - 1)] - 3.0 * crate::learned::S_RAMP;
+            let keeps =
+                sims.iter().filter(|s| **s >= min_similarity).count() as f64 / sims.len() as f64;
+            (prototypes, min_similarity, keeps)
         };
         let mut model = LearnedModel {
             format: crate::learned::FORMAT,
@@ -270,22 +273,17 @@ impl Learner {
             horizon_fraction: if prior { 0.0 } else { self.horizon_fraction },
             training: TrainingSummary::default(),
         };
-        let share = |data: &[f32], want: bool, of: &dyn Fn(&[f32]) -> bool| {
+        // Training accuracy per class: the share of rows the head puts on the right side.
+        let accuracy = |data: &[f32], floor: bool| {
             let rows = data.chunks(row_len);
             let n = rows.len().max(1) as f64;
-            rows.filter(|r| of(r) == want).count() as f64 / n
+            rows.filter(|r| {
+                (model.probability_of(&r[..self.stride], r[self.stride]) >= o.threshold) == floor
+            })
+            .count() as f64
+                / n
         };
-        let floor =
-            |r: &[f32]| model.probability_of(&r[..self.stride], r[self.stride]) >= o.threshold;
-        let (pa, na) = (share(&p.data, true, &floor), share(&n.data, false, &floor));
-        let gate_keeps = if prior {
-            1.0
-        } else {
-            let passes = |r: &[f32]| {
-                nearest_similarity(&model.prototypes, &r[..self.dims]) >= min_similarity
-            };
-            share(&p.data, true, &passes)
-        };
+        let (pa, na) = (accuracy(&p.data, true), accuracy(&n.data, false));
         model.training = TrainingSummary {
             labels: self.labels,
             runs: self.runs,
