@@ -80,6 +80,71 @@ fn traversability_reports_iou_against_the_ground_truth() {
 }
 
 #[test]
+fn a_tilted_camera_gets_the_network_its_level_view() {
+    // config/robot-realistic.toml's camera looks 5 deg down through a distorting lens: the
+    // shipped network, trained on level images, misses the far floor unless it sees the level
+    // view ([traversability] level_camera, on in config/method.toml).
+    let d = Dir::new("level");
+    let robot = repo("config/robot-realistic.toml");
+    let off = d.p("off.toml");
+    std::fs::write(
+        &off,
+        format!(
+            "base = {:?}\n[traversability]\nlevel_camera = false\n",
+            repo("config/method.toml")
+        ),
+    )
+    .unwrap();
+    for (world, pose) in [("space1", "2.5,0.1,0"), ("space2", "3.0,-0.3,5")] {
+        let (f, m) = (
+            d.p(&format!("{world}.png")),
+            d.p(&format!("{world}-mask.png")),
+        );
+        let w = repo(&format!("config/worlds/{world}.toml"));
+        let both = d.p("both.png");
+        run_ok(&[
+            "sim",
+            "render",
+            "--world",
+            &w,
+            "--pose",
+            pose,
+            "--robot",
+            &robot,
+            "--out",
+            &both,
+            "--frame-out",
+            &f,
+            "--mask-out",
+            &m,
+        ]);
+        let iou = |method: &str| {
+            let out = run_ok(&[
+                "inspect",
+                "traversability",
+                &f,
+                "--gt",
+                &m,
+                "--json",
+                "--robot",
+                &robot,
+                "--method",
+                method,
+            ]);
+            json(String::from_utf8_lossy(&out.stdout).trim())["iou"]
+                .as_f64()
+                .unwrap()
+        };
+        let (level, tilted) = (iou(&repo("config/method.toml")), iou(&off));
+        assert!(level >= 0.93, "{world}: level view IoU {level}");
+        assert!(
+            level > tilted + 0.05,
+            "{world}: level view {level}, tilted image {tilted}"
+        );
+    }
+}
+
+#[test]
 fn match_gives_the_known_yaw_for_any_size_and_grey_input() {
     let d = Dir::new("match");
     let (a, _) = render(&d, "a", "space1", "9.9,3.0,88", &[]);

@@ -20,6 +20,7 @@
 use serde::{Deserialize, Serialize};
 
 pub mod camera_info;
+pub mod level;
 
 /// A camera model or calibration file value that cannot be used: the field and why.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

@@ -189,6 +189,7 @@ mod tests {
             (0.8, 0.008)
         );
         assert_eq!((sim.wheels.slip, sim.wheels.turn_error), (0.05, 0.03));
+        assert!(!sim.lockstep, "a real robot's clock runs free");
         assert_eq!(sim.odometry_scale_error, 0.02, "the trial's");
         let (ideal, _) = read_back(
             &shipped_sim_toml(),

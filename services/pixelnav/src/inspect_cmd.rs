@@ -188,13 +188,19 @@ pub fn camera_for(robot: &RobotConfig, img: &Canvas) -> GroundCamera {
     cam
 }
 
-/// A binary mask for `img`: the given file (same size required) or the traversability model.
-pub fn mask_for(img: &Canvas, mask: Option<&Path>, method: &Path) -> Result<Vec<u8>> {
+/// A binary mask for `img` of `robot`'s camera: the given file (same size required) or the
+/// traversability model.
+pub fn mask_for(
+    img: &Canvas,
+    mask: Option<&Path>,
+    method: &Path,
+    robot: &RobotConfig,
+) -> Result<Vec<u8>> {
     match mask {
         Some(p) => truth_mask(img, p),
         None => {
             let cfg = load_validated::<TraversabilityConfig>(method)?;
-            Ok(estimated_mask(img, cfg)?.0)
+            Ok(estimated_mask(img, cfg, robot)?.0)
         }
     }
 }
@@ -218,10 +224,15 @@ pub fn truth_mask(img: &Canvas, p: &Path) -> Result<Vec<u8>> {
         .collect())
 }
 
-/// The mask of the configured estimator (network, learned head or both), and its threshold.
-fn estimated_mask(img: &Canvas, cfg: TraversabilityConfig) -> Result<(Vec<u8>, f32)> {
+/// The mask of the configured estimator (network, learned head or both) for an image of
+/// `robot`'s camera, and its threshold.
+fn estimated_mask(
+    img: &Canvas,
+    cfg: TraversabilityConfig,
+    robot: &RobotConfig,
+) -> Result<(Vec<u8>, f32)> {
     pixelnav_inference::runtime::ensure(cfg.inference.library.as_deref())?;
-    let mut est = pixelnav_traversability::Estimator::new(cfg)?;
+    let mut est = pixelnav_traversability::Estimator::new(cfg)?.with_camera(robot.camera);
     let mask = est.mask(&img.rgb, img.width as usize, img.height as usize)?;
     Ok((mask, est.threshold()))
 }
@@ -247,7 +258,7 @@ fn controller(a: ControllerArgs) -> Result<()> {
     let cfg = load_validated::<ControllerConfig>(&a.common.method)?;
     let img = Canvas::load(&a.image)?;
     let (w, h) = (img.width as usize, img.height as usize);
-    let mask = mask_for(&img, a.mask.as_deref(), &a.common.method)?;
+    let mask = mask_for(&img, a.mask.as_deref(), &a.common.method, &robot)?;
     let (su, sv) = parse_pair(&a.subgoal, "--subgoal")?;
     let cam = camera_for(&robot, &img);
     let mut planner = Planner::for_robot(
@@ -524,7 +535,7 @@ fn subgoal_cmd(a: SubgoalArgs) -> Result<()> {
     let robot = RobotConfig::load(&a.common.robot)?;
     let (img, sub) = two_views(&a.image, &a.subgoal_image)?;
     let k = a.intrinsics.resolve(&robot, img.width, img.height)?;
-    let mask = mask_for(&img, a.mask.as_deref(), &a.common.method)?;
+    let mask = mask_for(&img, a.mask.as_deref(), &a.common.method, &robot)?;
     let mut ex = extractor(&a.common.method)?;
     let (fa, fb) = (features_of(&mut ex, &img)?, features_of(&mut ex, &sub)?);
     let cfg = pixelnav_subgoal::load_config(&a.common.method)?.for_robot(&robot);
@@ -620,7 +631,8 @@ pub const NEAREST_TOLERANCE_ROWS: usize = 4;
 fn traversability_cmd(a: TraversabilityArgs) -> Result<()> {
     let img = Canvas::load(&a.image)?;
     let cfg = crate::traversability_cmd::config_with(&a.common.method, a.model.as_deref(), a.mode)?;
-    let (mask, threshold) = estimated_mask(&img, cfg.clone())?;
+    let robot = RobotConfig::load(&a.common.robot)?;
+    let (mask, threshold) = estimated_mask(&img, cfg.clone(), &robot)?;
     if let Some(p) = &a.mask_out {
         Canvas::from_mask(img.width, img.height, &mask).save_png(p)?;
     }

@@ -127,6 +127,10 @@ pub struct ScoreArgs {
     model: Option<PathBuf>,
     #[arg(long, default_value = "config/method.toml")]
     method: PathBuf,
+    /// The robot whose camera rendered the dataset (`pixelnav sim dataset --robot`): its tilt
+    /// and distortion give the network its level view.
+    #[arg(long, default_value = "config/robot.toml")]
+    robot: PathBuf,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
@@ -417,10 +421,11 @@ fn score(a: ScoreArgs) -> Result<()> {
         modes.extend([Mode::Learned, Mode::Fused]);
     }
     let mut report = serde_json::Map::new();
+    let camera = RobotConfig::load(&a.robot)?.camera;
     for mode in modes {
         let cfg = config_with(&a.method, a.model.as_deref(), Some(mode))?;
         pixelnav_inference::runtime::ensure(cfg.inference.library.as_deref())?;
-        let mut est = Estimator::new(cfg)?;
+        let mut est = Estimator::new(cfg)?.with_camera(camera);
         let (mut iou, mut nearest, mut trav) = (0.0, Default::default(), 0.0);
         let mut bar = Progress::new(&format!("score {}", mode.name()), !a.json);
         for (k, (img, gt)) in rows.iter().enumerate() {
@@ -489,7 +494,7 @@ fn check(a: CheckArgs) -> Result<()> {
     let margin = cfg.learn.horizon_margin_px;
     pixelnav_inference::runtime::ensure(cfg.inference.library.as_deref())?;
     let mode = cfg.mode;
-    let mut est = Estimator::new(cfg)?;
+    let mut est = Estimator::new(cfg)?.with_camera(robot.camera);
     // Labels on a grid of 8 x 8 pixel cells at the image's size.
     let (mut foot, mut sky, mut below, mut trivial_below) = ((0, 0), (0, 0), (0, 0), (0, 0));
     let mut pictures = Vec::new();

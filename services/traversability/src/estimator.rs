@@ -3,6 +3,8 @@
 
 use std::path::Path;
 
+use pixelnav_camera::GroundCamera;
+use pixelnav_camera::level::LevelView;
 use pixelnav_inference::InferenceError;
 
 use crate::learned::{DenseFeatures, LearnedModel};
@@ -40,6 +42,12 @@ pub struct Estimator {
     network: Option<Segmenter>,
     learned: Option<LearnedSegmenter>,
     cfg: TraversabilityConfig,
+    /// The camera whose images come in (`level_camera`); `None`: taken as level and
+    /// distortion-free.
+    camera: Option<GroundCamera>,
+    /// The level view for the last frame size, and its RGB buffer.
+    level: Option<LevelView>,
+    level_rgb: Vec<u8>,
 }
 
 impl Estimator {
@@ -67,7 +75,42 @@ impl Estimator {
             network,
             learned,
             cfg,
+            camera: None,
+            level: None,
+            level_rgb: Vec::new(),
         })
+    }
+
+    /// The camera the frames come from (the robot file's, at any resolution): with
+    /// `level_camera` on and a tilted or distorting camera, the network sees the level view.
+    pub fn with_camera(mut self, camera: GroundCamera) -> Estimator {
+        self.camera = Some(camera).filter(|_| self.cfg.level_camera);
+        self.level = None;
+        self
+    }
+
+    /// The network's probability per pixel, through the level view where there is one.
+    fn network_probability(
+        &mut self,
+        rgb: &[u8],
+        w: usize,
+        h: usize,
+    ) -> Result<Option<Vec<f32>>, InferenceError> {
+        let Some(network) = self.network.as_mut() else {
+            return Ok(None);
+        };
+        let Some(camera) = &self.camera else {
+            return network.probability(rgb, w, h).map(Some);
+        };
+        if self.level.as_ref().map(LevelView::image_size) != Some((w, h)) {
+            self.level = LevelView::at_resolution(camera, w as u32, h as u32);
+        }
+        let Some(view) = &self.level else {
+            return network.probability(rgb, w, h).map(Some);
+        };
+        view.level_rgb(rgb, &mut self.level_rgb);
+        let level = network.probability(&self.level_rgb, w, h)?;
+        Ok(Some(view.back(&level)))
     }
 
     /// The threshold the mask is cut at.
@@ -86,10 +129,7 @@ impl Estimator {
         w: usize,
         h: usize,
     ) -> Result<Vec<f32>, InferenceError> {
-        let network = match self.network.as_mut() {
-            Some(n) => Some(n.probability(rgb, w, h)?),
-            None => None,
-        };
+        let network = self.network_probability(rgb, w, h)?;
         let learned = match self.learned.as_mut() {
             Some(l) => Some(l.probability(rgb, w, h)?),
             None => None,

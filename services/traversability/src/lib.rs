@@ -60,6 +60,11 @@ pub struct TraversabilityConfig {
     /// the image is seen once the robot is nearer and its island grows (at 320x240 and 100 px:
     /// an object 10 cm across from about 1.2 m).
     pub min_obstacle_px: usize,
+    /// Not in the paper: with a tilted or distorting camera (the robot file's `pitch_deg`,
+    /// `distortion`), the network sees the image a level pinhole camera at the same place would
+    /// take, and its mask is mapped back (`pixelnav_camera::level`). A network trained on level
+    /// images, as the shipped one, otherwise misses the far floor.
+    pub level_camera: bool,
     pub inference: InferenceConfig,
     pub mode: Mode,
     /// The learned head (`pixelnav traversability learn`), for modes `learned` and `fused`; unset,
@@ -108,6 +113,7 @@ impl Default for TraversabilityConfig {
             std: [0.229, 0.224, 0.225],
             input_size: [0, 0],
             min_obstacle_px: 0,
+            level_camera: true,
             inference: InferenceConfig::default(),
             mode: Mode::Network,
             learned_model: None,

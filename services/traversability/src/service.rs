@@ -24,6 +24,10 @@ pub struct TraversabilityArgs {
     /// [traversability].learned_model is not set.
     #[arg(long)]
     pub graph: Option<PathBuf>,
+    /// The robot file: its camera's tilt and distortion give the network its level view
+    /// ([traversability].level_camera). Without it the frames count as a level pinhole camera's.
+    #[arg(long)]
+    pub robot: Option<PathBuf>,
 }
 
 struct Wiring<'a> {
@@ -58,7 +62,11 @@ pub fn run(args: TraversabilityArgs) -> Result<()> {
         cfg.model = m.clone();
     }
     cfg.learned_model = cfg.head_for(args.graph.as_deref());
-    let stage = TraversabilityStage::new(cfg)?;
+    let camera = match &args.robot {
+        Some(robot) => Some(pixelnav_config::RobotConfig::load(robot)?.camera),
+        None => None,
+    };
+    let stage = TraversabilityStage::new(cfg, camera)?;
     let node = Node::open(&args.pipeline, &args.name)?;
     let frames = node.bus().slice_subscriber(&topics::FRAME)?;
     let mut wiring = Wiring {

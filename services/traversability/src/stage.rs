@@ -1,5 +1,6 @@
 //! The traversability stage without its transport: one frame in, one mask out.
 
+use pixelnav_camera::GroundCamera;
 use pixelnav_inference::InferenceError;
 use pixelnav_types::{FrameHeader, MaskHeader, Stage, mask_source, monotonic_ns};
 
@@ -10,10 +11,16 @@ pub struct TraversabilityStage {
 }
 
 impl TraversabilityStage {
-    pub fn new(cfg: TraversabilityConfig) -> Result<TraversabilityStage, InferenceError> {
-        Ok(TraversabilityStage {
-            estimator: Estimator::new(cfg)?,
-        })
+    /// The stage for frames of `camera` (the robot file's; `None`: a level pinhole camera).
+    pub fn new(
+        cfg: TraversabilityConfig,
+        camera: Option<GroundCamera>,
+    ) -> Result<TraversabilityStage, InferenceError> {
+        let mut estimator = Estimator::new(cfg)?;
+        if let Some(camera) = camera {
+            estimator = estimator.with_camera(camera);
+        }
+        Ok(TraversabilityStage { estimator })
     }
 
     /// The mask of the RGB8 frame `rgb` described by `header`, received at `received_ns`, with
