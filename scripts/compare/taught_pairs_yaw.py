@@ -28,6 +28,8 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--teach", required=True, help="teach folder with frames/ and truth.csv")
     ap.add_argument("--method", action="append", required=True, help="method file (repeatable)")
+    ap.add_argument("--robot", default="config/robot.toml",
+                    help="robot file whose camera took the frames (tilt and lens)")
     ap.add_argument("--pixelnav", default=os.environ.get("PIXELNAV", "target/release/pixelnav"))
     ap.add_argument("--every", type=int, default=20, help="first frame of a pair every N frames")
     ap.add_argument("--gaps", default="10,25,40", help="frames between the two of a pair")
@@ -52,7 +54,7 @@ def main():
             truth = math.degrees(math.remainder(headings[j] - headings[i], 2 * math.pi))
             frames = [os.path.join(a.teach, "frames", f"{x:06d}.png") for x in (i, j)]
             out = subprocess.run(
-                [a.pixelnav, "inspect", "match", *frames, "--json", "--method", method],
+                [a.pixelnav, "inspect", "match", *frames, "--json", "--method", method, "--robot", a.robot],
                 capture_output=True, text=True,
             )
             if out.returncode != 0:

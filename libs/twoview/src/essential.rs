@@ -45,6 +45,12 @@ pub struct TwoViewConfig {
     /// variance, here threshold^2 / 2). At small baselines a general model can fit the matches
     /// as well as the true planar motion with a wrong rotation.
     pub select_by_gric: bool,
+    /// The camera's downward tilt, radians: not a method setting but the robot file's
+    /// `camera.pitch_deg` (the subgoal stage's `for_robot` sets it). A wheeled robot's motion is
+    /// planar in the level camera's frame, not in the tilted camera's: planar hypotheses are
+    /// made there. 0: the paper's level camera.
+    #[serde(skip)]
+    pub camera_pitch_rad: f64,
 }
 
 /// How RANSAC hypothesises a general essential matrix from a sample.
@@ -81,6 +87,7 @@ impl Default for TwoViewConfig {
             stop_by_best_sample: false,
             general_solver: GeneralSolver::EightPoint,
             select_by_gric: false,
+            camera_pitch_rad: 0.0,
         }
     }
 }
@@ -116,8 +123,7 @@ impl RelativePose {
         if pitch_rad == 0.0 {
             return self.clone();
         }
-        let (s, c) = pitch_rad.sin_cos();
-        let p = Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c);
+        let p = tilt(pitch_rad);
         let rotation = p.transpose() * self.rotation * p;
         RelativePose {
             essential: p.transpose() * self.essential * p,
@@ -222,11 +228,14 @@ pub(crate) fn relative_pose_of_rays(
             general_draws += 1;
         }
         let hypotheses: Vec<Matrix3<f64>> = if planar {
-            planar_two_point(
-                &x1[sample[0]],
-                &x2[sample[0]],
-                &x1[sample[1]],
-                &x2[sample[1]],
+            planar_hypotheses(
+                [
+                    &x1[sample[0]],
+                    &x2[sample[0]],
+                    &x1[sample[1]],
+                    &x2[sample[1]],
+                ],
+                cfg.camera_pitch_rad,
             )
         } else {
             match cfg.general_solver {
@@ -458,6 +467,28 @@ fn refine(
         }
     }
     (r, t)
+}
+
+/// The tilt of a camera pitched down by `pitch_rad`: `x_camera = P x_level`.
+fn tilt(pitch_rad: f64) -> Matrix3<f64> {
+    let (s, c) = pitch_rad.sin_cos();
+    Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c)
+}
+
+/// [`planar_two_point`] for a camera tilted down by `pitch_rad`: the rays (a1, b1, a2, b2) are
+/// turned into the level camera's frame, where the robot's motion is planar, and each essential
+/// matrix back into the camera's (`b^T E a = 0` for `E = P E_level P^T`).
+fn planar_hypotheses(rays: [&Vector3<f64>; 4], pitch_rad: f64) -> Vec<Matrix3<f64>> {
+    let [a1, b1, a2, b2] = rays;
+    if pitch_rad == 0.0 {
+        return planar_two_point(a1, b1, a2, b2);
+    }
+    let p = tilt(pitch_rad);
+    let level = |v: &Vector3<f64>| p.transpose() * v;
+    planar_two_point(&level(a1), &level(b1), &level(a2), &level(b2))
+        .into_iter()
+        .map(|e| p * e * p.transpose())
+        .collect()
 }
 
 /// Essential matrices of planar motion (rotation about the camera's vertical axis, translation in
@@ -720,6 +751,32 @@ pub(crate) mod tests {
             // yaw by 2.5-6 degrees).
             assert!(pose.inlier_count >= 75, "{} inliers", pose.inlier_count);
         }
+    }
+
+    #[test]
+    fn planar_hypotheses_of_a_tilted_camera_hold_its_true_motion() {
+        // A camera 5 deg down on a robot that turns 10 deg and drives 0.4 m: with the tilt, one
+        // planar hypothesis through two exact matches is the true essential matrix; made in the
+        // tilted camera's own frame, none is.
+        let pitch = 5f64.to_radians();
+        let p = tilt(pitch);
+        let q = p * rotation_from_yaw(-10f64.to_radians()) * p.transpose();
+        let c2 = p * Vector3::new(0.1, 0.0, 0.4);
+        let (k, p1, p2) = scene_moved(q, c2, 0.0, 0);
+        let (x1, x2, _) = normalized_pairs(&k, &p1[..2], &p2[..2]);
+        let truth = skew(&(-(q.transpose() * c2)).normalize()) * q.transpose();
+        let closest = |hypotheses: Vec<Matrix3<f64>>| {
+            hypotheses
+                .iter()
+                .map(|e| {
+                    let e = e / e.norm() * truth.norm();
+                    (e - truth).norm().min((e + truth).norm()) / truth.norm()
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        let rays = [&x1[0], &x2[0], &x1[1], &x2[1]];
+        assert!(closest(planar_hypotheses(rays, pitch)) < 1e-6);
+        assert!(closest(planar_hypotheses(rays, 0.0)) > 1e-3);
     }
 
     #[test]

@@ -402,10 +402,12 @@ pub fn two_view(
     fa: &pixelnav_features::FrameFeatures,
     fb: &pixelnav_features::FrameFeatures,
     method: &Path,
+    robot: &RobotConfig,
 ) -> Result<pixelnav_subgoal::paper::TwoView> {
-    let cfg = pixelnav_subgoal::load_config(method)?;
+    let cfg = pixelnav_subgoal::load_config(method)?.for_robot(robot);
     let (pa, pb) = (points_of(fa), points_of(fb));
-    Ok(pixelnav_subgoal::geometry::two_view(
+    // The pose in the level camera's frame, as the subgoal stage reads the yaw off it.
+    let tv = pixelnav_subgoal::geometry::two_view(
         k,
         &pixelnav_subgoal::Features {
             points: &pa,
@@ -419,6 +421,10 @@ pub fn two_view(
         },
         &cfg.at_keypoint_scale(fa.keypoint_scale as f64),
         None,
+    );
+    Ok(pixelnav_subgoal::geometry::levelled(
+        tv,
+        robot.camera.pitch_deg,
     ))
 }
 
@@ -461,7 +467,7 @@ fn match_cmd(a: MatchArgs) -> Result<()> {
     let mut ex = extractor(&a.common.method)?;
     let (fa, fb) = (features_of(&mut ex, &ia)?, features_of(&mut ex, &ib)?);
     let pixelnav_subgoal::paper::TwoView { matches, pose } =
-        two_view(&k, &fa, &fb, &a.common.method)?;
+        two_view(&k, &fa, &fb, &a.common.method, &robot)?;
     let inlier = |i: usize| pose.as_ref().is_some_and(|p| p.inliers[i]);
 
     let mut pic = Canvas::hstack(&[&ia, &ib], 0);

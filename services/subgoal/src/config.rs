@@ -39,6 +39,7 @@ impl SubgoalConfig {
         self.detour
             .ray_clearance_m
             .get_or_insert_with(|| robot.clearance_m());
+        self.paper.two_view.camera_pitch_rad = robot.camera.pitch_deg.to_radians();
         self
     }
 
