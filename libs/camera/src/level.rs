@@ -36,8 +36,8 @@ impl LevelView {
         }
         let (w, h) = (k.width as usize, k.height as usize);
         let (sin, cos) = camera.pitch_sin_cos();
-        // Every camera pixel in the level image, rows clamped: the level view shows at most
-        // half an image more below, and nothing above its own top row (above the horizon).
+        // Where each camera pixel lies in the level image, clamped into it: the tilted camera's
+        // bottom rows (floor nearer than the level camera sees) take its bottom row.
         let to_level = |u: f64, v: f64| -> (f64, f64) {
             let (x, y) = k.undistort_to_normalized(u, v);
             let (down, forward) = (y * cos + sin, cos - y * sin);
@@ -91,8 +91,8 @@ impl LevelView {
         (self.width, self.height)
     }
 
-    /// The level image of an RGB8 image of the camera (bilinear; black where the camera does
-    /// not see).
+    /// The level image of an RGB8 image of the camera (bilinear; beyond the camera's edges its
+    /// edge pixels go on; black only behind it).
     pub fn level_rgb(&self, rgb: &[u8], out: &mut Vec<u8>) {
         let (w, h) = (self.width, self.height);
         assert_eq!(rgb.len(), w * h * 3, "RGB8 buffer size");
