@@ -30,10 +30,10 @@ impl LevelView {
     /// The tables for `camera` at its own resolution; `None` when the camera is already level
     /// and distortion-free (the view would be the image itself).
     pub fn new(camera: &GroundCamera) -> Option<LevelView> {
-        let k = &camera.intrinsics;
-        if camera.pitch_deg == 0.0 && !k.has_distortion() {
+        if !LevelView::needed(camera) {
             return None;
         }
+        let k = &camera.intrinsics;
         let (w, h) = (k.width as usize, k.height as usize);
         let (sin, cos) = camera.pitch_sin_cos();
         // Where each camera pixel lies in the level image, clamped into it: the tilted camera's
@@ -74,6 +74,11 @@ impl LevelView {
             sample_at,
             back,
         })
+    }
+
+    /// Whether `camera`'s images differ from its level view (tilted or distorting).
+    pub fn needed(camera: &GroundCamera) -> bool {
+        camera.pitch_deg != 0.0 || camera.intrinsics.has_distortion()
     }
 
     /// The tables for `camera` seen at `width` x `height` (another resolution than its

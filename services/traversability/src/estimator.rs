@@ -42,8 +42,8 @@ pub struct Estimator {
     network: Option<Segmenter>,
     learned: Option<LearnedSegmenter>,
     cfg: TraversabilityConfig,
-    /// The camera whose images come in (`level_camera`); `None`: taken as level and
-    /// distortion-free.
+    /// The camera whose images come in, where it needs a level view (`level_camera`); `None`:
+    /// the network sees the frames as they are.
     camera: Option<GroundCamera>,
     /// The level view for the last frame size, and its RGB buffer.
     level: Option<LevelView>,
@@ -84,7 +84,8 @@ impl Estimator {
     /// The camera the frames come from (the robot file's, at any resolution): with
     /// `level_camera` on and a tilted or distorting camera, the network sees the level view.
     pub fn with_camera(mut self, camera: GroundCamera) -> Estimator {
-        self.camera = Some(camera).filter(|_| self.cfg.level_camera);
+        // A level pinhole camera (the paper's) needs no view: no table lookup per frame.
+        self.camera = Some(camera).filter(|c| self.cfg.level_camera && LevelView::needed(c));
         self.level = None;
         self
     }
