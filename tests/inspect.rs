@@ -142,6 +142,37 @@ fn a_tilted_camera_gets_the_network_its_level_view() {
             "{world}: level view {level}, tilted image {tilted}"
         );
     }
+    // --level-out shows what the network saw: the level view, at the frame's size, not the frame.
+    let seen = |method: &str, name: &str| {
+        let out = d.p(name);
+        run_ok(&[
+            "inspect",
+            "traversability",
+            &d.p("space1.png"),
+            "--robot",
+            &robot,
+            "--method",
+            method,
+            "--level-out",
+            &out,
+        ]);
+        image::open(out).unwrap().to_rgb8()
+    };
+    let (level, frame) = (
+        seen(&repo("config/method.toml"), "l.png"),
+        seen(&off, "f.png"),
+    );
+    assert_eq!(level.dimensions(), (320, 240));
+    assert_eq!(frame.dimensions(), (320, 240));
+    let differing = level
+        .pixels()
+        .zip(frame.pixels())
+        .filter(|(a, b)| a != b)
+        .count();
+    assert!(
+        differing > 320 * 240 / 2,
+        "level view = frame in {differing} pixels"
+    );
 }
 
 #[test]

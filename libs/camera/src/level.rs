@@ -1,17 +1,29 @@
-//! Not in the paper: the image a level, distortion-free camera at the same place would take.
+//! Not in the paper: the image a level camera with the same lens at the same place would take.
 //!
 //! A network trained on level pinhole images learns where the floor can be in the image: a
 //! camera tilted 5 degrees down moves the horizon about 14 rows up (at 320x240, 90 degrees), and
 //! such a network then misses the far floor (on Space 1 and 2's route views the shipped one fell
 //! from IoU 0.96 to 0.80). A pure rotation needs no depth, so the level view is exact: each pixel
-//! of the level camera looks along its ray, turned by the pitch, into the real (distorting) one.
-//! The level image keeps the camera's K and size, so the horizon sits at row `cy` as in the
-//! network's training images (a taller level image, showing the nearest floor the tilted camera
+//! of the level camera looks along its ray, turned by the pitch, into the real one.
+//! The level image keeps the camera's K, lens and size, so the horizon sits at row `cy` as in the
+//! network's training images. The lens stays: undistorting stretched the barrel lens's compressed
+//! edges into blur the network called obstacles (route views through the realistic camera:
+//! missed obstacle columns 2.3 % undistorted, 0.7 % with the lens kept; through the lens alone the
+//! network scores as on a pinhole image, IoU 0.962 vs 0.963) (a taller level image, showing the nearest floor the tilted camera
 //! sees below the level one's bottom row, confused the shipped network: IoU 0.45). Results on the
 //! level image come back to every pixel of the real one by the inverse map; those few bottom rows
-//! take the level image's bottom row above them.
+//! take a level row just above the level image's bottom (`BOTTOM_MARGIN_ROWS`).
 
 use crate::{GroundCamera, Intrinsics};
+
+/// The tilted camera's bottom rows see floor below the level image: they take the level row this
+/// many rows above its bottom one. The network's last rows are unreliable: a blob of "obstacle"
+/// there, copied down every row below the level image, stopped the robot at Space 2's hall
+/// entrance through the realistic camera. An obstacle whose foot is below the level image reaches
+/// further up than this in it (10 cm tall at 0.6 m, camera 0.5 m high: 13 rows). Not at the
+/// sides: walls stand in the level image's edge columns (a side margin missed them, the route
+/// views' missed columns 2.3 -> 3.3 %).
+const BOTTOM_MARGIN_ROWS: usize = 8;
 
 /// Lookup tables between a camera's image and its level view (both at the camera's resolution).
 #[derive(Debug, Clone)]
@@ -28,7 +40,7 @@ pub struct LevelView {
 
 impl LevelView {
     /// The tables for `camera` at its own resolution; `None` when the camera is already level
-    /// and distortion-free (the view would be the image itself).
+    /// (the view would be the image itself).
     pub fn new(camera: &GroundCamera) -> Option<LevelView> {
         if !LevelView::needed(camera) {
             return None;
@@ -36,28 +48,31 @@ impl LevelView {
         let k = &camera.intrinsics;
         let (w, h) = (k.width as usize, k.height as usize);
         let (sin, cos) = camera.pitch_sin_cos();
-        // Where each camera pixel lies in the level image, clamped into it: the tilted camera's
-        // bottom rows (floor nearer than the level camera sees) take its bottom row.
+        // Where each camera pixel lies in the level image, clamped into it; below its bottom
+        // (floor nearer than the level camera sees) a row a margin above its bottom one.
         let to_level = |u: f64, v: f64| -> (f64, f64) {
             let (x, y) = k.undistort_to_normalized(u, v);
             let (down, forward) = (y * cos + sin, cos - y * sin);
             let forward = forward.max(1e-6);
-            (k.fx * x / forward + k.cx, k.fy * down / forward + k.cy)
+            k.distort_normalized(x / forward, down / forward)
         };
         let mut back = Vec::with_capacity(w * h);
         for v in 0..h {
             for u in 0..w {
                 let (lu, lv) = to_level(u as f64 + 0.5, v as f64 + 0.5);
-                let lu = (lu.floor().max(0.0) as usize).min(w - 1);
-                let lv = (lv.floor().max(0.0) as usize).min(h - 1);
+                let lu = lu.clamp(0.0, w as f64 - 1.0) as usize;
+                let lv = if lv >= h as f64 {
+                    (h - 1).saturating_sub(BOTTOM_MARGIN_ROWS)
+                } else {
+                    lv.max(0.0) as usize
+                };
                 back.push((lv * w + lu) as u32);
             }
         }
         let mut sample_at = Vec::with_capacity(w * h);
         for v in 0..h {
             for u in 0..w {
-                let x = (u as f64 + 0.5 - k.cx) / k.fx;
-                let y = (v as f64 + 0.5 - k.cy) / k.fy;
+                let (x, y) = k.undistort_to_normalized(u as f64 + 0.5, v as f64 + 0.5);
                 // The level ray (x, y, 1) seen by the tilted camera.
                 let (ty, tz) = (y * cos - sin, cos + y * sin);
                 sample_at.push(if tz <= 1e-6 {
@@ -76,9 +91,9 @@ impl LevelView {
         })
     }
 
-    /// Whether `camera`'s images differ from its level view (tilted or distorting).
+    /// Whether `camera`'s images differ from its level view (a tilted camera).
     pub fn needed(camera: &GroundCamera) -> bool {
-        camera.pitch_deg != 0.0 || camera.intrinsics.has_distortion()
+        camera.pitch_deg != 0.0
     }
 
     /// The tables for `camera` seen at `width` x `height` (another resolution than its
@@ -147,18 +162,20 @@ mod tests {
     }
 
     #[test]
-    fn a_level_pinhole_camera_needs_no_view() {
+    fn a_level_camera_needs_no_view() {
         assert!(LevelView::new(&camera(0.0, [0.0; 5])).is_none());
         assert!(LevelView::new(&camera(5.0, [0.0; 5])).is_some());
-        assert!(LevelView::new(&camera(0.0, [-0.08, 0.0, 0.0, 0.0, 0.0])).is_some());
+        // The lens stays in the level view: a level camera's image is its level view.
+        assert!(LevelView::new(&camera(0.0, [-0.08, 0.0, 0.0, 0.0, 0.0])).is_none());
     }
 
     #[test]
     fn a_ground_point_lands_where_the_level_camera_sees_it() {
         // The tilted, distorting camera sees a ground point at its pixel; the level view puts
-        // the same point where the paper's level pinhole camera projects it.
-        let tilted = camera(5.0, [-0.08, 0.012, 0.0, 0.0, 0.0]);
-        let level = camera(0.0, [0.0; 5]);
+        // the same point where a level camera with the same lens projects it.
+        let lens = [-0.08, 0.012, 0.0, 0.0, 0.0];
+        let tilted = camera(5.0, lens);
+        let level = camera(0.0, lens);
         let view = LevelView::new(&tilted).unwrap();
         let (w, lh) = view.image_size();
         // Mark each level pixel with its own index, map back, read the index at the point.
@@ -182,8 +199,9 @@ mod tests {
     fn the_level_image_shows_what_the_camera_saw() {
         // A camera image whose colour encodes the ground point's distance: the level image
         // shows, at the level camera's pixel of a ground point, the colour of that distance.
-        let tilted = camera(8.0, [-0.08, 0.012, 0.0, 0.0, 0.0]);
-        let level = camera(0.0, [0.0; 5]);
+        let lens = [-0.08, 0.012, 0.0, 0.0, 0.0];
+        let tilted = camera(8.0, lens);
+        let level = camera(0.0, lens);
         let view = LevelView::new(&tilted).unwrap();
         let mut rgb = vec![0u8; 320 * 240 * 3];
         for v in 0..240 {

@@ -66,6 +66,10 @@ pub struct TraversabilityArgs {
     /// Write the binary mask (white = traversable, the image's size) here.
     #[arg(long)]
     mask_out: Option<PathBuf>,
+    /// Write the image the network sees (the level view of a tilted camera, see
+    /// `level_camera`) here, with its traversable pixels tinted.
+    #[arg(long)]
+    level_out: Option<PathBuf>,
     #[command(flatten)]
     common: Common,
 }
@@ -235,6 +239,34 @@ fn estimated_mask(
     let mut est = pixelnav_traversability::Estimator::new(cfg)?.with_camera(robot.camera);
     let mask = est.mask(&img.rgb, img.width as usize, img.height as usize)?;
     Ok((mask, est.threshold()))
+}
+
+/// The network's input and output before they are mapped back to the camera's pixels.
+fn level_picture(img: &Canvas, cfg: TraversabilityConfig, robot: &RobotConfig) -> Result<Canvas> {
+    use pixelnav_camera::level::LevelView;
+    let view = match cfg.level_camera {
+        true => LevelView::at_resolution(&robot.camera, img.width, img.height),
+        false => None,
+    };
+    let mut seen = match view {
+        Some(view) => {
+            let mut rgb = Vec::new();
+            view.level_rgb(&img.rgb, &mut rgb);
+            Canvas::from_rgb(img.width, img.height, rgb)
+        }
+        None => img.clone(),
+    };
+    // What the network sees goes through the estimator as a level camera's image.
+    let level_robot = RobotConfig {
+        camera: GroundCamera {
+            pitch_deg: 0.0,
+            ..robot.camera
+        },
+        ..*robot
+    };
+    let (mask, _) = estimated_mask(&seen, cfg, &level_robot)?;
+    seen.overlay_mask(&mask, pixelnav_draw::GREEN, 0.45);
+    Ok(seen)
 }
 
 fn emit(common: &Common, picture: Option<Canvas>, report: serde_json::Value) -> Result<()> {
@@ -641,6 +673,9 @@ fn traversability_cmd(a: TraversabilityArgs) -> Result<()> {
     let (mask, threshold) = estimated_mask(&img, cfg.clone(), &robot)?;
     if let Some(p) = &a.mask_out {
         Canvas::from_mask(img.width, img.height, &mask).save_png(p)?;
+    }
+    if let Some(p) = &a.level_out {
+        level_picture(&img, cfg.clone(), &robot)?.save_png(p)?;
     }
     let frac = mask.iter().filter(|m| **m != 0).count() as f64 / mask.len() as f64;
     let mut over = img.clone();

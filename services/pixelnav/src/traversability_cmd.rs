@@ -128,7 +128,7 @@ pub struct ScoreArgs {
     #[arg(long, default_value = "config/method.toml")]
     method: PathBuf,
     /// The robot whose camera rendered the dataset (`pixelnav sim dataset --robot`): its tilt
-    /// and distortion give the network its level view.
+    /// gives the network its level view.
     #[arg(long, default_value = "config/robot.toml")]
     robot: PathBuf,
     /// Print one JSON object.

@@ -60,9 +60,9 @@ pub struct TraversabilityConfig {
     /// the image is seen once the robot is nearer and its island grows (at 320x240 and 100 px:
     /// an object 10 cm across from about 1.2 m).
     pub min_obstacle_px: usize,
-    /// Not in the paper: with a tilted or distorting camera (the robot file's `pitch_deg`,
-    /// `distortion`), the network sees the image a level pinhole camera at the same place would
-    /// take, and its mask is mapped back (`pixelnav_camera::level`). A network trained on level
+    /// Not in the paper: with a tilted camera (the robot file's `pitch_deg`), the network sees
+    /// the image a level camera with the same lens at the same place would take, and its mask is
+    /// mapped back (`pixelnav_camera::level`). A network trained on level
     /// images, as the shipped one, otherwise misses the far floor.
     pub level_camera: bool,
     pub inference: InferenceConfig,

@@ -24,8 +24,8 @@ pub struct TraversabilityArgs {
     /// [traversability].learned_model is not set.
     #[arg(long)]
     pub graph: Option<PathBuf>,
-    /// The robot file: its camera's tilt and distortion give the network its level view
-    /// ([traversability].level_camera). Without it the frames count as a level pinhole camera's.
+    /// The robot file: its camera's tilt gives the network its level view
+    /// ([traversability].level_camera). Without it the frames count as a level camera's.
     #[arg(long)]
     pub robot: Option<PathBuf>,
 }
