@@ -86,7 +86,8 @@ impl Estimator {
     pub fn with_camera(mut self, camera: GroundCamera) -> Estimator {
         // A level pinhole camera (the paper's) needs no view: no table lookup per frame.
         self.camera = Some(camera).filter(|c| self.cfg.level_camera && LevelView::needed(c));
-        self.level = None;
+        // The tables for the calibration's resolution now, not on the first frame (tens of ms).
+        self.level = self.camera.as_ref().and_then(LevelView::new);
         self
     }
 

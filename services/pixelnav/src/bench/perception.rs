@@ -19,7 +19,7 @@ use pixelnav_sim::render::{Pose, Renderer};
 use pixelnav_sim::world::World;
 use pixelnav_subgoal::detour::{self, DetourConfig};
 use pixelnav_subgoal::{Features, FloorView, Frame, SubgoalConfig, SubgoalStage};
-use pixelnav_traversability::Segmenter;
+use pixelnav_traversability::Estimator;
 use pixelnav_traversability::TraversabilityConfig;
 use pixelnav_types::{Odometry, Subgoal};
 use serde_json::json;
@@ -59,7 +59,9 @@ pub fn run(a: PerceptionArgs) -> Result<()> {
     let frames: Vec<Vec<u8>> = poses.iter().map(|p| r.render(&world, *p).rgb).collect();
 
     let tcfg = load_validated::<TraversabilityConfig>(&a.inputs.method)?;
-    let mut seg = Segmenter::new(tcfg.clone())?;
+    // The traversability service's estimator: through the level view where the robot's camera
+    // is tilted (`level_camera`), so that view's cost is in the stage's row.
+    let mut seg = Estimator::new(tcfg.clone())?.with_camera(robot.camera);
     let fcfg = load_validated::<FeaturesConfig>(&a.inputs.method)?;
     let mut ex = Extractor::new(fcfg.clone())?;
     let scfg = pixelnav_subgoal::load_config(&a.inputs.method)?.for_robot(&robot);
