@@ -6,13 +6,14 @@
 //! from IoU 0.96 to 0.80). A pure rotation needs no depth, so the level view is exact: each pixel
 //! of the level camera looks along its ray, turned by the pitch, into the real one.
 //! The level image keeps the camera's K, lens and size, so the horizon sits at row `cy` as in the
-//! network's training images. The lens stays: undistorting stretched the barrel lens's compressed
-//! edges into blur the network called obstacles (route views through the realistic camera:
-//! missed obstacle columns 2.3 % undistorted, 0.7 % with the lens kept; through the lens alone the
-//! network scores as on a pinhole image, IoU 0.962 vs 0.963) (a taller level image, showing the nearest floor the tilted camera
-//! sees below the level one's bottom row, confused the shipped network: IoU 0.45). Results on the
-//! level image come back to every pixel of the real one by the inverse map; those few bottom rows
-//! take a level row just above the level image's bottom (`BOTTOM_MARGIN_ROWS`).
+//! network's training images (a taller level image, showing the nearest floor the tilted camera
+//! sees below the level one's bottom row, confused the shipped network: IoU 0.45). The lens
+//! stays: undistorting stretched the barrel lens's compressed edges into blur the network called
+//! obstacles (route views through the realistic camera: missed obstacle columns 2.3 % undistorted,
+//! 0.7 % with the lens kept; through the lens alone the network scores as on a pinhole image,
+//! IoU 0.962 vs 0.963). Results on the level image come back to every pixel of the real one by
+//! the inverse map; those few bottom rows take a level row just above the level image's bottom
+//! (`BOTTOM_MARGIN_ROWS`).
 
 use crate::{GroundCamera, Intrinsics};
 

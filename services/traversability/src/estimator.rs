@@ -84,7 +84,7 @@ impl Estimator {
     /// The camera the frames come from (the robot file's, at any resolution): with
     /// `level_camera` on and a tilted camera, the network sees the level view.
     pub fn with_camera(mut self, camera: GroundCamera) -> Estimator {
-        // A level pinhole camera (the paper's) needs no view: no table lookup per frame.
+        // A level camera (the paper's) needs no view: no table lookup per frame.
         self.camera = Some(camera).filter(|c| self.cfg.level_camera && LevelView::needed(c));
         // The tables for the calibration's resolution now, not on the first frame (tens of ms).
         self.level = self.camera.as_ref().and_then(LevelView::new);

@@ -62,8 +62,8 @@ pub struct TraversabilityConfig {
     pub min_obstacle_px: usize,
     /// Not in the paper: with a tilted camera (the robot file's `pitch_deg`), the network sees
     /// the image a level camera with the same lens at the same place would take, and its mask is
-    /// mapped back (`pixelnav_camera::level`). A network trained on level
-    /// images, as the shipped one, otherwise misses the far floor.
+    /// mapped back (`pixelnav_camera::level`). A network trained on level images, as the
+    /// shipped one, otherwise misses the far floor.
     pub level_camera: bool,
     pub inference: InferenceConfig,
     pub mode: Mode,
