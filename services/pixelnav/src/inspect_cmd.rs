@@ -243,28 +243,14 @@ fn estimated_mask(
 
 /// The network's input and output before they are mapped back to the camera's pixels.
 fn level_picture(img: &Canvas, cfg: TraversabilityConfig, robot: &RobotConfig) -> Result<Canvas> {
-    use pixelnav_camera::level::LevelView;
-    let view = match cfg.level_camera {
-        true => LevelView::at_resolution(&robot.camera, img.width, img.height),
-        false => None,
-    };
-    let mut seen = match view {
-        Some(view) => {
-            let mut rgb = Vec::new();
-            view.level_rgb(&img.rgb, &mut rgb);
-            Canvas::from_rgb(img.width, img.height, rgb)
-        }
-        None => img.clone(),
-    };
-    // What the network sees goes through the estimator as a level camera's image.
-    let level_robot = RobotConfig {
-        camera: GroundCamera {
-            pitch_deg: 0.0,
-            ..robot.camera
-        },
-        ..*robot
-    };
-    let (mask, _) = estimated_mask(&seen, cfg, &level_robot)?;
+    use pixelnav_traversability::Estimator;
+    let (w, h) = (img.width as usize, img.height as usize);
+    let seen = Estimator::new(cfg.clone())?
+        .with_camera(robot.camera)
+        .network_input(&img.rgb, w, h);
+    // What the network sees goes through an estimator without a camera: as it is.
+    let mask = Estimator::new(cfg)?.mask(&seen, w, h)?;
+    let mut seen = Canvas::from_rgb(img.width, img.height, seen);
     seen.overlay_mask(&mask, pixelnav_draw::GREEN, 0.45);
     Ok(seen)
 }

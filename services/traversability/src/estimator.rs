@@ -91,6 +91,28 @@ impl Estimator {
         self
     }
 
+    /// The level view for frames of `w` x `h` (tables rebuilt when the size changes).
+    fn refresh_level(&mut self, w: usize, h: usize) {
+        let Some(camera) = &self.camera else {
+            return;
+        };
+        if self.level.as_ref().map(LevelView::image_size) != Some((w, h)) {
+            self.level = LevelView::at_resolution(camera, w as u32, h as u32);
+        }
+    }
+
+    /// The image the network sees for an RGB8 frame: its level view where there is one, else
+    /// the frame itself (for looking at, `pixelnav inspect traversability --level-out`).
+    pub fn network_input(&mut self, rgb: &[u8], w: usize, h: usize) -> Vec<u8> {
+        self.refresh_level(w, h);
+        let Some(view) = &self.level else {
+            return rgb.to_vec();
+        };
+        let mut out = Vec::new();
+        view.level_rgb(rgb, &mut out);
+        out
+    }
+
     /// The network's probability per pixel, through the level view where there is one.
     fn network_probability(
         &mut self,
@@ -98,15 +120,10 @@ impl Estimator {
         w: usize,
         h: usize,
     ) -> Result<Option<Vec<f32>>, InferenceError> {
+        self.refresh_level(w, h);
         let Some(network) = self.network.as_mut() else {
             return Ok(None);
         };
-        let Some(camera) = &self.camera else {
-            return network.probability(rgb, w, h).map(Some);
-        };
-        if self.level.as_ref().map(LevelView::image_size) != Some((w, h)) {
-            self.level = LevelView::at_resolution(camera, w as u32, h as u32);
-        }
         let Some(view) = &self.level else {
             return network.probability(rgb, w, h).map(Some);
         };
